@@ -1,0 +1,45 @@
+//! The allocation-free core of untether, the onboard software of a LittleDog-class
+//! quadruped.
+//!
+//! Everything here runs unchanged on the PC/104 board (i586), a desktop, a Cortex-M
+//! microcontroller and in replay, because the core:
+//! - uses no `std` and no allocator (`#![no_std]`, no `alloc`): capacities are fixed;
+//! - reads no clock and does no I/O: time ([`time::Instant`]) and data are passed in;
+//! - never panics on outside input: decoders and solvers return typed errors.
+//!
+//! Modules:
+//! - [`kinematics`]: the leg model, forward and inverse kinematics, the leg Jacobian,
+//!   the contact point of a spherical foot (thesis 4.2);
+//! - [`rigid`]: best-fit rigid transforms between stance-foot sets (thesis 4.1);
+//! - [`protocol`]: the wire messages of the whole system, their frames and COBS;
+//! - [`history`]: a ring buffer of timestamped states with interpolation;
+//! - [`selftest`]: a fixed set of checks every target runs.
+#![cfg_attr(not(test), no_std)]
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
+pub mod history;
+pub mod kinematics;
+pub mod math;
+pub mod protocol;
+pub mod rigid;
+pub mod selftest;
+pub mod time;
+
+/// The scalar of all geometry and estimation: `f64`, or `f32` with the `f32` feature.
+#[cfg(not(feature = "f32"))]
+pub type Real = f64;
+/// The scalar of all geometry and estimation: `f64`, or `f32` with the `f32` feature.
+#[cfg(feature = "f32")]
+pub type Real = f32;
+
+/// A 3-vector of [`Real`] (metres, radians, ... as the name of the value says).
+pub type Vector3 = nalgebra::Vector3<Real>;
+/// A 3×3 matrix of [`Real`].
+pub type Matrix3 = nalgebra::Matrix3<Real>;
+/// A unit quaternion of [`Real`]: an orientation.
+pub type UnitQuaternion = nalgebra::UnitQuaternion<Real>;
+/// A rotation matrix of [`Real`].
+pub type Rotation3 = nalgebra::Rotation3<Real>;
+/// A rigid transform (rotation then translation) of [`Real`].
+pub type Isometry3 = nalgebra::Isometry3<Real>;
