@@ -171,8 +171,9 @@ pub fn slerp(a: [f32; 4], b: [f32; 4], fraction: Real) -> [f32; 4] {
     let norm = |q: &[Real; 4]| math::sqrt(q.iter().map(|v| v * v).sum());
     let (qa, qb) = (to_real(a), to_real(b));
     let (na, nb) = (norm(&qa), norm(&qb));
-    if !(na > 0.0) || !(nb > 0.0) {
-        return if na > 0.0 { a } else { b };
+    let usable = |n: Real| n.is_finite() && n > 0.0;
+    if !usable(na) || !usable(nb) {
+        return if usable(na) { a } else { b };
     }
     let qa = qa.map(|v| v / na);
     let mut qb = qb.map(|v| v / nb);
@@ -240,8 +241,8 @@ impl Interpolate for State {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::protocol::golden;
     use crate::protocol::Message;
+    use crate::protocol::golden;
 
     fn state() -> State {
         match golden::EXAMPLES[2].message {
@@ -251,7 +252,12 @@ mod tests {
     }
 
     fn yaw_quaternion(yaw: Real) -> [f32; 4] {
-        [math::cos(yaw / 2.0) as f32, 0.0, 0.0, math::sin(yaw / 2.0) as f32]
+        [
+            math::cos(yaw / 2.0) as f32,
+            0.0,
+            0.0,
+            math::sin(yaw / 2.0) as f32,
+        ]
     }
 
     #[test]
@@ -267,15 +273,21 @@ mod tests {
         assert_eq!(h.at(Instant::from_millis(10)), Ok(1.0));
         assert_eq!(
             h.at(Instant::from_millis(9)),
-            Err(HistoryError::BeforeOldest { oldest: Instant::from_millis(10) })
+            Err(HistoryError::BeforeOldest {
+                oldest: Instant::from_millis(10)
+            })
         );
         assert_eq!(
             h.at(Instant::from_millis(41)),
-            Err(HistoryError::AfterNewest { newest: Instant::from_millis(40) })
+            Err(HistoryError::AfterNewest {
+                newest: Instant::from_millis(40)
+            })
         );
         assert_eq!(
             h.push(Instant::from_millis(40), 0.0),
-            Err(HistoryError::NotIncreasing { newest: Instant::from_millis(40) })
+            Err(HistoryError::NotIncreasing {
+                newest: Instant::from_millis(40)
+            })
         );
     }
 
@@ -287,7 +299,10 @@ mod tests {
         }
         assert_eq!(h.len(), 3);
         assert_eq!(h.oldest(), Some((Instant::from_millis(70), 7.0)));
-        assert!(matches!(h.at(Instant::from_millis(60)), Err(HistoryError::BeforeOldest { .. })));
+        assert!(matches!(
+            h.at(Instant::from_millis(60)),
+            Err(HistoryError::BeforeOldest { .. })
+        ));
         assert_eq!(h.at(Instant::from_millis(85)), Ok(8.5));
     }
 

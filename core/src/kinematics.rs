@@ -34,7 +34,12 @@ pub enum Leg {
 
 impl Leg {
     /// All legs, in wire and array order.
-    pub const ALL: [Leg; 4] = [Leg::FrontLeft, Leg::FrontRight, Leg::HindLeft, Leg::HindRight];
+    pub const ALL: [Leg; 4] = [
+        Leg::FrontLeft,
+        Leg::FrontRight,
+        Leg::HindLeft,
+        Leg::HindRight,
+    ];
 
     /// The leg's index in arrays of four (FL, FR, HL, HR).
     pub const fn index(self) -> usize {
@@ -296,7 +301,8 @@ impl LegGeometry {
         let upper = roll * rot_y(q[1]);
         let lower = upper * rot_y(q[2]);
         let hip_roll_origin = vec3(self.hip_roll_origin);
-        let hip_pitch_origin = hip_roll_origin + roll * Vector3::new(0.0, self.hip_pitch_offset_y, 0.0);
+        let hip_pitch_origin =
+            hip_roll_origin + roll * Vector3::new(0.0, self.hip_pitch_offset_y, 0.0);
         let knee_origin = hip_pitch_origin + upper * Vector3::new(0.0, 0.0, -self.upper_leg_length);
         let foot_center = knee_origin + lower * vec3(self.foot_center);
         LegPose {
@@ -358,7 +364,11 @@ impl LegGeometry {
         };
         let mut first_violation = None;
         for below in [true, false] {
-            let vertical = if below { -sqrt(vertical_sq) } else { sqrt(vertical_sq) };
+            let vertical = if below {
+                -sqrt(vertical_sq)
+            } else {
+                sqrt(vertical_sq)
+            };
             // Roll: Rx(roll)·[lateral, vertical] = [d.y, d.z] in the y–z plane.
             let roll = wrap_angle(atan2(d.z, d.y) - atan2(vertical, lateral));
             let (x, z) = (d.x, vertical);
@@ -525,9 +535,9 @@ mod tests {
                             // roll is ill-conditioned beyond f32's seven digits.
                             continue;
                         }
-                        let q = g.inverse(target).unwrap_or_else(|e| {
-                            panic!("{leg:?} {:?}: {e:?}", [roll, pitch, knee])
-                        });
+                        let q = g
+                            .inverse(target)
+                            .unwrap_or_else(|e| panic!("{leg:?} {:?}: {e:?}", [roll, pitch, knee]));
                         assert!(g.within_limits(q));
                         let error = (g.foot_position(q) - target).norm();
                         assert!(error <= POSITION_TOLERANCE, "{leg:?} {q:?}: {error}");
@@ -536,7 +546,11 @@ mod tests {
                 }
             }
         }
-        let skipped_at_most = if cfg!(feature = "f32") { 4 * 9 * 25 * 25 / 10 } else { 0 };
+        let skipped_at_most = if cfg!(feature = "f32") {
+            4 * 9 * 25 * 25 / 10
+        } else {
+            0
+        };
         assert!(checked >= 4 * 9 * 25 * 25 - skipped_at_most, "{checked}");
     }
 
@@ -551,7 +565,11 @@ mod tests {
     fn ik_returns_the_preferred_branch_for_a_standing_pose() {
         for leg in Leg::ALL {
             let g = LITTLEDOG.leg(leg);
-            let q = if leg.is_front() { [0.1, 0.6, -1.2] } else { [-0.1, -0.6, 1.2] };
+            let q = if leg.is_front() {
+                [0.1, 0.6, -1.2]
+            } else {
+                [-0.1, -0.6, 1.2]
+            };
             let back = g.inverse(g.foot_position(q)).unwrap();
             for (a, b) in q.iter().zip(back) {
                 assert!((a - b).abs() < 1e-4, "{leg:?}: {q:?} vs {back:?}");
@@ -561,8 +579,12 @@ mod tests {
 
     #[test]
     fn standing_feet_are_below_the_hips_and_mirror_left_right() {
-        let fl = LITTLEDOG.leg(Leg::FrontLeft).foot_position([0.0, 0.6, -1.2]);
-        let fr = LITTLEDOG.leg(Leg::FrontRight).foot_position([0.0, 0.6, -1.2]);
+        let fl = LITTLEDOG
+            .leg(Leg::FrontLeft)
+            .foot_position([0.0, 0.6, -1.2]);
+        let fr = LITTLEDOG
+            .leg(Leg::FrontRight)
+            .foot_position([0.0, 0.6, -1.2]);
         assert!(fl.z < -0.14 && fl.z > -0.17, "{fl:?}");
         assert!((fl.x - fr.x).abs() < 1e-12 && (fl.y + fr.y).abs() < 1e-12);
     }
@@ -573,7 +595,12 @@ mod tests {
         let tol: Real = if cfg!(feature = "f32") { 2e-3 } else { 1e-8 };
         for leg in Leg::ALL {
             let g = LITTLEDOG.leg(leg);
-            for q in [[0.0, 0.6, -1.2], [0.3, -0.5, 0.4], [-0.5, 1.9, -2.5], [0.2, 0.1, 0.9]] {
+            for q in [
+                [0.0, 0.6, -1.2],
+                [0.3, -0.5, 0.4],
+                [-0.5, 1.9, -2.5],
+                [0.2, 0.1, 0.9],
+            ] {
                 let j = g.jacobian(q);
                 for i in 0..3 {
                     let (mut plus, mut minus) = (q, q);
@@ -593,20 +620,32 @@ mod tests {
         let far = Vector3::new(0.101, 0.06, -0.5);
         assert_eq!(g.inverse(far), Err(IkError::OutOfReach));
         // On the roll axis, closer than the lateral offset: no solution at all.
-        assert_eq!(g.inverse(Vector3::new(0.2, 0.03625, 0.0)), Err(IkError::OutOfReach));
-        assert_eq!(g.inverse(Vector3::new(Real::NAN, 0.0, 0.0)), Err(IkError::NonFinite));
+        assert_eq!(
+            g.inverse(Vector3::new(0.2, 0.03625, 0.0)),
+            Err(IkError::OutOfReach)
+        );
+        assert_eq!(
+            g.inverse(Vector3::new(Real::NAN, 0.0, 0.0)),
+            Err(IkError::NonFinite)
+        );
         // Reachable geometrically, but only with the hip rolled 1.2 rad outward.
-        let rolled = LITTLEDOG.leg(Leg::FrontLeft).foot_position([1.2, 0.6, -1.2]);
+        let rolled = LITTLEDOG
+            .leg(Leg::FrontLeft)
+            .foot_position([1.2, 0.6, -1.2]);
         assert_eq!(
             g.inverse(rolled),
-            Err(IkError::OutsideLimits { joint: Joint::HipRoll })
+            Err(IkError::OutsideLimits {
+                joint: Joint::HipRoll
+            })
         );
     }
 
     #[test]
     fn contact_point_lies_one_radius_against_the_normal() {
         let c = Vector3::new(0.1, 0.05, -0.16);
-        let p = LITTLEDOG.contact_point(c, Vector3::new(0.0, 0.0, 2.0)).unwrap();
+        let p = LITTLEDOG
+            .contact_point(c, Vector3::new(0.0, 0.0, 2.0))
+            .unwrap();
         assert!((p - Vector3::new(0.1, 0.05, -0.17)).norm() < 1e-12);
         let tilted = Vector3::new(0.0, 1.0, 1.0);
         let p = LITTLEDOG.contact_point(c, tilted).unwrap();
@@ -622,14 +661,25 @@ mod tests {
     fn validation_names_what_is_wrong() {
         assert_eq!(LITTLEDOG.validate(), Ok(()));
         let mut g = LITTLEDOG;
-        g.legs[2].limits[1] = JointLimits { lower: 1.0, upper: -1.0 };
+        g.legs[2].limits[1] = JointLimits {
+            lower: 1.0,
+            upper: -1.0,
+        };
         assert_eq!(
             g.validate(),
-            Err(GeometryError::EmptyLimits { leg: Leg::HindLeft, joint: Joint::HipPitch })
+            Err(GeometryError::EmptyLimits {
+                leg: Leg::HindLeft,
+                joint: Joint::HipPitch
+            })
         );
         let mut g = LITTLEDOG;
         g.legs[1].upper_leg_length = Real::NAN;
-        assert_eq!(g.validate(), Err(GeometryError::NonFinite { leg: Some(Leg::FrontRight) }));
+        assert_eq!(
+            g.validate(),
+            Err(GeometryError::NonFinite {
+                leg: Some(Leg::FrontRight)
+            })
+        );
         let mut g = LITTLEDOG;
         g.foot_radius = -0.01;
         assert_eq!(g.validate(), Err(GeometryError::FootRadiusNegative));

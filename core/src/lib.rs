@@ -17,6 +17,8 @@
 #![cfg_attr(not(test), no_std)]
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
+// Casts between `Real` and the wire's `f32` are real with f64 and no-ops with f32.
+#![cfg_attr(feature = "f32", allow(clippy::unnecessary_cast))]
 
 pub mod history;
 pub mod kinematics;

@@ -51,7 +51,11 @@ pub fn fit_rigid(from: &[Vector3], to: &[Vector3]) -> Result<RigidFit, FitError>
     if from.len() < 3 {
         return Err(FitError::TooFewPoints);
     }
-    if !from.iter().chain(to).all(|p| p.iter().all(|v| v.is_finite())) {
+    if !from
+        .iter()
+        .chain(to)
+        .all(|p| p.iter().all(|v| v.is_finite()))
+    {
         return Err(FitError::NonFinite);
     }
     let n = from.len() as Real;
@@ -76,7 +80,8 @@ pub fn fit_rigid(from: &[Vector3], to: &[Vector3]) -> Result<RigidFit, FitError>
         _ => return Err(FitError::NoConvergence),
     };
     let middle = 3 - largest - smallest;
-    if largest == smallest || !(sigma[middle] > DEGENERATE_RATIO * sigma[largest]) {
+    // Inputs are finite, so the singular values are too.
+    if largest == smallest || sigma[middle] <= DEGENERATE_RATIO * sigma[largest] {
         return Err(FitError::Degenerate);
     }
     let v = v_t.transpose();
@@ -94,7 +99,9 @@ pub fn fit_rigid(from: &[Vector3], to: &[Vector3]) -> Result<RigidFit, FitError>
     let squared: Real = from
         .iter()
         .zip(to)
-        .map(|(p, q)| (transform * nalgebra::Point3::from(*p) - nalgebra::Point3::from(*q)).norm_squared())
+        .map(|(p, q)| {
+            (transform * nalgebra::Point3::from(*p) - nalgebra::Point3::from(*q)).norm_squared()
+        })
         .sum();
     Ok(RigidFit {
         transform,
@@ -167,7 +174,10 @@ mod tests {
                 residual_sum += fit.rms_residual;
             }
             let residual = residual_sum / 50.0;
-            assert!(residual > 0.2 * noise && residual < 2.0 * noise, "{noise}: {residual}");
+            assert!(
+                residual > 0.2 * noise && residual < 2.0 * noise,
+                "{noise}: {residual}"
+            );
             assert!(residual > 2.0 * last_residual);
             last_residual = residual;
         }
@@ -176,7 +186,12 @@ mod tests {
     #[test]
     fn a_mirrored_set_still_gives_a_proper_rotation() {
         // Not planar: a planar set's mirror image is also a rotation of it.
-        let from = [Vector3::zeros(), Vector3::x(), Vector3::y(), Vector3::z() * 0.5];
+        let from = [
+            Vector3::zeros(),
+            Vector3::x(),
+            Vector3::y(),
+            Vector3::z() * 0.5,
+        ];
         let to = from.map(|p| Vector3::new(p.x, -p.y, p.z));
         let fit = fit_rigid(&from, &to).unwrap();
         let r = fit.transform.rotation.to_rotation_matrix();

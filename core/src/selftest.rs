@@ -31,7 +31,11 @@ pub struct Check {
 impl fmt::Display for Check {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let verdict = if self.passed { "pass" } else { "FAIL" };
-        write!(f, "check {} {} value={:.9e}", self.name, verdict, self.value)
+        write!(
+            f,
+            "check {} {} value={:.9e}",
+            self.name, verdict, self.value
+        )
     }
 }
 
@@ -53,12 +57,19 @@ impl Summary {
 
 impl fmt::Display for Summary {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "selftest: {} passed, {} failed", self.passed, self.failed)
+        write!(
+            f,
+            "selftest: {} passed, {} failed",
+            self.passed, self.failed
+        )
     }
 }
 
+/// A check: whether it passed, and its number.
+pub type CheckFn = fn() -> (bool, Real);
+
 /// The checks, in the order [`run`] reports them.
-pub const CHECKS: [(&str, fn() -> (bool, Real)); 7] = [
+pub const CHECKS: [(&str, CheckFn); 7] = [
     ("kinematics.fk_ik_round_trip", fk_ik_round_trip),
     ("kinematics.jacobian", jacobian_against_differences),
     ("kinematics.contact_point", contact_point),
@@ -134,7 +145,11 @@ fn jacobian_against_differences() -> (bool, Real) {
     let mut determinant = 0.0;
     for leg in Leg::ALL {
         let g = LITTLEDOG.leg(leg);
-        let q = if leg.is_front() { [0.1, 0.6, -1.2] } else { [-0.1, -0.6, 1.2] };
+        let q = if leg.is_front() {
+            [0.1, 0.6, -1.2]
+        } else {
+            [-0.1, -0.6, 1.2]
+        };
         let j = g.jacobian(q);
         if leg == Leg::FrontLeft {
             determinant = j.determinant();
@@ -152,7 +167,9 @@ fn jacobian_against_differences() -> (bool, Real) {
 
 /// A standing foot's contact point on tilted ground; the value is its height.
 fn contact_point() -> (bool, Real) {
-    let center = LITTLEDOG.leg(Leg::HindRight).foot_position([-0.1, -0.6, 1.2]);
+    let center = LITTLEDOG
+        .leg(Leg::HindRight)
+        .foot_position([-0.1, -0.6, 1.2]);
     let normal = Vector3::new(0.1, -0.05, 1.0);
     match LITTLEDOG.contact_point(center, normal) {
         Ok(p) => {
@@ -166,7 +183,8 @@ fn contact_point() -> (bool, Real) {
 }
 
 /// A rigid fit of four stance feet moved by a known transform plus fixed
-/// millimetre-size offsets; the value is the RMS residual.
+/// millimetre-size offsets; the value is the fitted translation's length (the
+/// residual, a small difference of large numbers, is checked but not compared).
 fn rigid_fit() -> (bool, Real) {
     let from = [
         Vector3::new(0.11, 0.08, -0.16),
@@ -181,15 +199,17 @@ fn rigid_fit() -> (bool, Real) {
         Vector3::new(-0.0009, -0.0006, -0.0003),
     ];
     let truth = Isometry3::new(Vector3::new(1.2, -0.4, 0.16), Vector3::new(0.05, -0.1, 2.3));
-    let to: [Vector3; 4] = core::array::from_fn(|i| {
-        (truth * nalgebra::Point3::from(from[i])).coords + offsets[i]
-    });
+    let to: [Vector3; 4] =
+        core::array::from_fn(|i| (truth * nalgebra::Point3::from(from[i])).coords + offsets[i]);
     match fit_rigid(&from, &to) {
         Ok(fit) => {
             let error = fit.transform.inverse() * truth;
             let close = error.translation.vector.norm() < 0.003 && error.rotation.angle() < 0.03;
             let residual_ok = fit.rms_residual > 1e-4 && fit.rms_residual < 2e-3;
-            (close && residual_ok, fit.rms_residual)
+            (
+                close && residual_ok,
+                fit.transform.translation.vector.norm(),
+            )
         }
         Err(_) => (false, 0.0),
     }
@@ -252,11 +272,19 @@ fn cobs_stream() -> (bool, Real) {
 /// A yaw ramp in a history, looked up between samples; the value is the yaw found.
 fn history_interpolation() -> (bool, Real) {
     let yaw_quaternion = |yaw: Real| {
-        Orientation([math::cos(yaw / 2.0) as f32, 0.0, 0.0, math::sin(yaw / 2.0) as f32])
+        Orientation([
+            math::cos(yaw / 2.0) as f32,
+            0.0,
+            0.0,
+            math::sin(yaw / 2.0) as f32,
+        ])
     };
     let mut history = History::<Orientation, 16>::new();
     for i in 0..20u64 {
-        let _ = history.push(Instant::from_millis(10 * i), yaw_quaternion(0.05 * i as Real));
+        let _ = history.push(
+            Instant::from_millis(10 * i),
+            yaw_quaternion(0.05 * i as Real),
+        );
     }
     match history.at(Instant::from_micros(173_000)) {
         Ok(Orientation(q)) => {

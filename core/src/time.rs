@@ -114,7 +114,12 @@ impl Sub<Instant> for Instant {
 
 impl fmt::Display for Instant {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}.{:06} s", self.micros / 1_000_000, self.micros % 1_000_000)
+        write!(
+            f,
+            "{}.{:06} s",
+            self.micros / 1_000_000,
+            self.micros % 1_000_000
+        )
     }
 }
 
@@ -135,7 +140,10 @@ mod tests {
         assert_eq!(Instant::from_micros(5) - t, Duration::from_micros(-9_995));
         assert_eq!(t + Duration::from_millis(-20), Instant::ZERO);
         assert_eq!(t.checked_add(Duration::from_millis(-20)), None);
-        assert_eq!(Instant::from_micros(u64::MAX).checked_since(Instant::ZERO), None);
+        assert_eq!(
+            Instant::from_micros(u64::MAX).checked_since(Instant::ZERO),
+            None
+        );
         assert!((Instant::from_micros(1_500_000).secs() - 1.5).abs() < 1e-12);
     }
 }

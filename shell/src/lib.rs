@@ -1,1 +1,53 @@
-//! shell
+//! The std side of untether's onboard stack.
+//!
+//! This crate will hold everything of the onboard computer that needs an operating
+//! system, built on the allocation-free `untether-core`:
+//! - links: the robot link over UDP (a `RobotLink` trait with the UDP implementation
+//!   the HIL and a real robot's adapter share), operator messages, motion capture,
+//!   serial ports (COBS-framed, through `serialport`);
+//! - camera sources (V4L2, files, the HIL's stream), calibration (intrinsics,
+//!   body→camera extrinsics, latency) and vision through OpenCV;
+//! - ground mapping, footstep planning, line following and marker navigation;
+//! - the 100 Hz control loop, behaviours, configuration (TOML) and recording (MCAP).
+//!
+//! It must not contain the world: `untether-hil` is reached only over sockets, never
+//! imported, exactly as the real robot is. Algorithms that a microcontroller could
+//! run belong in `untether-core`, not here.
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
+use untether_core::selftest::{self, Check, Summary};
+
+/// Runs the core's self-test and writes one line per check, then the summary line,
+/// to `out`: the format every target prints and the CI compares.
+pub fn write_selftest(out: &mut impl std::io::Write) -> std::io::Result<Summary> {
+    let mut failure = None;
+    let summary = selftest::run(|check: &Check| {
+        if failure.is_none()
+            && let Err(e) = writeln!(out, "{check}")
+        {
+            failure = Some(e);
+        }
+    });
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    writeln!(out, "{summary}")?;
+    Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn selftest_report_has_a_line_per_check_and_a_summary() {
+        let mut out = Vec::new();
+        let summary = write_selftest(&mut out).unwrap();
+        assert!(summary.all_passed());
+        let text = String::from_utf8(out).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines.len(), selftest::CHECKS.len() + 1);
+        assert_eq!(lines.last(), Some(&"selftest: 7 passed, 0 failed"));
+    }
+}

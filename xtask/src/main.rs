@@ -1,1 +1,406 @@
-fn main(){}
+//! untether's build glue: the multi-target matrix as one command.
+//!
+//! `cargo xtask ci` runs every check CI makes (format, lints, docs, tests on the
+//! host, the board build with its instruction gate and emulated run, the Cortex-M
+//! firmware under QEMU) and ends with one summary line. `cargo xtask demo` runs the
+//! self-test on every target and prints a table. The machine's packages come from
+//! `scripts/setup.sh` (the Makefile runs it first); this program only builds and runs.
+
+mod gate;
+mod report;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, ExitCode, Stdio};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail, ensure};
+
+/// The tolerance of the cross-target comparison (the foundation issue's 1e-5).
+const RELATIVE_TOLERANCE: f64 = 1e-5;
+const BOARD_TARGET: &str = "i586-unknown-linux-gnu";
+const QEMU_I386: [&str; 4] = ["-cpu", "pentium2", "-L", "/usr/i686-linux-gnu"];
+
+const USAGE: &str = "\
+usage: cargo xtask <command>
+
+  ci      every check CI makes: fmt, clippy, doc, tests, board, mcu
+  demo    the self-test on the host, the board (qemu-i386) and two Cortex-M (qemu-system-arm)
+  board   build untether for the board, gate its instructions, run it under qemu-i386
+  mcu     build and run the Cortex-M self-test firmware under qemu-system-arm
+  gate F  check binary F for instructions the board's CPU lacks";
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let ctx = Ctx::new();
+    let result = match args.iter().map(String::as_str).collect::<Vec<_>>()[..] {
+        ["ci"] => ci(&ctx),
+        ["demo"] => demo(&ctx),
+        ["board"] => board(&ctx).map(|r| println!("{}", r.row())),
+        ["mcu"] => mcu(&ctx).map(|rows| rows.iter().for_each(|r| println!("{}", r.row()))),
+        ["gate", path] => gate_binary(Path::new(path)).map(|summary| println!("{summary}")),
+        ["help"] | ["--help"] | ["-h"] => {
+            println!("{USAGE}");
+            Ok(())
+        }
+        _ => {
+            eprintln!("{USAGE}");
+            return ExitCode::from(2);
+        }
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("xtask: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+struct Ctx {
+    root: PathBuf,
+    target_dir: PathBuf,
+    cargo: String,
+}
+
+impl Ctx {
+    fn new() -> Ctx {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .parent()
+            .expect("xtask sits in the workspace")
+            .to_path_buf();
+        let target_dir = std::env::var_os("CARGO_TARGET_DIR")
+            .map(PathBuf::from)
+            .map(|d| if d.is_absolute() { d } else { root.join(d) })
+            .unwrap_or_else(|| root.join("target"));
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        Ctx {
+            root,
+            target_dir,
+            cargo,
+        }
+    }
+
+    fn cargo(&self, args: &[&str]) -> Command {
+        let mut c = Command::new(&self.cargo);
+        c.args(args).current_dir(&self.root);
+        c
+    }
+
+    fn mcu_dir(&self) -> PathBuf {
+        self.root.join("firmware_target/mcu")
+    }
+}
+
+/// Runs a command with its output shown; fails if it fails.
+fn run(mut command: Command) -> Result<()> {
+    println!("+ {}", describe(&command));
+    let status = command
+        .status()
+        .with_context(|| format!("cannot start {}", describe(&command)))?;
+    ensure!(status.success(), "{} failed ({status})", describe(&command));
+    Ok(())
+}
+
+/// Runs a command and returns its standard output; its standard error is shown.
+fn output(mut command: Command) -> Result<String> {
+    println!("+ {}", describe(&command));
+    let out = command
+        .stderr(Stdio::inherit())
+        .output()
+        .with_context(|| format!("cannot start {}", describe(&command)))?;
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    print!("{stdout}");
+    ensure!(
+        out.status.success(),
+        "{} failed ({})",
+        describe(&command),
+        out.status
+    );
+    Ok(stdout)
+}
+
+fn describe(command: &Command) -> String {
+    let mut s = command.get_program().to_string_lossy().into_owned();
+    for a in command.get_args() {
+        s.push(' ');
+        s.push_str(&a.to_string_lossy());
+    }
+    s
+}
+
+/// One target's self-test, compared with the host's.
+struct TargetRun {
+    name: &'static str,
+    scalar: &'static str,
+    comparison: report::Comparison,
+}
+
+impl TargetRun {
+    fn row(&self) -> String {
+        let c = &self.comparison;
+        format!(
+            "{:<36} {:<6} {}/{} pass   max relative deviation from host {:.1e}",
+            self.name, self.scalar, c.passed, c.total, c.worst_relative
+        )
+    }
+
+    fn check(&self) -> Result<()> {
+        if self.comparison.problems.is_empty() && self.comparison.passed == self.comparison.total {
+            Ok(())
+        } else {
+            bail!("{}: {}", self.name, self.comparison.problems.join("; "))
+        }
+    }
+}
+
+fn host_report(ctx: &Ctx) -> Result<Vec<report::CheckLine>> {
+    let text = output(ctx.cargo(&[
+        "run",
+        "--quiet",
+        "-p",
+        "untether-firmware",
+        "--",
+        "selftest",
+    ]))?;
+    let lines = report::parse(&text).map_err(anyhow::Error::msg)?;
+    ensure!(lines.iter().all(|l| l.passed), "the host self-test failed");
+    Ok(lines)
+}
+
+fn compared(
+    name: &'static str,
+    scalar: &'static str,
+    host: &[report::CheckLine],
+    text: &str,
+) -> Result<TargetRun> {
+    let lines = report::parse(text).map_err(anyhow::Error::msg)?;
+    let run = TargetRun {
+        name,
+        scalar,
+        comparison: report::compare(host, &lines, RELATIVE_TOLERANCE),
+    };
+    run.check()?;
+    Ok(run)
+}
+
+fn gate_binary(binary: &Path) -> Result<String> {
+    let mut objdump = Command::new("objdump");
+    objdump.args(["-d", "--no-show-raw-insn"]).arg(binary);
+    let out = objdump
+        .output()
+        .context("cannot run objdump (binutils; scripts/setup.sh installs it)")?;
+    ensure!(
+        out.status.success(),
+        "objdump failed on {}",
+        binary.display()
+    );
+    let (instructions, findings) = gate::scan(&String::from_utf8_lossy(&out.stdout));
+    ensure!(
+        instructions > 1000,
+        "objdump disassembled only {instructions} instructions"
+    );
+    if !findings.is_empty() {
+        for f in findings.iter().take(20) {
+            eprintln!("  {:?} in {}: {}", f.class, f.symbol, f.line);
+        }
+        bail!(
+            "{}: {} instructions the board's CPU lacks (no CMOV/FCOMI/FCMOV, long NOP or SSE allowed)",
+            binary.display(),
+            findings.len()
+        );
+    }
+    Ok(format!(
+        "gate: {} instructions in {}, none that a Pentium-class CPU without CMOV and SSE lacks",
+        instructions,
+        binary.display()
+    ))
+}
+
+fn board_with(ctx: &Ctx, host: &[report::CheckLine]) -> Result<TargetRun> {
+    run(ctx.cargo(&[
+        "build",
+        "--release",
+        "-p",
+        "untether-firmware",
+        "--target",
+        BOARD_TARGET,
+    ]))?;
+    let binary = ctx.target_dir.join(BOARD_TARGET).join("release/untether");
+    println!("{}", gate_binary(&binary)?);
+    let qemu = |arg: &str| {
+        let mut c = Command::new("timeout");
+        c.arg("300")
+            .arg("qemu-i386")
+            .args(QEMU_I386)
+            .arg(&binary)
+            .arg(arg);
+        c
+    };
+    let version = output(qemu("--version"))?;
+    ensure!(
+        version.trim() == format!("untether {}", env!("CARGO_PKG_VERSION")),
+        "unexpected --version output on the board: {version:?}"
+    );
+    compared(
+        "board i586 (qemu-i386 -cpu pentium2)",
+        "f64",
+        host,
+        &output(qemu("selftest"))?,
+    )
+}
+
+fn board(ctx: &Ctx) -> Result<TargetRun> {
+    let host = host_report(ctx)?;
+    board_with(ctx, &host)
+}
+
+/// The emulated microcontrollers: (target, features, scalar, name).
+const MCUS: [(&str, &[&str], &str, &str); 2] = [
+    (
+        "thumbv7m-none-eabi",
+        &[],
+        "f64",
+        "Cortex-M3 (qemu lm3s6965evb)",
+    ),
+    (
+        "thumbv7em-none-eabihf",
+        &["--features", "f32"],
+        "f32",
+        "Cortex-M4F (qemu mps2-an386)",
+    ),
+];
+
+fn mcu_with(ctx: &Ctx, host: &[report::CheckLine]) -> Result<Vec<TargetRun>> {
+    let mut runs = Vec::new();
+    for (target, features, scalar, name) in MCUS {
+        let mut c = Command::new(&ctx.cargo);
+        c.args(["run", "--quiet", "--release", "--target", target])
+            .args(features)
+            .current_dir(ctx.mcu_dir());
+        runs.push(compared(name, scalar, host, &output(c)?)?);
+    }
+    Ok(runs)
+}
+
+fn mcu(ctx: &Ctx) -> Result<Vec<TargetRun>> {
+    let host = host_report(ctx)?;
+    mcu_with(ctx, &host)
+}
+
+fn demo(ctx: &Ctx) -> Result<()> {
+    let host = host_report(ctx)?;
+    let board = board_with(ctx, &host)?;
+    let mcus = mcu_with(ctx, &host)?;
+    println!();
+    println!("untether self-test on every target");
+    println!(
+        "{:<36} {:<6} {}/{} pass",
+        "host x86_64",
+        "f64",
+        host.iter().filter(|l| l.passed).count(),
+        host.len()
+    );
+    for r in std::iter::once(&board).chain(&mcus) {
+        println!("{}", r.row());
+    }
+    Ok(())
+}
+
+/// One named step of the CI run.
+type Step<'a> = Box<dyn Fn() -> Result<()> + 'a>;
+
+fn ci(ctx: &Ctx) -> Result<()> {
+    let mcu_dir = ctx.mcu_dir();
+    let mcu_cargo = |args: &[&str]| {
+        let mut c = Command::new(&ctx.cargo);
+        c.args(args).current_dir(&mcu_dir);
+        c
+    };
+    let steps: Vec<(&str, Step<'_>)> = vec![
+        (
+            "fmt",
+            Box::new(|| {
+                run(ctx.cargo(&["fmt", "--all", "--", "--check"]))?;
+                run(mcu_cargo(&["fmt", "--", "--check"]))
+            }),
+        ),
+        (
+            "clippy",
+            Box::new(|| {
+                run(ctx.cargo(&[
+                    "clippy",
+                    "--workspace",
+                    "--all-targets",
+                    "--",
+                    "-D",
+                    "warnings",
+                ]))?;
+                run(ctx.cargo(&[
+                    "clippy",
+                    "-p",
+                    "untether-core",
+                    "--features",
+                    "f32",
+                    "--all-targets",
+                    "--",
+                    "-D",
+                    "warnings",
+                ]))?;
+                for (target, features, _, _) in MCUS {
+                    let mut args = vec!["clippy", "--release", "--target", target];
+                    args.extend_from_slice(features);
+                    args.extend_from_slice(&["--", "-D", "warnings"]);
+                    run(mcu_cargo(&args))?;
+                }
+                Ok(())
+            }),
+        ),
+        (
+            "doc",
+            Box::new(|| {
+                let mut doc = ctx.cargo(&["doc", "--workspace", "--no-deps"]);
+                doc.env("RUSTDOCFLAGS", "-D warnings");
+                run(doc)
+            }),
+        ),
+        (
+            "test",
+            Box::new(|| run(ctx.cargo(&["test", "--workspace"]))),
+        ),
+        (
+            "test-f32",
+            Box::new(|| run(ctx.cargo(&["test", "-p", "untether-core", "--features", "f32"]))),
+        ),
+        (
+            "board",
+            Box::new(|| board(ctx).map(|r| println!("{}", r.row()))),
+        ),
+        (
+            "mcu",
+            Box::new(|| mcu(ctx).map(|rows| rows.iter().for_each(|r| println!("{}", r.row())))),
+        ),
+    ];
+    let mut results = Vec::new();
+    for (name, step) in &steps {
+        println!("\n==> {name}");
+        let started = Instant::now();
+        let outcome = step();
+        if let Err(e) = &outcome {
+            eprintln!("==> {name} FAILED: {e:#}");
+        }
+        results.push((*name, outcome.is_ok(), started.elapsed()));
+    }
+    println!("\n==> summary");
+    for (name, ok, took) in &results {
+        println!(
+            "{:<10} {:<4} {:>6.1} s",
+            name,
+            if *ok { "ok" } else { "FAIL" },
+            took.as_secs_f64()
+        );
+    }
+    let failed = results.iter().filter(|r| !r.1).count();
+    println!("ci: {} passed, {} failed", results.len() - failed, failed);
+    ensure!(failed == 0, "{failed} CI step(s) failed");
+    Ok(())
+}

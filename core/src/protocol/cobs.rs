@@ -219,7 +219,10 @@ mod tests {
     #[test]
     fn bad_cobs_is_an_error() {
         assert_eq!(decode_in_place(&mut [0x05, 0x11]), Err(Error::BadCobs));
-        assert_eq!(decode_in_place(&mut [0x03, 0x11, 0x00]), Err(Error::BadCobs));
+        assert_eq!(
+            decode_in_place(&mut [0x03, 0x11, 0x00]),
+            Err(Error::BadCobs)
+        );
         assert_eq!(encode(&[1, 2, 3], &mut [0; 3]), Err(Error::BufferTooSmall));
     }
 
@@ -227,9 +230,13 @@ mod tests {
     fn accumulator_drops_an_oversized_frame_and_resynchronises() {
         let mut acc = CobsAccumulator::<8>::new();
         let stream = [&[0x0A; 12][..], &[0x00, 0x02, 0x07, 0x00]].concat();
-        let Feed::Dropped { error, rest } = acc.feed(&stream) else { panic!() };
+        let Feed::Dropped { error, rest } = acc.feed(&stream) else {
+            panic!()
+        };
         assert_eq!(error, Error::Oversized);
-        let Feed::Frame { frame, rest } = acc.feed(rest) else { panic!() };
+        let Feed::Frame { frame, rest } = acc.feed(rest) else {
+            panic!()
+        };
         assert_eq!(frame, &[0x07]);
         assert_eq!(acc.feed(rest), Feed::Consumed);
     }

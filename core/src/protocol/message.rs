@@ -378,9 +378,7 @@ impl Message {
         }
         match self {
             Message::Hello(_) | Message::StatusQuery(_) | Message::Estop(_) => true,
-            Message::Command(c) => {
-                all(&c.targets) && c.gains.iter().all(|g| all(&[g.kp, g.kd]))
-            }
+            Message::Command(c) => all(&c.targets) && c.gains.iter().all(|g| all(&[g.kp, g.kd])),
             Message::State(s) => {
                 all(&s.joint_angles)
                     && all(&s.orientation)

@@ -264,9 +264,7 @@ impl Message {
         if !self.is_finite() {
             return Err(Error::NonFinite);
         }
-        let payload_area = buffer
-            .get_mut(HEADER_LEN..)
-            .ok_or(Error::BufferTooSmall)?;
+        let payload_area = buffer.get_mut(HEADER_LEN..).ok_or(Error::BufferTooSmall)?;
         let written = match self {
             Message::Hello(m) => to_payload(m, payload_area),
             Message::Command(m) => to_payload(m, payload_area),

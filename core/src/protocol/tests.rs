@@ -13,7 +13,12 @@ fn refit_crc(mut frame: Vec<u8>) -> Vec<u8> {
 }
 
 fn golden(name: &str) -> Vec<u8> {
-    golden::EXAMPLES.iter().find(|e| e.name == name).unwrap().frame.to_vec()
+    golden::EXAMPLES
+        .iter()
+        .find(|e| e.name == name)
+        .unwrap()
+        .frame
+        .to_vec()
 }
 
 #[test]
@@ -109,10 +114,17 @@ fn emit_refuses_small_buffers_and_non_finite_values() {
         let len = e.message.buffer_len();
         for short in [0, 1, HEADER_LEN, len - 1] {
             let mut buffer = vec![0u8; short];
-            assert_eq!(e.message.emit(&mut buffer), Err(Error::BufferTooSmall), "{}", e.name);
+            assert_eq!(
+                e.message.emit(&mut buffer),
+                Err(Error::BufferTooSmall),
+                "{}",
+                e.name
+            );
         }
     }
-    let Message::Command(mut command) = golden::EXAMPLES[1].message else { panic!() };
+    let Message::Command(mut command) = golden::EXAMPLES[1].message else {
+        panic!()
+    };
     command.gains[3].kd = f32::INFINITY;
     assert_eq!(
         Message::Command(command).emit(&mut [0; MAX_FRAME]),
@@ -127,7 +139,10 @@ fn stream_encoding_round_trips_through_the_accumulator() {
         let mut buffer = [0u8; MAX_STREAM_FRAME];
         stream.extend_from_slice(encode_stream(&e.message, &mut buffer).unwrap());
     }
-    assert_eq!(stream.iter().filter(|&&b| b == 0).count(), golden::EXAMPLES.len());
+    assert_eq!(
+        stream.iter().filter(|&&b| b == 0).count(),
+        golden::EXAMPLES.len()
+    );
     let mut acc = cobs::CobsAccumulator::<MAX_STREAM_FRAME>::new();
     let mut window = &stream[..];
     let mut decoded = Vec::new();

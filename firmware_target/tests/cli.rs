@@ -1,0 +1,43 @@
+//! The `untether` binary's command line, run as a process.
+
+use std::process::Command;
+
+fn untether(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_untether"))
+        .args(args)
+        .output()
+        .expect("the untether binary runs")
+}
+
+#[test]
+fn version_names_the_program_and_its_version() {
+    let out = untether(&["--version"]);
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(
+        text.trim(),
+        format!("untether {}", env!("CARGO_PKG_VERSION"))
+    );
+}
+
+#[test]
+fn selftest_passes_and_prints_every_check() {
+    let out = untether(&["selftest"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let checks = text.lines().filter(|l| l.starts_with("check ")).count();
+    assert_eq!(checks, untether_core::selftest::CHECKS.len());
+    assert!(text.lines().all(|l| !l.contains("FAIL")), "{text}");
+    assert!(text.ends_with("selftest: 7 passed, 0 failed\n"), "{text}");
+}
+
+#[test]
+fn an_unknown_subcommand_is_refused_with_usage() {
+    let out = untether(&["fly"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unrecognized subcommand 'fly'"));
+}

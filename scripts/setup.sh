@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# Installs what untether's builds, checks and emulators need, and says what it
+# installs. Idempotent: on a machine that has everything it installs nothing.
+#   Debian: binutils (objdump), the i686 cross gcc and libc (links the board's i586
+#           binary), qemu-user (runs it), qemu-system-arm (runs the Cortex-M firmware).
+#   Rust:   the toolchain rust-toolchain.toml pins, with rustfmt, clippy and the
+#           board's and the microcontrollers' targets.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+packages=(make binutils gcc-i686-linux-gnu libc6-dev-i386-cross qemu-user qemu-system-arm)
+missing=()
+for p in "${packages[@]}"; do
+    if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+        missing+=("$p")
+    fi
+done
+if ((${#missing[@]})); then
+    sudo=""
+    [ "$(id -u)" -eq 0 ] || sudo="sudo"
+    echo "setup: installing Debian packages: ${missing[*]}"
+    $sudo apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq "${missing[@]}" >/dev/null
+else
+    echo "setup: Debian packages present: ${packages[*]}"
+fi
+
+toolchain=$(sed -n 's/^channel *= *"\(.*\)"/\1/p' rust-toolchain.toml)
+if ! rustup toolchain list | grep -q "^$toolchain"; then
+    echo "setup: installing Rust $toolchain"
+    rustup toolchain install "$toolchain" --profile minimal
+fi
+installed_components=$(rustup +"$toolchain" component list --installed)
+for c in rustfmt clippy; do
+    if ! grep -q "^$c" <<<"$installed_components"; then
+        echo "setup: adding Rust component $c"
+        rustup +"$toolchain" component add "$c"
+    fi
+done
+installed_targets=$(rustup +"$toolchain" target list --installed)
+targets=(i586-unknown-linux-gnu thumbv7m-none-eabi thumbv7em-none-eabihf)
+for t in "${targets[@]}"; do
+    if ! grep -qx "$t" <<<"$installed_targets"; then
+        echo "setup: adding Rust target $t"
+        rustup +"$toolchain" target add "$t"
+    fi
+done
+echo "setup: Rust $toolchain with rustfmt, clippy and ${targets[*]}"
