@@ -13,3 +13,11 @@
 //! the one definition both sides share.
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
+
+pub mod lowlevel;
+pub mod mocap;
+pub mod physics;
+pub mod rng;
+pub mod scenario;
+pub mod sensors;
+pub mod sim;

@@ -1,5 +1,167 @@
 //! End-to-end tests of untether live in `tests/`: they start the HIL and the onboard
 //! stack and talk to them over real sockets, and hold the documentation in docs/ to
 //! the code (the protocol's golden vectors).
+//!
+//! This library holds what those tests share: scripted joint trajectories (a stand,
+//! a weight shift with a leg lift, an open-loop crawl) built on the core's inverse
+//! kinematics, until the controller brings the real gaits, and a lock-step driver
+//! that feeds them to the HIL in-process.
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
+
+use untether_core::kinematics::{LITTLEDOG, Leg};
+use untether_core::protocol::{Command, Message, PdGains};
+use untether_hil::physics::STAND_ANGLES;
+use untether_hil::sim::{Simulation, Tick};
+
+/// PD gains the scripts command (the HIL physics notes' stable pair).
+pub const GAINS: PdGains = PdGains { kp: 20.0, kd: 0.1 };
+
+/// Feet positions (body frame) of the standing posture.
+pub fn stand_feet() -> [[f64; 3]; 4] {
+    Leg::ALL.map(|leg| {
+        let i = leg.index() * 3;
+        let p = LITTLEDOG.leg(leg).foot_position([
+            STAND_ANGLES[i],
+            STAND_ANGLES[i + 1],
+            STAND_ANGLES[i + 2],
+        ]);
+        [p.x, p.y, p.z]
+    })
+}
+
+/// Joint targets that put the feet at these body-frame positions.
+///
+/// Panics if a position is out of reach: a script that asks for one is a bug in
+/// the test, not input.
+pub fn joint_targets(feet: &[[f64; 3]; 4]) -> [f32; 12] {
+    let mut targets = [0.0f32; 12];
+    for leg in Leg::ALL {
+        let [x, y, z] = feet[leg.index()];
+        let q = LITTLEDOG
+            .leg(leg)
+            .inverse(nalgebra::Vector3::new(x, y, z))
+            .unwrap_or_else(|e| panic!("script asks {leg:?} for {:?}: {e:?}", feet[leg.index()]));
+        for (j, a) in q.iter().enumerate() {
+            targets[leg.index() * 3 + j] = *a as f32;
+        }
+    }
+    targets
+}
+
+/// A command with the scripts' gains.
+pub fn command(sequence: u32, sent_at: u64, targets: [f32; 12]) -> Message {
+    Message::Command(Command {
+        sequence,
+        sent_at,
+        targets,
+        gains: [GAINS; 12],
+    })
+}
+
+fn smooth(s: f64) -> f64 {
+    let s = s.clamp(0.0, 1.0);
+    0.5 - 0.5 * (std::f64::consts::PI * s).cos()
+}
+
+/// Body-frame feet for a weight shift toward the three legs other than `lifted`,
+/// then a lift of that foot by `height`, at time `t` (s) of a 4 s script:
+/// shift 0–1 s, lift 1–1.5 s, hold to 2.5 s, lower to 3 s, shift back to 4 s.
+pub fn shift_and_lift(t: f64, lifted: Leg, height: f64) -> [[f64; 3]; 4] {
+    let mut feet = stand_feet();
+    let others: Vec<usize> = (0..4).filter(|&i| i != lifted.index()).collect();
+    // Move the body over the centroid of the support triangle, 80 % of the way.
+    let centroid = others.iter().fold([0.0, 0.0], |c, &i| {
+        [c[0] + feet[i][0] / 3.0, c[1] + feet[i][1] / 3.0]
+    });
+    let shift = 0.8 * (smooth(t) - smooth(t - 3.0));
+    let lift = height * (smooth((t - 1.0) / 0.5) - smooth((t - 2.5) / 0.5));
+    for (i, foot) in feet.iter_mut().enumerate() {
+        foot[0] -= shift * centroid[0];
+        foot[1] -= shift * centroid[1];
+        if i == lifted.index() {
+            foot[2] += lift;
+        }
+    }
+    feet
+}
+
+/// A statically stable, quasi-static step sequence: the feet step forward one at a
+/// time (HR, FR, HL, FL) by `step` m, `phase` s per foot. In each foot's phase the
+/// body first moves 80 % of the way over the centroid of the other three feet, the
+/// foot lifts by `height`, moves and lowers, and the body moves to the centre of the
+/// four feet, so one round of four phases advances the body by `step`. Returns
+/// body-frame feet at time `t` (s).
+pub fn step_sequence(t: f64, step: f64, phase: f64, height: f64) -> [[f64; 3]; 4] {
+    const ORDER: [Leg; 4] = [
+        Leg::HindRight,
+        Leg::FrontRight,
+        Leg::HindLeft,
+        Leg::FrontLeft,
+    ];
+    let home = stand_feet();
+    let t = t.max(0.0);
+    let n = (t / phase).floor() as usize;
+    let s = (t - n as f64 * phase) / phase;
+    let (round, current) = (n / 4, n % 4);
+    // World x advance of each foot: whole steps so far, the current one in progress.
+    let advance = |k: usize, progress: f64| {
+        let before = round as f64 + if k < current { 1.0 } else { 0.0 };
+        before + if k == current { progress } else { 0.0 }
+    };
+    let foot = |leg: Leg, progress: f64| {
+        let k = ORDER.iter().position(|&l| l == leg).unwrap_or(0);
+        let h = home[leg.index()];
+        [h[0] + step * advance(k, progress), h[1], h[2]]
+    };
+    let centre = |progress: f64| {
+        Leg::ALL.iter().fold([0.0, 0.0], |c, &l| {
+            let f = foot(l, progress);
+            [c[0] + f[0] / 4.0, c[1] + f[1] / 4.0]
+        })
+    };
+    let swing = ORDER[current];
+    let others = Leg::ALL
+        .iter()
+        .filter(|&&l| l != swing)
+        .fold([0.0, 0.0], |c, &l| {
+            let f = foot(l, 0.0);
+            [c[0] + f[0] / 3.0, c[1] + f[1] / 3.0]
+        });
+    let (before, after) = (centre(0.0), centre(1.0));
+    let over = [
+        0.2 * before[0] + 0.8 * others[0],
+        0.2 * before[1] + 0.8 * others[1],
+    ];
+    let (a, b) = (smooth(s / 0.3), smooth((s - 0.7) / 0.3));
+    let body = [0, 1].map(|i| before[i] + (over[i] - before[i]) * a + (after[i] - over[i]) * b);
+    let progress = smooth((s - 0.35) / 0.3);
+    let lift = height * (smooth((s - 0.3) / 0.15) - smooth((s - 0.55) / 0.15));
+    Leg::ALL.map(|leg| {
+        let mut f = foot(leg, if leg == swing { progress } else { 0.0 });
+        if leg == swing {
+            f[2] += lift;
+        }
+        [f[0] - body[0], f[1] - body[1], f[2]]
+    })
+}
+
+/// Runs the simulation for `ticks` 10 ms ticks, sending the command `script`
+/// returns for each tick's start time (s), or none where it returns `None`.
+pub fn run(
+    sim: &mut Simulation,
+    ticks: usize,
+    mut script: impl FnMut(f64) -> Option<[f32; 12]>,
+) -> Vec<Tick> {
+    let mut out = Vec::with_capacity(ticks);
+    let mut sequence = 0;
+    for _ in 0..ticks {
+        let t = sim.time_us() as f64 * 1e-6;
+        if let Some(targets) = script(t) {
+            sequence += 1;
+            sim.receive(&command(sequence, sim.time_us(), targets));
+        }
+        out.push(sim.tick());
+    }
+    out
+}

@@ -1,0 +1,794 @@
+//! Scenario files: the world, the robot's start, the sensors' error models, the
+//! links and their faults, in TOML. docs/scenarios.md documents every key, its unit
+//! and its default; a key this code does not know, or a value outside its range, is
+//! refused with a message that names the key.
+
+use std::path::Path;
+
+use serde::Deserialize;
+
+/// Why a scenario was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    /// The file could not be read.
+    #[error("cannot read scenario {path}: {source}")]
+    Read {
+        /// The file.
+        path: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The text is not valid TOML, has an unknown key, or a value of the wrong type
+    /// (toml's message names the key and the line).
+    #[error("scenario {origin}: {message}")]
+    Parse {
+        /// The file, or "text".
+        origin: String,
+        /// What is wrong, and where.
+        message: String,
+    },
+    /// A value is outside its allowed range.
+    #[error("scenario {origin}: {key}: {problem}")]
+    Invalid {
+        /// The file, or "text".
+        origin: String,
+        /// The key, as a dotted path (`sensors.gyro.noise`, `box[2].size`).
+        key: String,
+        /// The allowed range and the value found.
+        problem: String,
+    },
+}
+
+/// A whole scenario. Every section and key is optional; defaults are LittleDog's
+/// and the error magnitudes of the HIL issue.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scenario {
+    /// A short name.
+    pub name: String,
+    /// What the scenario is for.
+    pub description: String,
+    /// The ground plane.
+    pub ground: Ground,
+    /// No-step patches painted on the ground (colour only, no geometry).
+    pub patch: Vec<Patch>,
+    /// Lines painted on the ground.
+    pub line: Vec<Line>,
+    /// Boxes standing on the ground.
+    #[serde(rename = "box")]
+    pub boxes: Vec<BoxSpec>,
+    /// A motion-capture-tracked calibration chessboard.
+    pub chessboard: Option<Chessboard>,
+    /// Where the robot starts.
+    pub robot: RobotStart,
+    /// The joint motors.
+    pub motors: Motors,
+    /// The sensors' error models.
+    pub sensors: Sensors,
+    /// The robot link.
+    pub link: Link,
+    /// The motion-capture system.
+    pub mocap: Mocap,
+}
+
+impl Default for Scenario {
+    fn default() -> Self {
+        Scenario {
+            name: "unnamed".into(),
+            description: String::new(),
+            ground: Ground::default(),
+            patch: Vec::new(),
+            line: Vec::new(),
+            boxes: Vec::new(),
+            chessboard: None,
+            robot: RobotStart::default(),
+            motors: Motors::default(),
+            sensors: Sensors::default(),
+            link: Link::default(),
+            mocap: Mocap::default(),
+        }
+    }
+}
+
+/// `[ground]`
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Ground {
+    /// Coulomb friction coefficient of feet on the ground (and on boxes).
+    pub friction: f64,
+    /// Colour, RGB.
+    pub color: [u8; 3],
+}
+
+impl Default for Ground {
+    fn default() -> Self {
+        Ground {
+            friction: 0.8,
+            color: [128, 128, 128],
+        }
+    }
+}
+
+/// `[[patch]]`: a rectangle painted on the ground, a no-step zone (thesis 5.3).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Patch {
+    /// Centre on the ground, m.
+    pub center: [f64; 2],
+    /// Length and width, m.
+    pub size: [f64; 2],
+    /// Rotation about z, rad.
+    #[serde(default)]
+    pub yaw: f64,
+    /// Colour, RGB.
+    #[serde(default = "red")]
+    pub color: [u8; 3],
+}
+
+fn red() -> [u8; 3] {
+    [200, 30, 30]
+}
+
+fn black() -> [u8; 3] {
+    [20, 20, 20]
+}
+
+fn light() -> [u8; 3] {
+    [210, 210, 200]
+}
+
+/// `[[line]]`: a polyline painted on the ground.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Line {
+    /// Vertices on the ground, m; at least two.
+    pub points: Vec<[f64; 2]>,
+    /// Width, m.
+    #[serde(default = "line_width")]
+    pub width: f64,
+    /// Colour, RGB.
+    #[serde(default = "black")]
+    pub color: [u8; 3],
+}
+
+fn line_width() -> f64 {
+    0.02
+}
+
+/// `[[box]]`: a box standing on the ground.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxSpec {
+    /// Centre of its footprint on the ground, m.
+    pub center: [f64; 2],
+    /// Length, width, height, m.
+    pub size: [f64; 3],
+    /// Rotation about z, rad.
+    #[serde(default)]
+    pub yaw: f64,
+    /// Colour, RGB.
+    #[serde(default = "light")]
+    pub color: [u8; 3],
+    /// Fiducial marker ids printed on its faces.
+    #[serde(default)]
+    pub markers: FaceMarkers,
+}
+
+/// `[box.markers]`: a marker id per face, if any (faces in the box's own axes).
+#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaceMarkers {
+    /// The +x face.
+    pub front: Option<u32>,
+    /// The −x face.
+    pub back: Option<u32>,
+    /// The +y face.
+    pub left: Option<u32>,
+    /// The −y face.
+    pub right: Option<u32>,
+    /// The top face.
+    pub top: Option<u32>,
+}
+
+/// `[chessboard]`: a flat calibration board tracked by motion capture.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Chessboard {
+    /// Inner corners along the board's x and y.
+    pub inner_corners: [u32; 2],
+    /// Side of one square, m.
+    pub square: f64,
+    /// Position of the board's origin (its first inner corner), world frame, m.
+    pub position: [f64; 3],
+    /// Orientation as roll, pitch, yaw (rad, applied z-y-x).
+    #[serde(default)]
+    pub rpy: [f64; 3],
+    /// Its motion-capture body id.
+    #[serde(default = "chessboard_id")]
+    pub body_id: u16,
+}
+
+fn chessboard_id() -> u16 {
+    2
+}
+
+/// `[robot]`
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotStart {
+    /// Start position on the ground, m.
+    pub start: [f64; 2],
+    /// Start heading, rad.
+    pub yaw: f64,
+    /// Start joint angles, rad, wire order (FL, FR, HL, HR × roll, pitch, knee).
+    pub joint_angles: [f64; 12],
+}
+
+impl Default for RobotStart {
+    fn default() -> Self {
+        RobotStart {
+            start: [0.0, 0.0],
+            yaw: 0.0,
+            joint_angles: crate::physics::STAND_ANGLES,
+        }
+    }
+}
+
+/// `[motors]`
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Motors {
+    /// Largest torque a joint motor delivers, N·m.
+    pub torque_limit: f64,
+    /// Rotor inertia reflected to each joint, kg·m².
+    pub armature: f64,
+}
+
+impl Default for Motors {
+    fn default() -> Self {
+        Motors {
+            torque_limit: 1.5,
+            armature: 3e-4,
+        }
+    }
+}
+
+/// `[sensors]`: the error models.
+#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Sensors {
+    /// Motor-side joint encoders.
+    pub encoder: Encoder,
+    /// The IMU's gyro.
+    pub gyro: Gyro,
+    /// The IMU's accelerometer.
+    pub accelerometer: Accelerometer,
+    /// The on-robot attitude filter's orientation.
+    pub attitude: Attitude,
+    /// The single-axis foot force sensors.
+    pub foot_force: FootForce,
+    /// The IR proximity sensor.
+    pub ir: Ir,
+    /// The battery.
+    pub battery: Battery,
+}
+
+/// `[sensors.encoder]`
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Encoder {
+    /// Resolution at the joint, degrees.
+    pub resolution_deg: f64,
+    /// Per-joint gear backlash is drawn per seed uniformly in this range, degrees.
+    pub backlash_deg: [f64; 2],
+    /// Probability per joint per 1 ms tick that the encoder misses a count.
+    pub missed_count_rate: f64,
+}
+
+impl Default for Encoder {
+    fn default() -> Self {
+        Encoder {
+            resolution_deg: 0.01,
+            backlash_deg: [1.0, 3.0],
+            missed_count_rate: 1e-5,
+        }
+    }
+}
+
+/// `[sensors.gyro]`
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Gyro {
+    /// White noise per 100 Hz sample, rad/s.
+    pub noise: f64,
+    /// Initial bias drawn per axis uniformly in ±this, rad/s.
+    pub bias: f64,
+    /// Bias random walk, rad/s/√s.
+    pub random_walk: f64,
+}
+
+impl Default for Gyro {
+    fn default() -> Self {
+        Gyro {
+            noise: 0.005,
+            bias: 0.01,
+            random_walk: 1e-4,
+        }
+    }
+}
+
+/// `[sensors.accelerometer]`
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Accelerometer {
+    /// White noise per sample, m/s².
+    pub noise: f64,
+    /// Bias drawn per axis uniformly in ±this, m/s².
+    pub bias: f64,
+}
+
+impl Default for Accelerometer {
+    fn default() -> Self {
+        Accelerometer {
+            noise: 0.03,
+            bias: 0.05,
+        }
+    }
+}
+
+/// `[sensors.attitude]`
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Attitude {
+    /// Yaw drift of the on-robot filter, degrees per minute (sign drawn per seed).
+    pub yaw_drift_deg_per_min: f64,
+    /// Roll and pitch noise per sample, degrees.
+    pub tilt_noise_deg: f64,
+}
+
+impl Default for Attitude {
+    fn default() -> Self {
+        Attitude {
+            yaw_drift_deg_per_min: 1.0,
+            tilt_noise_deg: 0.1,
+        }
+    }
+}
+
+/// `[sensors.foot_force]`
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FootForce {
+    /// White noise per sample, as a fraction of the robot's weight.
+    pub noise_fraction_of_weight: f64,
+    /// Offset drift rate, N/min (sign drawn per foot and seed).
+    pub drift_n_per_min: f64,
+}
+
+impl Default for FootForce {
+    fn default() -> Self {
+        FootForce {
+            noise_fraction_of_weight: 0.1,
+            drift_n_per_min: 5.0,
+        }
+    }
+}
+
+/// `[sensors.ir]`
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Ir {
+    /// Beyond this the sensor reports nothing, m.
+    pub max_range: f64,
+    /// Range noise per sample, m.
+    pub noise: f64,
+}
+
+impl Default for Ir {
+    fn default() -> Self {
+        Ir {
+            max_range: 0.5,
+            noise: 0.005,
+        }
+    }
+}
+
+/// `[sensors.battery]`
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Battery {
+    /// Voltage when full, V.
+    pub full_voltage: f64,
+    /// Voltage when empty, V.
+    pub empty_voltage: f64,
+    /// Energy when full, W·h.
+    pub capacity_wh: f64,
+    /// Power drawn by the electronics, W.
+    pub idle_power_w: f64,
+}
+
+impl Default for Battery {
+    fn default() -> Self {
+        Battery {
+            full_voltage: 8.4,
+            empty_voltage: 6.6,
+            capacity_wh: 15.0,
+            idle_power_w: 8.0,
+        }
+    }
+}
+
+/// `[link]`: the robot link.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Link {
+    /// Without a valid command for this long, the robot goes to its limp-safe crouch, ms.
+    pub watchdog_ms: f64,
+    /// Faults on commands, onboard → robot.
+    pub to_robot: LinkFaults,
+    /// Faults on states, robot → onboard.
+    pub from_robot: LinkFaults,
+}
+
+impl Default for Link {
+    fn default() -> Self {
+        Link {
+            watchdog_ms: 100.0,
+            to_robot: LinkFaults::default(),
+            from_robot: LinkFaults::default(),
+        }
+    }
+}
+
+/// `[link.to_robot]`, `[link.from_robot]`: seeded faults of one direction.
+#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LinkFaults {
+    /// Probability that a datagram is lost.
+    pub loss: f64,
+    /// Fixed delay, ms.
+    pub delay_ms: f64,
+    /// Extra delay drawn uniformly in [0, jitter], ms.
+    pub jitter_ms: f64,
+    /// Probability that a datagram is sent twice.
+    pub duplicate: f64,
+    /// Probability that a datagram is held back behind the next one.
+    pub reorder: f64,
+    /// Probability that one byte of a datagram is changed.
+    pub corrupt: f64,
+}
+
+/// `[mocap]`: the motion-capture system.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Mocap {
+    /// Frame rate, Hz.
+    pub rate_hz: f64,
+    /// Position noise per frame and axis, m.
+    pub position_noise: f64,
+    /// Orientation noise per frame and axis, degrees.
+    pub angle_noise_deg: f64,
+    /// Probability that a body is missing from a frame.
+    pub dropout: f64,
+    /// The robot body's id.
+    pub robot_body_id: u16,
+}
+
+impl Default for Mocap {
+    fn default() -> Self {
+        Mocap {
+            rate_hz: 120.0,
+            position_noise: 0.0005,
+            angle_noise_deg: 0.1,
+            dropout: 0.01,
+            robot_body_id: 1,
+        }
+    }
+}
+
+/// Collects range problems, each under its dotted key.
+struct Checker {
+    problems: Vec<(String, String)>,
+}
+
+impl Checker {
+    fn finite(&mut self, key: &str, values: &[f64]) -> bool {
+        if values.iter().all(|v| v.is_finite()) {
+            true
+        } else {
+            self.problems
+                .push((key.into(), format!("must be finite, got {values:?}")));
+            false
+        }
+    }
+
+    fn at_least(&mut self, key: &str, value: f64, min: f64) {
+        if self.finite(key, &[value]) && value < min {
+            self.problems
+                .push((key.into(), format!("must be ≥ {min}, got {value}")));
+        }
+    }
+
+    fn above(&mut self, key: &str, value: f64, min: f64) {
+        if self.finite(key, &[value]) && value <= min {
+            self.problems
+                .push((key.into(), format!("must be > {min}, got {value}")));
+        }
+    }
+
+    fn probability(&mut self, key: &str, value: f64) {
+        if self.finite(key, &[value]) && !(0.0..=1.0).contains(&value) {
+            self.problems
+                .push((key.into(), format!("must be in [0, 1], got {value}")));
+        }
+    }
+
+    fn positive_all(&mut self, key: &str, values: &[f64]) {
+        if self.finite(key, values) && values.iter().any(|v| *v <= 0.0) {
+            self.problems.push((
+                key.into(),
+                format!("every entry must be > 0, got {values:?}"),
+            ));
+        }
+    }
+}
+
+impl Scenario {
+    /// Reads and checks a scenario file.
+    pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Scenario::parse(&text, &path.display().to_string())
+    }
+
+    /// Parses and checks scenario text; `origin` names it in errors.
+    pub fn parse(text: &str, origin: &str) -> Result<Scenario, ScenarioError> {
+        let scenario: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+            origin: origin.into(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        scenario
+            .validate()
+            .map_err(|(key, problem)| ScenarioError::Invalid {
+                origin: origin.into(),
+                key,
+                problem,
+            })?;
+        Ok(scenario)
+    }
+
+    /// The first value outside its range, as (key, problem).
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        let mut c = Checker {
+            problems: Vec::new(),
+        };
+        c.at_least("ground.friction", self.ground.friction, 0.0);
+        for (i, p) in self.patch.iter().enumerate() {
+            c.finite(&format!("patch[{i}].center"), &p.center);
+            c.positive_all(&format!("patch[{i}].size"), &p.size);
+            c.finite(&format!("patch[{i}].yaw"), &[p.yaw]);
+        }
+        for (i, l) in self.line.iter().enumerate() {
+            if l.points.len() < 2 {
+                c.problems.push((
+                    format!("line[{i}].points"),
+                    format!("needs at least 2 points, got {}", l.points.len()),
+                ));
+            }
+            for p in &l.points {
+                c.finite(&format!("line[{i}].points"), p);
+            }
+            c.above(&format!("line[{i}].width"), l.width, 0.0);
+        }
+        for (i, b) in self.boxes.iter().enumerate() {
+            c.finite(&format!("box[{i}].center"), &b.center);
+            c.positive_all(&format!("box[{i}].size"), &b.size);
+            c.finite(&format!("box[{i}].yaw"), &[b.yaw]);
+        }
+        if let Some(board) = &self.chessboard {
+            if board.inner_corners.iter().any(|&n| n < 2) {
+                c.problems.push((
+                    "chessboard.inner_corners".into(),
+                    format!("needs at least 2 × 2, got {:?}", board.inner_corners),
+                ));
+            }
+            c.above("chessboard.square", board.square, 0.0);
+            c.finite("chessboard.position", &board.position);
+            c.finite("chessboard.rpy", &board.rpy);
+            if board.body_id == self.mocap.robot_body_id {
+                c.problems.push((
+                    "chessboard.body_id".into(),
+                    format!("{} is the robot's mocap.robot_body_id", board.body_id),
+                ));
+            }
+        }
+        c.finite("robot.start", &self.robot.start);
+        c.finite("robot.yaw", &[self.robot.yaw]);
+        if c.finite("robot.joint_angles", &self.robot.joint_angles) {
+            let g = untether_core::kinematics::LITTLEDOG;
+            for (i, q) in self.robot.joint_angles.iter().enumerate() {
+                let limits = g.legs[i / 3].limits[i % 3];
+                if !limits.contains(*q) {
+                    c.problems.push((
+                        format!("robot.joint_angles[{i}]"),
+                        format!(
+                            "must be in [{}, {}] rad, got {q}",
+                            limits.lower, limits.upper
+                        ),
+                    ));
+                }
+            }
+        }
+        c.above("motors.torque_limit", self.motors.torque_limit, 0.0);
+        c.at_least("motors.armature", self.motors.armature, 0.0);
+        let s = &self.sensors;
+        c.above(
+            "sensors.encoder.resolution_deg",
+            s.encoder.resolution_deg,
+            0.0,
+        );
+        let [lo, hi] = s.encoder.backlash_deg;
+        if c.finite("sensors.encoder.backlash_deg", &[lo, hi]) && !(0.0 <= lo && lo <= hi) {
+            c.problems.push((
+                "sensors.encoder.backlash_deg".into(),
+                format!("must be [low, high] with 0 ≤ low ≤ high, got [{lo}, {hi}]"),
+            ));
+        }
+        c.probability(
+            "sensors.encoder.missed_count_rate",
+            s.encoder.missed_count_rate,
+        );
+        c.at_least("sensors.gyro.noise", s.gyro.noise, 0.0);
+        c.at_least("sensors.gyro.bias", s.gyro.bias, 0.0);
+        c.at_least("sensors.gyro.random_walk", s.gyro.random_walk, 0.0);
+        c.at_least("sensors.accelerometer.noise", s.accelerometer.noise, 0.0);
+        c.at_least("sensors.accelerometer.bias", s.accelerometer.bias, 0.0);
+        c.at_least(
+            "sensors.attitude.yaw_drift_deg_per_min",
+            s.attitude.yaw_drift_deg_per_min,
+            0.0,
+        );
+        c.at_least(
+            "sensors.attitude.tilt_noise_deg",
+            s.attitude.tilt_noise_deg,
+            0.0,
+        );
+        c.at_least(
+            "sensors.foot_force.noise_fraction_of_weight",
+            s.foot_force.noise_fraction_of_weight,
+            0.0,
+        );
+        c.at_least(
+            "sensors.foot_force.drift_n_per_min",
+            s.foot_force.drift_n_per_min,
+            0.0,
+        );
+        c.above("sensors.ir.max_range", s.ir.max_range, 0.0);
+        c.at_least("sensors.ir.noise", s.ir.noise, 0.0);
+        let b = &s.battery;
+        c.above("sensors.battery.empty_voltage", b.empty_voltage, 0.0);
+        if c.finite("sensors.battery.full_voltage", &[b.full_voltage])
+            && b.full_voltage <= b.empty_voltage
+        {
+            c.problems.push((
+                "sensors.battery.full_voltage".into(),
+                format!(
+                    "must be > sensors.battery.empty_voltage ({}), got {}",
+                    b.empty_voltage, b.full_voltage
+                ),
+            ));
+        }
+        c.above("sensors.battery.capacity_wh", b.capacity_wh, 0.0);
+        c.at_least("sensors.battery.idle_power_w", b.idle_power_w, 0.0);
+        c.above("link.watchdog_ms", self.link.watchdog_ms, 0.0);
+        for (name, f) in [
+            ("link.to_robot", &self.link.to_robot),
+            ("link.from_robot", &self.link.from_robot),
+        ] {
+            c.probability(&format!("{name}.loss"), f.loss);
+            c.at_least(&format!("{name}.delay_ms"), f.delay_ms, 0.0);
+            c.at_least(&format!("{name}.jitter_ms"), f.jitter_ms, 0.0);
+            c.probability(&format!("{name}.duplicate"), f.duplicate);
+            c.probability(&format!("{name}.reorder"), f.reorder);
+            c.probability(&format!("{name}.corrupt"), f.corrupt);
+        }
+        c.above("mocap.rate_hz", self.mocap.rate_hz, 0.0);
+        if self.mocap.rate_hz.is_finite() && self.mocap.rate_hz > 1000.0 {
+            c.problems.push((
+                "mocap.rate_hz".into(),
+                format!(
+                    "must be ≤ 1000 (the physics rate), got {}",
+                    self.mocap.rate_hz
+                ),
+            ));
+        }
+        c.at_least("mocap.position_noise", self.mocap.position_noise, 0.0);
+        c.at_least("mocap.angle_noise_deg", self.mocap.angle_noise_deg, 0.0);
+        c.probability("mocap.dropout", self.mocap.dropout);
+        match c.problems.into_iter().next() {
+            Some(problem) => Err(problem),
+            None => Ok(()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn refused(text: &str) -> String {
+        Scenario::parse(text, "test.toml").unwrap_err().to_string()
+    }
+
+    #[test]
+    fn an_empty_scenario_is_the_default() {
+        assert_eq!(Scenario::parse("", "empty").unwrap(), Scenario::default());
+    }
+
+    #[test]
+    fn unknown_keys_and_wrong_types_are_named() {
+        let e = refused("[ground]\nfrction = 0.3\n");
+        assert!(e.contains("frction"), "{e}");
+        let e = refused("[sensors.gyro]\nnoise = \"loud\"\n");
+        assert!(e.contains("noise") && e.contains("line 2"), "{e}");
+        let e = refused("[[box]]\ncenter = [1.0, 0.0]\n");
+        assert!(e.contains("size"), "{e}");
+    }
+
+    #[test]
+    fn values_out_of_range_are_named_with_the_range() {
+        let e = refused("[ground]\nfriction = -0.1\n");
+        assert_eq!(
+            e,
+            "scenario test.toml: ground.friction: must be ≥ 0, got -0.1"
+        );
+        let e = refused("[link.from_robot]\nloss = 1.5\n");
+        assert!(e.contains("link.from_robot.loss: must be in [0, 1]"), "{e}");
+        let e = refused("[[box]]\ncenter = [1.0, 0.0]\nsize = [0.1, 0.0, 0.1]\n");
+        assert!(e.contains("box[0].size"), "{e}");
+        let e = refused(
+            "[robot]\njoint_angles = [0, 0.6, -1.2, 0, 0.6, -1.2, 0, -0.6, 1.2, 0, -0.6, 9.0]\n",
+        );
+        assert!(
+            e.contains("robot.joint_angles[11]: must be in [-1, 3.1] rad"),
+            "{e}"
+        );
+        let e = refused("[sensors.encoder]\nbacklash_deg = [3.0, 1.0]\n");
+        assert!(e.contains("sensors.encoder.backlash_deg"), "{e}");
+    }
+}
+
+#[cfg(test)]
+mod shipped {
+    use super::*;
+
+    #[test]
+    fn the_documented_defaults_are_the_defaults() {
+        let doc = include_str!("../../docs/scenarios.md");
+        let start = doc
+            .find("<!-- scenario: defaults -->\n```toml\n")
+            .expect("marker");
+        let body = &doc[start..];
+        let body = &body[body.find("```toml\n").unwrap_or(0) + 8..];
+        let text = &body[..body.find("```").expect("closing fence")];
+        assert_eq!(
+            Scenario::parse(text, "docs/scenarios.md").unwrap(),
+            Scenario::default()
+        );
+    }
+
+    #[test]
+    fn every_shipped_scenario_loads() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+        let mut names = Vec::new();
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            let s = Scenario::load(&path).unwrap_or_else(|e| panic!("{e}"));
+            names.push(s.name);
+        }
+        names.sort();
+        assert_eq!(names, ["boxes", "flat", "low-friction", "patches"]);
+    }
+}
