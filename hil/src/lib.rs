@@ -14,10 +14,13 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod faults;
 pub mod lowlevel;
 pub mod mocap;
 pub mod physics;
 pub mod rng;
 pub mod scenario;
 pub mod sensors;
+pub mod server;
 pub mod sim;
+pub mod truth;

@@ -165,3 +165,59 @@ pub fn run(
     }
     out
 }
+
+/// The onboard side of the robot link, for tests: a UDP socket on 127.0.0.1 that
+/// speaks the core protocol to a HIL.
+pub struct RobotLinkClient {
+    socket: std::net::UdpSocket,
+    hil: std::net::SocketAddr,
+}
+
+impl RobotLinkClient {
+    /// A client of the HIL at `hil`.
+    pub fn new(hil: std::net::SocketAddr) -> std::io::Result<Self> {
+        let socket = std::net::UdpSocket::bind("127.0.0.1:0")?;
+        Ok(RobotLinkClient { socket, hil })
+    }
+
+    /// Sends raw bytes to the HIL.
+    pub fn send_raw(&self, datagram: &[u8]) -> std::io::Result<()> {
+        self.socket.send_to(datagram, self.hil).map(|_| ())
+    }
+
+    /// Sends a message to the HIL.
+    pub fn send(&self, message: &Message) -> std::io::Result<()> {
+        let mut buffer = [0u8; untether_core::protocol::MAX_FRAME];
+        let frame = untether_core::protocol::encode(message, &mut buffer)
+            .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidInput, e))?;
+        self.send_raw(frame)
+    }
+
+    /// The next message from the HIL within `timeout`, if one decodes.
+    pub fn receive(&self, timeout: std::time::Duration) -> Option<Message> {
+        self.socket.set_read_timeout(Some(timeout)).ok()?;
+        let mut buffer = [0u8; 1024];
+        let (len, _) = self.socket.recv_from(&mut buffer).ok()?;
+        untether_core::protocol::decode(&buffer[..len]).ok()
+    }
+
+    /// Sends a Hello and waits for the HIL's answer.
+    pub fn handshake(&self) -> Option<untether_core::protocol::Hello> {
+        let hello = Message::Hello(untether_core::protocol::Hello {
+            protocol_version: untether_core::protocol::VERSION,
+            peer: untether_core::protocol::Peer::Onboard,
+            session: 1,
+        });
+        for _ in 0..20 {
+            self.send(&hello).ok()?;
+            let deadline = std::time::Instant::now() + std::time::Duration::from_millis(200);
+            while std::time::Instant::now() < deadline {
+                if let Some(Message::Hello(h)) = self.receive(std::time::Duration::from_millis(50))
+                {
+                    return Some(h);
+                }
+            }
+        }
+        None
+    }
+}

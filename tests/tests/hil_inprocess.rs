@@ -133,3 +133,113 @@ fn lockstep_runs_are_bit_identical_for_a_seed_and_differ_for_another() {
     assert!(a == b, "same seed, different states");
     assert!(a != c, "another seed, same states");
 }
+
+#[test]
+fn sensors_read_the_world_with_their_errors() {
+    let mut sim = Simulation::new(&flat(), 6);
+    let stand = joint_targets(&stand_feet());
+    let ticks = run(&mut sim, 6000, |_| Some(stand));
+    let settled = &ticks[100..];
+    let n = settled.len() as f64;
+    // Accelerometer: +g up at rest, within its bias.
+    let az = settled
+        .iter()
+        .map(|t| f64::from(t.state.linear_acceleration[2]))
+        .sum::<f64>()
+        / n;
+    assert!((az - 9.81).abs() < 0.1, "accelerometer z {az}");
+    // Gyro: the mean is the bias (±0.01 rad/s and its walk), the spread the noise.
+    let gz: Vec<f64> = settled
+        .iter()
+        .map(|t| f64::from(t.state.angular_rate[2]))
+        .collect();
+    let mean = gz.iter().sum::<f64>() / n;
+    let sd = (gz.iter().map(|g| (g - mean).powi(2)).sum::<f64>() / n).sqrt();
+    assert!(
+        mean.abs() < 0.02 && (sd - 0.005).abs() < 0.001,
+        "gyro z mean {mean} sd {sd}"
+    );
+    // Attitude: yaw drifts about 1°/min while the body does not turn.
+    let yaw = |q: [f32; 4]| 2.0 * f64::from(q[3]).atan2(f64::from(q[0]));
+    let drift = (yaw(ticks.last().unwrap().state.orientation) - yaw(ticks[0].state.orientation))
+        .to_degrees();
+    let true_turn = ticks
+        .last()
+        .unwrap()
+        .truth
+        .body
+        .rotation
+        .euler_angles()
+        .2
+        .to_degrees();
+    assert!(
+        (drift.abs() - 1.0).abs() < 0.3 && true_turn.abs() < 0.1,
+        "yaw drift {drift}°, true {true_turn}°"
+    );
+    // Encoders: motor-side, within backlash of the truth, quantised to 0.01°.
+    for t in settled.iter().step_by(500) {
+        for (reading, truth) in t.state.joint_angles.iter().zip(t.truth.joint_angles) {
+            assert!((f64::from(*reading) - truth).abs() < 1.6f64.to_radians());
+            let counts = f64::from(*reading) / 0.01f64.to_radians();
+            assert!((counts - counts.round()).abs() < 0.02);
+        }
+    }
+    // Foot force: along the shin, the weight shared by four feet on average.
+    let mean_force: f64 = settled
+        .iter()
+        .map(|t| {
+            t.state
+                .foot_forces
+                .iter()
+                .map(|f| f64::from(*f))
+                .sum::<f64>()
+        })
+        .sum::<f64>()
+        / n;
+    assert!((mean_force - 26.9).abs() < 5.0, "feet carry {mean_force} N");
+    // Nothing within the IR's 0.5 m on open ground; the battery runs down.
+    assert!(settled.iter().all(|t| t.state.ir_range.is_none()));
+    assert!(ticks.last().unwrap().state.battery_voltage < ticks[0].state.battery_voltage);
+}
+
+#[test]
+fn the_ir_sensor_sees_a_box_ahead() {
+    let scenario = Scenario::parse(
+        "[[box]]\ncenter = [0.5, 0.0]\nsize = [0.1, 0.4, 0.3]\n",
+        "box ahead",
+    )
+    .unwrap();
+    let mut sim = Simulation::new(&scenario, 7);
+    let stand = joint_targets(&stand_feet());
+    let ticks = run(&mut sim, 100, |_| Some(stand));
+    // The box's near face is at x = 0.45; the sensor sits at the body's front, x = 0.13.
+    let range = ticks
+        .last()
+        .unwrap()
+        .state
+        .ir_range
+        .expect("the box is in range");
+    assert!((f64::from(range) - 0.32).abs() < 0.02, "{range}");
+}
+
+#[test]
+fn a_naive_force_threshold_is_an_unreliable_contact_detector() {
+    let mut sim = Simulation::new(&flat(), 8);
+    let ticks = run(&mut sim, 3000, |t| {
+        Some(joint_targets(&step_sequence(t, 0.05, 1.5, 0.03)))
+    });
+    // Threshold half a foot's standing load: the obvious detector.
+    let threshold = 26.9 / 8.0;
+    let (mut wrong, mut total) = (0, 0);
+    for t in &ticks {
+        for (force, foot) in t.state.foot_forces.iter().zip(&t.truth.feet) {
+            total += 1;
+            if (f64::from(*force) > threshold) != foot.in_contact {
+                wrong += 1;
+            }
+        }
+    }
+    let rate = wrong as f64 / total as f64;
+    eprintln!("naive threshold wrong {:.1} % of the time", 100.0 * rate);
+    assert!(rate > 0.03, "a threshold works too well: {rate}");
+}

@@ -1,0 +1,408 @@
+//! The HIL on the network: the robot link and the motion-capture stream over UDP.
+//!
+//! - **Robot link.** The HIL listens on its robot port. The onboard computer sends a
+//!   `Hello`; the HIL answers with its own and from then on sends every 10 ms state
+//!   to the address the Hello came from. Commands are applied when they arrive (the
+//!   low-level computer checks them, runs the watchdog and the PD loops); a command
+//!   whose sequence number is not above the last one applied in the session is a
+//!   duplicate or arrived out of order and is dropped, counted. Datagrams that do not
+//!   decode are dropped and counted by their error; nothing on the link panics the HIL.
+//! - **Faults.** Every datagram in either direction passes a seeded
+//!   [`FaultInjector`] (scenario `[link.to_robot]`, `[link.from_robot]`).
+//! - **Motion capture.** The HIL listens on its mocap port; any datagram there (a
+//!   Hello, say) subscribes its sender to the 120 Hz stream of `MocapFrame`s.
+//! - **Clocks.** In [`Pace::Realtime`] a tick is 10 ms of wall time. In
+//!   [`Pace::Lockstep`] simulated time advances only as the onboard computer keeps up:
+//!   after each state the HIL waits for the next command (or for
+//!   [`LOCKSTEP_WAIT`] of wall time, when one was lost), and link delays count in
+//!   simulated time, so a run is as fast as both sides allow and repeatable.
+
+use std::io::{self, Write};
+use std::net::{SocketAddr, UdpSocket};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use untether_core::protocol::{self, Error as WireError, MAX_FRAME, Message};
+
+use crate::faults::{FaultCounters, FaultInjector};
+use crate::scenario::Scenario;
+use crate::sim::{Reception, Simulation, TICK_MICROS, Tick};
+use crate::truth::TruthLog;
+
+/// How simulated time advances.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Pace {
+    /// Simulated time waits for the onboard computer.
+    Lockstep,
+    /// Simulated time follows the wall clock.
+    Realtime,
+}
+
+/// In lock-step, how long the HIL waits for a command before it advances anyway.
+pub const LOCKSTEP_WAIT: Duration = Duration::from_millis(200);
+
+/// What the link saw, counted.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct LinkCounters {
+    /// Datagrams received on the robot port (after faults).
+    pub received: u64,
+    /// Dropped: not a frame (truncated, bad magic, bad CRC, oversized, trailing bytes).
+    pub bad_frames: u64,
+    /// Dropped: a frame of another protocol version.
+    pub wrong_version: u64,
+    /// Dropped: an unknown or authenticated kind.
+    pub unknown_kind: u64,
+    /// Dropped: a payload that does not decode, or holds NaN.
+    pub bad_payload: u64,
+    /// Dropped: a valid message the robot does not take (a status query, say).
+    pub unexpected: u64,
+    /// Dropped: a command with a sequence number not above the last applied.
+    pub stale_commands: u64,
+    /// Hellos answered.
+    pub hellos: u64,
+    /// Commands applied.
+    pub commands_accepted: u64,
+    /// Commands refused by the low-level computer (outside limits, bad gains).
+    pub commands_rejected: u64,
+    /// Emergency stops taken.
+    pub estops: u64,
+    /// States offered to the link.
+    pub states_sent: u64,
+    /// Motion-capture frames sent (per subscriber).
+    pub mocap_sent: u64,
+}
+
+/// How to start the HIL.
+#[derive(Clone, Debug)]
+pub struct ServerConfig {
+    /// The world.
+    pub scenario: Scenario,
+    /// The seed of every error model and fault.
+    pub seed: u64,
+    /// Lock-step or real time.
+    pub pace: Pace,
+    /// Where to listen for the onboard computer.
+    pub robot_addr: SocketAddr,
+    /// Where to listen for motion-capture subscribers.
+    pub mocap_addr: SocketAddr,
+    /// Stop after this much simulated time, s.
+    pub duration: Option<f64>,
+}
+
+/// What a finished run reports.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RunSummary {
+    /// Simulated time, s.
+    pub simulated: f64,
+    /// Wall time, s.
+    pub wall: f64,
+    /// The link's counters.
+    pub link: LinkCounters,
+    /// Faults injected toward the robot.
+    pub to_robot: FaultCounters,
+    /// Faults injected from the robot.
+    pub from_robot: FaultCounters,
+}
+
+/// The HIL serving one simulation over UDP.
+pub struct Server {
+    sim: Simulation,
+    pace: Pace,
+    duration: Option<f64>,
+    robot: UdpSocket,
+    mocap: UdpSocket,
+    peer: Option<SocketAddr>,
+    subscribers: Vec<SocketAddr>,
+    to_robot: FaultInjector<SocketAddr>,
+    from_robot: FaultInjector<SocketAddr>,
+    counters: LinkCounters,
+    last_sequence: Option<u32>,
+    command_since_state: bool,
+}
+
+fn micros(d: Duration) -> u64 {
+    d.as_micros().min(u128::from(u64::MAX)) as u64
+}
+
+impl Server {
+    /// Binds both sockets and builds the world.
+    pub fn bind(config: &ServerConfig) -> io::Result<Server> {
+        let robot = UdpSocket::bind(config.robot_addr)?;
+        let mocap = UdpSocket::bind(config.mocap_addr)?;
+        mocap.set_nonblocking(true)?;
+        let faults = &config.scenario.link;
+        Ok(Server {
+            sim: Simulation::new(&config.scenario, config.seed),
+            pace: config.pace,
+            duration: config.duration,
+            robot,
+            mocap,
+            peer: None,
+            subscribers: Vec::new(),
+            to_robot: FaultInjector::new(&faults.to_robot, config.seed, "link.to_robot"),
+            from_robot: FaultInjector::new(&faults.from_robot, config.seed, "link.from_robot"),
+            counters: LinkCounters::default(),
+            last_sequence: None,
+            command_since_state: false,
+        })
+    }
+
+    /// The robot link's address.
+    pub fn robot_addr(&self) -> io::Result<SocketAddr> {
+        self.robot.local_addr()
+    }
+
+    /// The motion-capture server's address.
+    pub fn mocap_addr(&self) -> io::Result<SocketAddr> {
+        self.mocap.local_addr()
+    }
+
+    /// The link's counters so far.
+    pub fn counters(&self) -> LinkCounters {
+        self.counters
+    }
+
+    /// Runs until `stop` is set or the configured duration is simulated, writing a
+    /// truth row per tick to `truth` if given.
+    pub fn run<W: Write>(
+        &mut self,
+        stop: &Arc<AtomicBool>,
+        mut truth: Option<&mut TruthLog<W>>,
+    ) -> io::Result<RunSummary> {
+        let started = Instant::now();
+        let mut ticks: u64 = 0;
+        while !stop.load(Ordering::Relaxed) {
+            if let Some(d) = self.duration
+                && ticks as f64 * TICK_MICROS as f64 * 1e-6 >= d
+            {
+                break;
+            }
+            match self.pace {
+                Pace::Realtime => {
+                    let deadline = started + Duration::from_micros(ticks * TICK_MICROS);
+                    self.serve_until(deadline, started, stop)?;
+                }
+                Pace::Lockstep => self.wait_lockstep(stop)?,
+            }
+            let tick = self.sim.tick();
+            ticks += 1;
+            self.publish(&tick, started)?;
+            if let Some(log) = truth.as_deref_mut() {
+                log.write(&tick)?;
+            }
+        }
+        if let Some(log) = truth {
+            log.flush()?;
+        }
+        Ok(RunSummary {
+            simulated: ticks as f64 * TICK_MICROS as f64 * 1e-6,
+            wall: started.elapsed().as_secs_f64(),
+            link: self.counters,
+            to_robot: self.to_robot.counters(),
+            from_robot: self.from_robot.counters(),
+        })
+    }
+
+    /// The link clock: wall time in real time, simulated time in lock-step, µs.
+    fn link_now(&self, started: Instant) -> u64 {
+        match self.pace {
+            Pace::Realtime => micros(started.elapsed()),
+            Pace::Lockstep => self.sim.time_us(),
+        }
+    }
+
+    /// Real time: receives and delivers datagrams until `deadline`.
+    fn serve_until(
+        &mut self,
+        deadline: Instant,
+        started: Instant,
+        stop: &AtomicBool,
+    ) -> io::Result<()> {
+        loop {
+            self.deliver(started)?;
+            let now = Instant::now();
+            if now >= deadline || stop.load(Ordering::Relaxed) {
+                return Ok(());
+            }
+            let mut wake = deadline;
+            for due in [self.to_robot.next_due(), self.from_robot.next_due()]
+                .into_iter()
+                .flatten()
+            {
+                wake = wake.min(started + Duration::from_micros(due));
+            }
+            let wait = wake
+                .saturating_duration_since(now)
+                .max(Duration::from_micros(100));
+            self.receive_for(wait, started)?;
+        }
+    }
+
+    /// Lock-step: waits until a command has come since the last state, or the wait
+    /// runs out; before the first Hello, waits for it.
+    fn wait_lockstep(&mut self, stop: &AtomicBool) -> io::Result<()> {
+        let started = Instant::now();
+        loop {
+            self.deliver(started)?;
+            if stop.load(Ordering::Relaxed) {
+                return Ok(());
+            }
+            if self.peer.is_some()
+                && (self.command_since_state || started.elapsed() >= LOCKSTEP_WAIT)
+            {
+                self.command_since_state = false;
+                return Ok(());
+            }
+            self.receive_for(Duration::from_millis(5), started)?;
+        }
+    }
+
+    /// Reads datagrams for up to `wait`, passing each to the inbound fault injector.
+    fn receive_for(&mut self, wait: Duration, started: Instant) -> io::Result<()> {
+        self.robot.set_read_timeout(Some(wait))?;
+        let mut buffer = [0u8; MAX_FRAME + 64];
+        loop {
+            match self.robot.recv_from(&mut buffer) {
+                Ok((len, from)) => {
+                    if self.pace == Pace::Lockstep
+                        && matches!(protocol::decode(&buffer[..len]), Ok(Message::Command(_)))
+                    {
+                        // The onboard computer answered this state: the tick may go on
+                        // (even if the fault injector loses the command).
+                        self.command_since_state = true;
+                    }
+                    let now = self.link_now(started);
+                    self.to_robot.send(now, &buffer[..len], from);
+                    self.robot
+                        .set_read_timeout(Some(Duration::from_micros(1)))?;
+                }
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut
+                    ) =>
+                {
+                    break;
+                }
+                // A previous send's ICMP "port unreachable" surfaces here: not ours.
+                Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => continue,
+                Err(e) => return Err(e),
+            }
+        }
+        self.accept_subscribers();
+        Ok(())
+    }
+
+    fn accept_subscribers(&mut self) {
+        let mut buffer = [0u8; 64];
+        while let Ok((_, from)) = self.mocap.recv_from(&mut buffer) {
+            if !self.subscribers.contains(&from) {
+                self.subscribers.push(from);
+            }
+        }
+    }
+
+    /// Delivers what the fault injectors have due: commands to the robot, states out.
+    fn deliver(&mut self, started: Instant) -> io::Result<()> {
+        let now = self.link_now(started);
+        for (from, datagram) in self.to_robot.due(now) {
+            self.handle(from, &datagram, started)?;
+        }
+        let now = self.link_now(started);
+        for (to, datagram) in self.from_robot.due(now) {
+            send_ignoring_refusal(&self.robot, &datagram, to)?;
+        }
+        Ok(())
+    }
+
+    fn handle(&mut self, from: SocketAddr, datagram: &[u8], started: Instant) -> io::Result<()> {
+        self.counters.received += 1;
+        let message = match protocol::decode(datagram) {
+            Ok(m) => m,
+            Err(e) => {
+                let counter = match e {
+                    WireError::UnsupportedVersion => &mut self.counters.wrong_version,
+                    WireError::UnknownKind | WireError::Unauthenticated => {
+                        &mut self.counters.unknown_kind
+                    }
+                    WireError::BadPayload
+                    | WireError::PayloadTrailingBytes
+                    | WireError::NonFinite => &mut self.counters.bad_payload,
+                    _ => &mut self.counters.bad_frames,
+                };
+                *counter += 1;
+                return Ok(());
+            }
+        };
+        match &message {
+            Message::Hello(_) => {
+                self.peer = Some(from);
+                self.last_sequence = None;
+                self.counters.hellos += 1;
+            }
+            Message::Command(c) => {
+                if self.peer != Some(from) {
+                    // Only the peer that said Hello commands the robot.
+                    self.counters.unexpected += 1;
+                    return Ok(());
+                }
+                if self.last_sequence.is_some_and(|last| c.sequence <= last) {
+                    self.counters.stale_commands += 1;
+                    return Ok(());
+                }
+                self.last_sequence = Some(c.sequence);
+            }
+            Message::Estop(_) => {}
+            _ => {
+                self.counters.unexpected += 1;
+                return Ok(());
+            }
+        }
+        match self.sim.receive(&message) {
+            Reception::Answer(hello) => {
+                let mut buffer = [0u8; MAX_FRAME];
+                if let Ok(frame) = protocol::encode(&Message::Hello(hello), &mut buffer) {
+                    let now = self.link_now(started);
+                    self.from_robot.send(now, frame, from);
+                }
+            }
+            Reception::Accepted => self.counters.commands_accepted += 1,
+            Reception::Rejected(_) => self.counters.commands_rejected += 1,
+            Reception::Stopped => self.counters.estops += 1,
+            Reception::Ignored => self.counters.unexpected += 1,
+        }
+        Ok(())
+    }
+
+    /// Sends the tick's state (through the faults) and its motion-capture frames.
+    fn publish(&mut self, tick: &Tick, started: Instant) -> io::Result<()> {
+        let mut buffer = [0u8; MAX_FRAME];
+        if let Some(peer) = self.peer
+            && let Ok(frame) = protocol::encode(&Message::State(tick.state), &mut buffer)
+        {
+            let now = self.link_now(started);
+            self.from_robot.send(now, frame, peer);
+            self.counters.states_sent += 1;
+        }
+        self.deliver(started)?;
+        for frame in &tick.mocap {
+            if let Ok(bytes) = protocol::encode(&Message::Mocap(*frame), &mut buffer) {
+                for &to in &self.subscribers {
+                    send_ignoring_refusal(&self.mocap, bytes, to)?;
+                    self.counters.mocap_sent += 1;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// UDP has no connection: a peer that went away is not an error of ours.
+fn send_ignoring_refusal(socket: &UdpSocket, datagram: &[u8], to: SocketAddr) -> io::Result<()> {
+    match socket.send_to(datagram, to) {
+        Ok(_) => Ok(()),
+        Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => Ok(()),
+        Err(e) => Err(e),
+    }
+}
