@@ -329,6 +329,18 @@ impl LegGeometry {
         Matrix3::from_columns(&[roll, pitch, knee])
     }
 
+    /// The Jacobian by central differences with step `h` (rad): a check on
+    /// [`LegGeometry::jacobian`], which is analytic.
+    pub fn numeric_jacobian(&self, q: [Real; 3], h: Real) -> Matrix3 {
+        let columns = [0, 1, 2].map(|i| {
+            let (mut plus, mut minus) = (q, q);
+            plus[i] += h;
+            minus[i] -= h;
+            (self.foot_position(plus) - self.foot_position(minus)) / (2.0 * h)
+        });
+        Matrix3::from_columns(&columns)
+    }
+
     /// True if every joint angle lies within its limits.
     pub fn within_limits(&self, q: [Real; 3]) -> bool {
         q.iter().zip(&self.limits).all(|(a, l)| l.contains(*a))
@@ -601,13 +613,14 @@ mod tests {
                 [-0.5, 1.9, -2.5],
                 [0.2, 0.1, 0.9],
             ] {
-                let j = g.jacobian(q);
+                let numeric = g.numeric_jacobian(q, h);
+                // An independent check of the finite differences: one column by hand.
+                let mut plus = q;
+                plus[2] += h;
+                let by_hand = (g.foot_position(plus) - g.foot_position(q)) / h;
+                assert!((by_hand - numeric.column(2)).norm() < 10.0 * tol.sqrt());
                 for i in 0..3 {
-                    let (mut plus, mut minus) = (q, q);
-                    plus[i] += h;
-                    minus[i] -= h;
-                    let numeric = (g.foot_position(plus) - g.foot_position(minus)) / (2.0 * h);
-                    let error = (numeric - j.column(i)).norm();
+                    let error = (numeric.column(i) - g.jacobian(q).column(i)).norm();
                     assert!(error < tol, "{leg:?} {q:?} joint {i}: {error}");
                 }
             }

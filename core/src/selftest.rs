@@ -154,13 +154,7 @@ fn jacobian_against_differences() -> (bool, Real) {
         if leg == Leg::FrontLeft {
             determinant = j.determinant();
         }
-        for i in 0..3 {
-            let (mut plus, mut minus) = (q, q);
-            plus[i] += h;
-            minus[i] -= h;
-            let numeric = (g.foot_position(plus) - g.foot_position(minus)) / (2.0 * h);
-            worst = worst.max((numeric - j.column(i)).norm());
-        }
+        worst = worst.max((g.numeric_jacobian(q, h) - j).abs().max());
     }
     (worst < tolerance, determinant)
 }

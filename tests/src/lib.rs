@@ -14,6 +14,14 @@ use untether_core::protocol::{Command, Message, PdGains};
 use untether_hil::physics::STAND_ANGLES;
 use untether_hil::sim::{Simulation, Tick};
 
+/// A scenario shipped in `hil/scenarios/`, by file name.
+pub fn shipped_scenario(file: &str) -> untether_hil::scenario::Scenario {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../hil/scenarios")
+        .join(file);
+    untether_hil::scenario::Scenario::load(&path).unwrap_or_else(|e| panic!("{e}"))
+}
+
 /// PD gains the scripts command (the HIL physics notes' stable pair).
 pub const GAINS: PdGains = PdGains { kp: 20.0, kd: 0.1 };
 

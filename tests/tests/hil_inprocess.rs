@@ -4,14 +4,12 @@ use untether_core::kinematics::Leg;
 use untether_core::protocol::Faults;
 use untether_hil::scenario::Scenario;
 use untether_hil::sim::Simulation;
-use untether_tests::{joint_targets, run, shift_and_lift, stand_feet, step_sequence};
+use untether_tests::{
+    joint_targets, run, shift_and_lift, shipped_scenario, stand_feet, step_sequence,
+};
 
 fn flat() -> Scenario {
-    Scenario::load(std::path::Path::new(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../hil/scenarios/flat.toml"
-    )))
-    .expect("flat.toml is a valid scenario")
+    shipped_scenario("flat.toml")
 }
 
 #[test]

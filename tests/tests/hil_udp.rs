@@ -10,14 +10,10 @@ use untether_core::protocol::{self, Faults, Message, State};
 use untether_hil::scenario::{LinkFaults, Scenario};
 use untether_hil::server::{Pace, RunSummary, Server, ServerConfig};
 use untether_hil::truth::TruthLog;
-use untether_tests::{RobotLinkClient, command, joint_targets, stand_feet};
+use untether_tests::{RobotLinkClient, command, joint_targets, shipped_scenario, stand_feet};
 
 fn flat() -> Scenario {
-    Scenario::load(std::path::Path::new(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../hil/scenarios/flat.toml"
-    )))
-    .expect("flat.toml is a valid scenario")
+    shipped_scenario("flat.toml")
 }
 
 struct Running {
