@@ -12,6 +12,7 @@
 //!   the contact point of a spherical foot (thesis 4.2);
 //! - [`rigid`]: best-fit rigid transforms between stance-foot sets (thesis 4.1);
 //! - [`protocol`]: the wire messages of the whole system, their frames and COBS;
+//! - [`gait`]: the crawl and the trot, with steering, as foot and joint targets;
 //! - [`history`]: a ring buffer of timestamped states with interpolation;
 //! - [`selftest`]: a fixed set of checks every target runs.
 #![cfg_attr(not(test), no_std)]
@@ -20,6 +21,7 @@
 // Casts between `Real` and the wire's `f32` are real with f64 and no-ops with f32.
 #![cfg_attr(feature = "f32", allow(clippy::unnecessary_cast))]
 
+pub mod gait;
 pub mod history;
 pub mod kinematics;
 pub mod math;

@@ -40,6 +40,15 @@ pub fn atan2(y: Real, x: Real) -> Real {
     }
 }
 
+/// The non-negative remainder of `x / m` (for `m > 0`): `x` wrapped into [0, m).
+pub fn rem_euclid(x: Real, m: Real) -> Real {
+    #[cfg(not(feature = "f32"))]
+    let r = libm::fmod(x, m);
+    #[cfg(feature = "f32")]
+    let r = libm::fmodf(x, m);
+    if r < 0.0 { r + m } else { r }
+}
+
 /// π in the chosen scalar.
 #[cfg(not(feature = "f32"))]
 pub const PI: Real = core::f64::consts::PI;

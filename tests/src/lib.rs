@@ -67,7 +67,8 @@ pub fn command(sequence: u32, sent_at: u64, targets: [f32; 12]) -> Message {
     })
 }
 
-fn smooth(s: f64) -> f64 {
+/// A smooth step from 0 to 1 over s in [0, 1].
+pub fn smooth(s: f64) -> f64 {
     let s = s.clamp(0.0, 1.0);
     0.5 - 0.5 * (std::f64::consts::PI * s).cos()
 }
@@ -228,4 +229,30 @@ impl RobotLinkClient {
         }
         None
     }
+}
+
+/// Runs a core gait on the simulation in-process for `seconds` after a 1 s blend
+/// from the start posture into the gait's first posture; returns every tick.
+pub fn walk(
+    sim: &mut Simulation,
+    kind: untether_core::gait::GaitKind,
+    params: untether_core::gait::GaitParams,
+    seconds: f64,
+) -> Vec<Tick> {
+    use untether_core::time::Instant;
+    let mut gait = untether_core::gait::Gait::new(kind, params, LITTLEDOG, Instant::ZERO)
+        .expect("valid gait parameters");
+    let (first, _) = gait
+        .joint_targets(Instant::ZERO)
+        .expect("reachable first posture");
+    let ticks = ((seconds + 1.0) * 100.0).round() as usize;
+    run(sim, ticks, |t| {
+        let q = if t < 1.0 {
+            std::array::from_fn(|i| STAND_ANGLES[i] + (first[i] - STAND_ANGLES[i]) * smooth(t))
+        } else {
+            let at = Instant::from_micros(((t - 1.0) * 1e6).round() as u64);
+            gait.joint_targets(at).expect("reachable gait posture").0
+        };
+        Some(q.map(|v| v as f32))
+    })
 }

@@ -186,9 +186,11 @@ fn the_watchdog_crouches_the_robot_when_commands_stop_over_udp() {
         .map(|w| w[1].1.robot_time)
         .max()
         .expect("commands were echoed");
+    // The first trip after the last command (a stalled client may have tripped
+    // it earlier too, which a later command cleared).
     let tripped = states
         .iter()
-        .find(|(_, s)| s.faults.contains(Faults::WATCHDOG))
+        .find(|(_, s)| s.robot_time > last_echo_change && s.faults.contains(Faults::WATCHDOG))
         .map(|(_, s)| s.robot_time)
         .expect("the watchdog fired");
     let delay_ms = (tripped - last_echo_change) as f64 / 1000.0;

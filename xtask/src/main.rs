@@ -356,6 +356,29 @@ fn ci(ctx: &Ctx) -> Result<()> {
             }),
         ),
         (
+            "no_std",
+            Box::new(|| {
+                // On the host, std leaks into the core's method resolution through
+                // dependencies' features; a bare-metal target has none to leak.
+                run(ctx.cargo(&[
+                    "check",
+                    "-p",
+                    "untether-core",
+                    "--target",
+                    "thumbv7m-none-eabi",
+                ]))?;
+                run(ctx.cargo(&[
+                    "check",
+                    "-p",
+                    "untether-core",
+                    "--features",
+                    "f32",
+                    "--target",
+                    "thumbv7em-none-eabihf",
+                ]))
+            }),
+        ),
+        (
             "doc",
             Box::new(|| {
                 let mut doc = ctx.cargo(&["doc", "--workspace", "--no-deps"]);

@@ -1,0 +1,603 @@
+//! Gaits: a statically stable crawl and a trot, with steering (thesis 3.3).
+//!
+//! A gait is a pure function of time once started: [`Gait::sample`] gives, for any
+//! instant, every foot's target in the body frame, which feet are in stance, and the
+//! phase. Joint targets follow by the core's inverse kinematics
+//! ([`Gait::joint_targets`]). New parameters take effect at the next cycle boundary,
+//! so a change never makes a planted foot jump.
+//!
+//! **Stance.** Each foot is planted for part of the cycle. While planted it moves
+//! backward in the body frame at the walking speed and turns about the body centre
+//! at the steering rate, centred on its home position: a foot fixed on the ground
+//! under a body that advances `step_length` and turns `steering × max_turn` per
+//! cycle.
+//!
+//! **Swing.** A foot lifts, moves to where its next stance begins, and lands,
+//! following a smooth profile `step_height` high.
+//!
+//! **Crawl.** One foot in flight at a time, in the order HR, FR, HL, FL, each in the
+//! middle of its quarter of the cycle, so that all four stand between swings. At the
+//! middle of each swing the body centre is over the support triangle of the other
+//! three feet ([`CRAWL_SHIFT_ACROSS`], [`CRAWL_SHIFT_FORE_AFT`] of the way to its
+//! centroid), and it moves smoothly from one such point to the next. The
+//! [`support_margin`] of the body centre stays above 1 cm for the defaults (tested).
+//!
+//! **Trot.** Diagonal pairs (FL+HR, FR+HL) swing in alternate halves of the cycle.
+
+use crate::kinematics::{IkError, Leg, RobotGeometry};
+use crate::math::{PI, cos, rem_euclid, sin};
+use crate::time::Instant;
+use crate::{Real, Vector3};
+
+/// Which gait.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GaitKind {
+    /// Statically stable crawl: one foot in flight at a time.
+    Crawl,
+    /// Trot: diagonal pairs.
+    Trot,
+}
+
+/// How far across (y) the crawl moves the body toward the support triangle's
+/// centroid at mid-swing.
+pub const CRAWL_SHIFT_ACROSS: Real = 1.0;
+/// How far along (x) the crawl moves the body toward the support triangle's
+/// centroid at mid-swing: less than across, since the fore-aft shift reverses every
+/// quarter.
+pub const CRAWL_SHIFT_FORE_AFT: Real = 0.4;
+
+/// Parameters of a gait, SI units.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GaitParams {
+    /// Distance the body advances per cycle, m (each foot moves once per cycle).
+    pub step_length: Real,
+    /// Height a swinging foot lifts, m.
+    pub step_height: Real,
+    /// Duration of one cycle, s.
+    pub period: Real,
+    /// Body centre above the ground, m.
+    pub body_height: Real,
+    /// Steering in [-1, 1]: positive turns left.
+    pub steering: Real,
+    /// Turn per cycle at steering ±1, rad.
+    pub max_turn: Real,
+    /// Fraction of its quarter (crawl) or half (trot) a foot spends in the air.
+    pub swing_fraction: Real,
+    /// Half the distance between left and right feet, m.
+    pub stance_half_width: Real,
+}
+
+impl GaitParams {
+    /// The crawl of the thesis's trial: 8 cm steps.
+    pub const CRAWL: GaitParams = GaitParams {
+        step_length: 0.08,
+        step_height: 0.03,
+        period: 2.4,
+        body_height: 0.15,
+        steering: 0.0,
+        max_turn: 0.25,
+        swing_fraction: 0.6,
+        stance_half_width: 0.075,
+    };
+
+    /// A trot at 0.1 m/s.
+    pub const TROT: GaitParams = GaitParams {
+        step_length: 0.05,
+        step_height: 0.025,
+        period: 0.5,
+        body_height: 0.15,
+        steering: 0.0,
+        max_turn: 0.15,
+        swing_fraction: 0.8,
+        stance_half_width: 0.075,
+    };
+
+    /// The default parameters of a gait.
+    pub const fn default_for(kind: GaitKind) -> GaitParams {
+        match kind {
+            GaitKind::Crawl => GaitParams::CRAWL,
+            GaitKind::Trot => GaitParams::TROT,
+        }
+    }
+
+    /// Walking speed, m/s.
+    pub fn speed(&self) -> Real {
+        self.step_length / self.period
+    }
+
+    /// The first parameter outside its range, if any.
+    pub fn validate(&self) -> Result<(), GaitError> {
+        let checks: [(GaitField, Real, Real, Real); 8] = [
+            (GaitField::StepLength, self.step_length, 0.0, 0.12),
+            (GaitField::StepHeight, self.step_height, 0.0, 0.06),
+            (GaitField::Period, self.period, 0.2, 20.0),
+            (GaitField::BodyHeight, self.body_height, 0.08, 0.17),
+            (GaitField::Steering, self.steering, -1.0, 1.0),
+            (GaitField::MaxTurn, self.max_turn, 0.0, 0.5),
+            (GaitField::SwingFraction, self.swing_fraction, 0.2, 0.95),
+            (
+                GaitField::StanceHalfWidth,
+                self.stance_half_width,
+                0.05,
+                0.11,
+            ),
+        ];
+        for (field, value, low, high) in checks {
+            if !(value.is_finite() && value >= low && value <= high) {
+                return Err(GaitError::OutOfRange { field });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A gait parameter, to name it in errors.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GaitField {
+    /// `step_length`, allowed [0, 0.12] m.
+    StepLength,
+    /// `step_height`, allowed [0, 0.06] m.
+    StepHeight,
+    /// `period`, allowed [0.2, 20] s.
+    Period,
+    /// `body_height`, allowed [0.08, 0.17] m.
+    BodyHeight,
+    /// `steering`, allowed [-1, 1].
+    Steering,
+    /// `max_turn`, allowed [0, 0.5] rad.
+    MaxTurn,
+    /// `swing_fraction`, allowed [0.2, 0.95].
+    SwingFraction,
+    /// `stance_half_width`, allowed [0.05, 0.11] m.
+    StanceHalfWidth,
+}
+
+impl GaitField {
+    /// The parameter's name and allowed range, as configuration files spell them.
+    pub const fn describe(self) -> (&'static str, Real, Real) {
+        match self {
+            GaitField::StepLength => ("step_length", 0.0, 0.12),
+            GaitField::StepHeight => ("step_height", 0.0, 0.06),
+            GaitField::Period => ("period", 0.2, 20.0),
+            GaitField::BodyHeight => ("body_height", 0.08, 0.17),
+            GaitField::Steering => ("steering", -1.0, 1.0),
+            GaitField::MaxTurn => ("max_turn", 0.0, 0.5),
+            GaitField::SwingFraction => ("swing_fraction", 0.2, 0.95),
+            GaitField::StanceHalfWidth => ("stance_half_width", 0.05, 0.11),
+        }
+    }
+}
+
+/// Why a gait could not start or give joint targets.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GaitError {
+    /// A parameter is NaN, infinite or outside its range.
+    OutOfRange {
+        /// Which.
+        field: GaitField,
+    },
+    /// A foot target has no inverse-kinematics solution.
+    Unreachable {
+        /// The leg.
+        leg: Leg,
+        /// Why.
+        why: IkError,
+    },
+}
+
+/// The gait at one instant.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GaitSample {
+    /// Foot centre targets, body frame, in [`Leg`] order.
+    pub feet: [Vector3; 4],
+    /// Which feet are planted.
+    pub stance: [bool; 4],
+    /// Phase within the cycle, [0, 1).
+    pub phase: Real,
+    /// Cycles completed since the gait started.
+    pub cycle: u64,
+}
+
+impl GaitSample {
+    /// Feet in stance.
+    pub fn stance_count(&self) -> usize {
+        self.stance.iter().filter(|s| **s).count()
+    }
+}
+
+/// A running gait.
+#[derive(Clone, Copy, Debug)]
+pub struct Gait {
+    kind: GaitKind,
+    params: GaitParams,
+    pending: Option<GaitParams>,
+    geometry: RobotGeometry,
+    cycle_start: Instant,
+    cycle: u64,
+}
+
+/// Where each leg's swing starts in the cycle, and how long it lasts (cycle units).
+fn swing_window(kind: GaitKind, leg: Leg, swing_fraction: Real) -> (Real, Real) {
+    match kind {
+        GaitKind::Crawl => {
+            let quarter = match leg {
+                Leg::HindRight => 0.0,
+                Leg::FrontRight => 1.0,
+                Leg::HindLeft => 2.0,
+                Leg::FrontLeft => 3.0,
+            };
+            (
+                (quarter + (1.0 - swing_fraction) / 2.0) / 4.0,
+                swing_fraction / 4.0,
+            )
+        }
+        GaitKind::Trot => {
+            let half = match leg {
+                Leg::FrontLeft | Leg::HindRight => 0.0,
+                Leg::FrontRight | Leg::HindLeft => 0.5,
+            };
+            (half + 0.25 * (1.0 - swing_fraction), swing_fraction / 2.0)
+        }
+    }
+}
+
+/// A smooth step from 0 (s ≤ 0) to 1 (s ≥ 1), with zero slope at both ends.
+fn smooth(s: Real) -> Real {
+    let s = s.clamp(0.0, 1.0);
+    0.5 - 0.5 * cos(PI * s)
+}
+
+/// Distance of `point` inside the triangle `a, b, c` (negative outside), xy only.
+fn triangle_margin(point: Vector3, a: Vector3, b: Vector3, c: Vector3) -> Real {
+    let edge = |p: Vector3, q: Vector3, other: Vector3| {
+        let (dx, dy) = (q.x - p.x, q.y - p.y);
+        let length = crate::math::sqrt(dx * dx + dy * dy);
+        if length == 0.0 {
+            return Real::NEG_INFINITY;
+        }
+        let side = |r: Vector3| (dx * (r.y - p.y) - dy * (r.x - p.x)) / length;
+        // Positive on the side of the third vertex.
+        if side(other) >= 0.0 {
+            side(point)
+        } else {
+            -side(point)
+        }
+    };
+    edge(a, b, c).min(edge(b, c, a)).min(edge(c, a, b))
+}
+
+/// Distance of `point` inside the convex polygon `vertices` (in order, either
+/// direction), negative outside, xy only.
+fn polygon_margin(point: Vector3, vertices: &[Vector3]) -> Real {
+    let n = vertices.len();
+    let area: Real = (0..n)
+        .map(|i| {
+            let (p, q) = (vertices[i], vertices[(i + 1) % n]);
+            p.x * q.y - q.x * p.y
+        })
+        .sum();
+    let orientation = if area >= 0.0 { 1.0 } else { -1.0 };
+    (0..n)
+        .map(|i| {
+            let (p, q) = (vertices[i], vertices[(i + 1) % n]);
+            let (dx, dy) = (q.x - p.x, q.y - p.y);
+            let length = crate::math::sqrt(dx * dx + dy * dy);
+            if length == 0.0 {
+                Real::NEG_INFINITY
+            } else {
+                orientation * (dx * (point.y - p.y) - dy * (point.x - p.x)) / length
+            }
+        })
+        .fold(Real::INFINITY, Real::min)
+}
+
+/// The static stability margin of the body centre (the origin of the body frame):
+/// its distance inside the support polygon of the feet in stance (their convex
+/// hull, xy), negative outside; negative infinity with fewer than three feet.
+pub fn support_margin(feet: &[Vector3; 4], stance: &[bool; 4]) -> Real {
+    let origin = Vector3::zeros();
+    let planted: heapless::Vec<Vector3, 4> = feet
+        .iter()
+        .zip(stance)
+        .filter(|(_, s)| **s)
+        .map(|(f, _)| *f)
+        .collect();
+    match planted.as_slice() {
+        [a, b, c] => triangle_margin(origin, *a, *b, *c),
+        [a, b, c, d] => {
+            let all = [*a, *b, *c, *d];
+            // A foot inside the triangle of the other three leaves that triangle as
+            // the hull.
+            for inner in 0..4 {
+                let t: heapless::Vec<Vector3, 3> =
+                    (0..4).filter(|&i| i != inner).map(|i| all[i]).collect();
+                if triangle_margin(all[inner], t[0], t[1], t[2]) >= 0.0 {
+                    return triangle_margin(origin, t[0], t[1], t[2]);
+                }
+            }
+            // Otherwise the hull is the quadrilateral, its corners in angular order.
+            let centre = (all[0] + all[1] + all[2] + all[3]) / 4.0;
+            let mut ordered = all;
+            ordered.sort_unstable_by(|p, q| {
+                let angle = |v: &Vector3| crate::math::atan2(v.y - centre.y, v.x - centre.x);
+                angle(p).total_cmp(&angle(q))
+            });
+            polygon_margin(origin, &ordered)
+        }
+        _ => Real::NEG_INFINITY,
+    }
+}
+
+impl Gait {
+    /// Starts a gait at `now` for a robot of `geometry`.
+    pub fn new(
+        kind: GaitKind,
+        params: GaitParams,
+        geometry: RobotGeometry,
+        now: Instant,
+    ) -> Result<Gait, GaitError> {
+        params.validate()?;
+        Ok(Gait {
+            kind,
+            params,
+            pending: None,
+            geometry,
+            cycle_start: now,
+            cycle: 0,
+        })
+    }
+
+    /// Which gait this is.
+    pub fn kind(&self) -> GaitKind {
+        self.kind
+    }
+
+    /// The parameters in force.
+    pub fn params(&self) -> GaitParams {
+        self.params
+    }
+
+    /// New parameters, in force from the next cycle boundary.
+    pub fn set_params(&mut self, params: GaitParams) -> Result<(), GaitError> {
+        params.validate()?;
+        self.pending = Some(params);
+        Ok(())
+    }
+
+    /// A foot's home: under its hip, `stance_half_width` out, `body_height` down.
+    pub fn home(&self, leg: Leg) -> Vector3 {
+        let o = self.geometry.leg(leg).hip_roll_origin;
+        let side = if leg.is_left() { 1.0 } else { -1.0 };
+        Vector3::new(
+            o[0],
+            side * self.params.stance_half_width,
+            -self.params.body_height,
+        )
+    }
+
+    /// Where a planted foot is, `tau` cycles after mid-stance (body frame, before
+    /// any body shift).
+    fn stance_point(&self, leg: Leg, tau: Real) -> Vector3 {
+        let p = &self.params;
+        let turn = -p.steering * p.max_turn * tau;
+        let home = self.home(leg);
+        let x = home.x - p.step_length * tau;
+        let (s, c) = (sin(turn), cos(turn));
+        Vector3::new(c * x - s * home.y, s * x + c * home.y, home.z)
+    }
+
+    /// The nominal foot target and stance flag of `leg` at `phase`, before the body shift.
+    fn nominal(&self, leg: Leg, phase: Real) -> (Vector3, bool) {
+        let (start, length) = swing_window(self.kind, leg, self.params.swing_fraction);
+        let stance_length = 1.0 - length;
+        let since_swing = rem_euclid(phase - start, 1.0);
+        if since_swing < length {
+            let s = since_swing / length;
+            let lift = self.stance_point(leg, stance_length / 2.0);
+            let land = self.stance_point(leg, -stance_length / 2.0);
+            let along = smooth(s);
+            let mut p = lift + (land - lift) * along;
+            p.z += self.params.step_height * sin(PI * s);
+            (p, false)
+        } else {
+            let tau = since_swing - length - stance_length / 2.0;
+            (self.stance_point(leg, tau), true)
+        }
+    }
+
+    /// The body shift at `phase` (crawl only): at each swing's middle the body
+    /// centre sits over the support triangle of the other three feet (fully across,
+    /// [`CRAWL_SHIFT_FORE_AFT`] of the way along); between swings it moves smoothly
+    /// from one such point to the next, so the body never jerks.
+    fn body_shift(&self, phase: Real) -> Vector3 {
+        if self.kind != GaitKind::Crawl {
+            return Vector3::zeros();
+        }
+        let target = |quarter: usize| {
+            let mid = (quarter as Real + 0.5) / 4.0;
+            let mut centroid = Vector3::zeros();
+            for leg in Leg::ALL {
+                let (p, stance) = self.nominal(leg, mid);
+                if stance {
+                    centroid += p / 3.0;
+                }
+            }
+            Vector3::new(
+                centroid.x * CRAWL_SHIFT_FORE_AFT,
+                centroid.y * CRAWL_SHIFT_ACROSS,
+                0.0,
+            )
+        };
+        // From the middle of swing k to the middle of swing k + 1.
+        let q = rem_euclid(phase * 4.0 - 0.5, 4.0);
+        let k = (q as usize).min(3);
+        let from = target(k);
+        let to = target((k + 1) % 4);
+        from + (to - from) * smooth(q - k as Real)
+    }
+
+    /// The gait at `now` (a time before the start counts as the start).
+    pub fn sample(&mut self, now: Instant) -> GaitSample {
+        let period_us = (self.params.period * 1e6) as u64;
+        while now.micros().saturating_sub(self.cycle_start.micros()) >= period_us.max(1) {
+            self.cycle_start = Instant::from_micros(self.cycle_start.micros() + period_us.max(1));
+            self.cycle += 1;
+            if let Some(p) = self.pending.take() {
+                self.params = p;
+            }
+        }
+        let period_us = (self.params.period * 1e6) as u64;
+        let elapsed = now.micros().saturating_sub(self.cycle_start.micros());
+        let phase = (elapsed as Real / period_us.max(1) as Real).clamp(0.0, 1.0 - Real::EPSILON);
+        let shift = self.body_shift(phase);
+        let mut feet = [Vector3::zeros(); 4];
+        let mut stance = [false; 4];
+        for leg in Leg::ALL {
+            let (p, planted) = self.nominal(leg, phase);
+            feet[leg.index()] = p - shift;
+            stance[leg.index()] = planted;
+        }
+        GaitSample {
+            feet,
+            stance,
+            phase,
+            cycle: self.cycle,
+        }
+    }
+
+    /// Joint targets at `now` (wire order), with the sample they come from.
+    pub fn joint_targets(&mut self, now: Instant) -> Result<([Real; 12], GaitSample), GaitError> {
+        let sample = self.sample(now);
+        let mut q = [0.0; 12];
+        for leg in Leg::ALL {
+            let angles = self
+                .geometry
+                .leg(leg)
+                .inverse(sample.feet[leg.index()])
+                .map_err(|why| GaitError::Unreachable { leg, why })?;
+            q[leg.index() * 3..leg.index() * 3 + 3].copy_from_slice(&angles);
+        }
+        Ok((q, sample))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::LITTLEDOG;
+
+    fn samples(kind: GaitKind, params: GaitParams) -> impl Iterator<Item = GaitSample> {
+        let mut gait = Gait::new(kind, params, LITTLEDOG, Instant::ZERO).unwrap();
+        let ticks = (params.period * 100.0 * 3.0) as u64;
+        (0..ticks).map(move |i| gait.sample(Instant::from_millis(10 * i)))
+    }
+
+    #[test]
+    fn the_crawl_keeps_three_feet_down_and_the_body_over_them() {
+        let mut worst: Real = 1.0;
+        for steering in [0.0, 0.5, -1.0] {
+            let params = GaitParams {
+                steering,
+                ..GaitParams::CRAWL
+            };
+            for s in samples(GaitKind::Crawl, params) {
+                assert!(s.stance_count() >= 3, "{s:?}");
+                worst = worst.min(support_margin(&s.feet, &s.stance));
+            }
+        }
+        eprintln!("worst stability margin {worst:.4} m");
+        assert!(worst > 0.01, "stability margin {worst} m");
+    }
+
+    #[test]
+    fn the_trot_swings_diagonal_pairs() {
+        for s in samples(GaitKind::Trot, GaitParams::TROT) {
+            assert_eq!(s.stance[0], s.stance[3], "FL and HR together");
+            assert_eq!(s.stance[1], s.stance[2], "FR and HL together");
+            assert!(s.stance_count() >= 2);
+        }
+    }
+
+    #[test]
+    fn every_target_of_both_gaits_is_reachable() {
+        for (kind, params) in [
+            (GaitKind::Crawl, GaitParams::CRAWL),
+            (GaitKind::Trot, GaitParams::TROT),
+        ] {
+            for steering in [-1.0, 0.0, 1.0] {
+                let params = GaitParams { steering, ..params };
+                let mut gait = Gait::new(kind, params, LITTLEDOG, Instant::ZERO).unwrap();
+                for i in 0..(params.period * 200.0) as u64 {
+                    gait.joint_targets(Instant::from_millis(10 * i)).unwrap();
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn planted_feet_move_back_one_step_per_cycle_and_targets_are_continuous() {
+        let params = GaitParams::CRAWL;
+        let mut gait = Gait::new(GaitKind::Crawl, params, LITTLEDOG, Instant::ZERO).unwrap();
+        let mut last = gait.sample(Instant::ZERO);
+        let mut largest_jump: Real = 0.0;
+        for i in 1..(params.period * 1000.0) as u64 {
+            let s = gait.sample(Instant::from_millis(i));
+            for leg in 0..4 {
+                largest_jump = largest_jump.max((s.feet[leg] - last.feet[leg]).norm());
+            }
+            last = s;
+        }
+        // A foot moves at most ~10 cm in a swing of 0.36 s: under 1 mm per ms.
+        assert!(largest_jump < 1e-3, "{largest_jump}");
+        assert_eq!(gait.sample(Instant::from_millis(2400)).cycle, 1);
+    }
+
+    #[test]
+    fn steering_turns_the_stance_feet() {
+        // A planted foot turns clockwise in the body frame when the body turns left.
+        let fl = Leg::FrontLeft.index();
+        let angle = |v: Vector3| crate::math::atan2(v.y, v.x);
+        let turn = |steering| {
+            let params = GaitParams {
+                steering,
+                ..GaitParams::CRAWL
+            };
+            let mut gait = Gait::new(GaitKind::Crawl, params, LITTLEDOG, Instant::ZERO).unwrap();
+            let a = gait.sample(Instant::from_millis(1300));
+            let b = gait.sample(Instant::from_millis(1500));
+            assert!(a.stance[fl] && b.stance[fl]);
+            angle(b.feet[fl]) - angle(a.feet[fl])
+        };
+        assert!(turn(1.0) < turn(0.0) && turn(0.0) < turn(-1.0));
+    }
+
+    #[test]
+    fn bad_parameters_are_named_and_new_ones_wait_for_the_cycle() {
+        let bad = GaitParams {
+            steering: 1.5,
+            ..GaitParams::CRAWL
+        };
+        assert_eq!(
+            Gait::new(GaitKind::Crawl, bad, LITTLEDOG, Instant::ZERO).unwrap_err(),
+            GaitError::OutOfRange {
+                field: GaitField::Steering
+            }
+        );
+        let nan = GaitParams {
+            period: Real::NAN,
+            ..GaitParams::CRAWL
+        };
+        assert!(nan.validate().is_err());
+        let mut gait =
+            Gait::new(GaitKind::Crawl, GaitParams::CRAWL, LITTLEDOG, Instant::ZERO).unwrap();
+        let faster = GaitParams {
+            period: 1.2,
+            ..GaitParams::CRAWL
+        };
+        gait.set_params(faster).unwrap();
+        gait.sample(Instant::from_millis(1000));
+        assert_eq!(gait.params().period, 2.4);
+        gait.sample(Instant::from_millis(2500));
+        assert_eq!(gait.params().period, 1.2);
+    }
+}
