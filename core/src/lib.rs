@@ -11,6 +11,7 @@
 //! - [`kinematics`]: the leg model, forward and inverse kinematics, the leg Jacobian,
 //!   the contact point of a spherical foot (thesis 4.2);
 //! - [`rigid`]: best-fit rigid transforms between stance-foot sets (thesis 4.1);
+//! - [`safety`]: command checks, fall detection, the stop to a safe crouch;
 //! - [`protocol`]: the wire messages of the whole system, their frames and COBS;
 //! - [`gait`]: the crawl and the trot, with steering, as foot and joint targets;
 //! - [`history`]: a ring buffer of timestamped states with interpolation;
@@ -27,6 +28,7 @@ pub mod kinematics;
 pub mod math;
 pub mod protocol;
 pub mod rigid;
+pub mod safety;
 pub mod selftest;
 pub mod time;
 

@@ -24,10 +24,8 @@ pub const MAX_KP: f32 = 200.0;
 /// Largest derivative gain accepted, N·m·s/rad.
 pub const MAX_KD: f32 = 2.0;
 /// The crouch the robot lowers itself into when the watchdog fires or on estop:
-/// body about 10 cm up, feet under the hips.
-pub const CROUCH_ANGLES: [f64; 12] = [
-    0.0, 1.2, -2.4, 0.0, 1.2, -2.4, 0.0, -1.2, 2.4, 0.0, -1.2, 2.4,
-];
+/// the same posture the onboard computer's stop goes to.
+pub const CROUCH_ANGLES: [f64; 12] = untether_core::safety::CROUCH;
 /// How long the robot takes to reach the crouch.
 pub const CROUCH_SECONDS: f64 = 1.0;
 /// Gains while crouching.
