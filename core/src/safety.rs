@@ -93,7 +93,7 @@ pub fn check_targets(
 pub fn tilt(orientation: [f32; 4]) -> Real {
     let [w, x, y, z] = orientation.map(|v| v as Real);
     let norm_sq = w * w + x * x + y * y + z * z;
-    if !(norm_sq > 0.0) || !norm_sq.is_finite() {
+    if norm_sq.is_nan() || norm_sq <= 0.0 || norm_sq.is_infinite() {
         return PI;
     }
     // z component of R·ẑ: 1 − 2(x² + y²) for a unit quaternion.
