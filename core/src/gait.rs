@@ -347,6 +347,11 @@ impl Gait {
         })
     }
 
+    /// When the current cycle began (the gait's start, before its first cycle ends).
+    pub fn start(&self) -> Instant {
+        self.cycle_start
+    }
+
     /// Which gait this is.
     pub fn kind(&self) -> GaitKind {
         self.kind

@@ -5,9 +5,23 @@
 #![forbid(unsafe_code)]
 
 use std::io::Write;
+use std::net::{SocketAddr, ToSocketAddrs};
+use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
 
-use clap::{Parser, Subcommand};
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand, ValueEnum};
+use untether_core::protocol::{
+    Behaviour, BehaviourRequest, Exercise, Gait, Message, Outcome, StatusQuery, Walk,
+};
+use untether_shell::config::Config;
+use untether_shell::link::{RobotLink, UdpRobotLink};
+use untether_shell::operator::{self, OperatorServer};
+use untether_shell::plan::parse_step;
+use untether_shell::runner;
 
 /// untether: onboard software for a LittleDog-class quadruped.
 #[derive(Parser)]
@@ -21,12 +35,94 @@ struct Cli {
 enum Command {
     /// Run the core's self-test: one line per check, then a summary; exit 1 on failure.
     Selftest,
+    /// Run the 100 Hz controller against a robot (or the HIL).
+    Run {
+        /// The robot link, HOST:PORT.
+        #[arg(long)]
+        robot: String,
+        /// Configuration file (TOML; docs/configuration.md).
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
+        /// Behaviours to run in order: NAME[,key=value...], e.g. stand,for=2 or
+        /// walk,gait=crawl,steps=40,steer=0.3.
+        #[arg(long = "behaviour", value_name = "ITEM")]
+        behaviours: Vec<String>,
+        /// UDP port for operator messages (default from the configuration).
+        #[arg(long)]
+        operator_port: Option<u16>,
+        /// Stop after this many seconds.
+        #[arg(long, value_name = "SECONDS")]
+        duration: Option<f64>,
+    },
+    /// Send an operator message to a running `untether run`.
+    Ctl {
+        /// The onboard computer's operator port, HOST:PORT.
+        #[arg(long)]
+        to: String,
+        /// What to ask.
+        action: Action,
+        /// Walk: the gait.
+        #[arg(long, value_enum, default_value_t = GaitArg::Crawl)]
+        gait: GaitArg,
+        /// Walk: forward speed, m/s (default: the gait's configured speed).
+        #[arg(long)]
+        speed: Option<f32>,
+        /// Walk: steering in [-1, 1], positive turns left.
+        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+        steer: f32,
+        /// Sway (m) or wiggle (scale) amplitude.
+        #[arg(long)]
+        amplitude: Option<f32>,
+        /// Sway or wiggle period, s.
+        #[arg(long)]
+        period: Option<f32>,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Action {
+    Stand,
+    Walk,
+    Sway,
+    Wiggle,
+    Crouch,
+    Stop,
+    Status,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum GaitArg {
+    Crawl,
+    Trot,
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    match cli.command {
-        Command::Selftest => selftest(),
+    let result = match cli.command {
+        Command::Selftest => return selftest(),
+        Command::Run {
+            robot,
+            config,
+            behaviours,
+            operator_port,
+            duration,
+        } => run(&robot, config, &behaviours, operator_port, duration),
+        Command::Ctl {
+            to,
+            action,
+            gait,
+            speed,
+            steer,
+            amplitude,
+            period,
+        } => ctl(&to, action, gait, speed, steer, amplitude, period),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("untether: {e:#}");
+            ExitCode::from(2)
+        }
     }
 }
 
@@ -41,4 +137,156 @@ fn selftest() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+fn resolve(address: &str, what: &str) -> Result<SocketAddr> {
+    address
+        .to_socket_addrs()
+        .with_context(|| format!("{what} {address:?}: not HOST:PORT"))?
+        .next()
+        .with_context(|| format!("{what} {address:?}: no such host"))
+}
+
+fn run(
+    robot: &str,
+    config: Option<PathBuf>,
+    behaviours: &[String],
+    operator_port: Option<u16>,
+    duration: Option<f64>,
+) -> Result<ExitCode> {
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .init();
+    let config = match config {
+        Some(path) => Config::load(&path)?,
+        None => Config::default(),
+    };
+    let plan = behaviours
+        .iter()
+        .map(|b| parse_step(b, &config))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(anyhow::Error::msg)
+        .context("--behaviour")?;
+    let duration = match duration {
+        Some(d) if d.is_finite() && d > 0.0 => Some(Duration::from_secs_f64(d)),
+        Some(d) => bail!("--duration: must be a positive number of seconds, got {d}"),
+        None => None,
+    };
+    let robot = resolve(robot, "--robot")?;
+    let mut operator_config = config.operator;
+    if let Some(port) = operator_port {
+        operator_config.port = port;
+    }
+    let mut server = OperatorServer::bind(SocketAddr::from(([127, 0, 0, 1], operator_config.port)))
+        .context("cannot open the operator port")?;
+    let session = std::process::id();
+    let mut link = UdpRobotLink::connect(
+        robot,
+        Duration::from_secs_f64(config.link.handshake_timeout),
+        session,
+    )?;
+    println!(
+        "untether {}: robot {robot} (protocol {}), operator listens on udp {}",
+        env!("CARGO_PKG_VERSION"),
+        untether_core::protocol::VERSION,
+        server.local_addr()?
+    );
+    let stop = Arc::new(AtomicBool::new(false));
+    let summary = runner::run(
+        &config,
+        &mut link,
+        Some(&mut server),
+        &plan,
+        duration,
+        &stop,
+        |_, _| {},
+    )?;
+    let l = link.counters();
+    println!(
+        "untether: {} ticks, {} overruns ({:.2} %), worst jitter {} µs; states {} ({} missing, {} stale), commands {}, safety refusals {}; ended in {:?}",
+        summary.ticks,
+        summary.overruns,
+        100.0 * summary.overruns as f64 / summary.ticks.max(1) as f64,
+        summary.worst_jitter_us,
+        l.states,
+        l.missing,
+        l.stale,
+        l.commands,
+        summary.violations,
+        summary.behaviour
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn ctl(
+    to: &str,
+    action: Action,
+    gait: GaitArg,
+    speed: Option<f32>,
+    steer: f32,
+    amplitude: Option<f32>,
+    period: Option<f32>,
+) -> Result<ExitCode> {
+    let to = resolve(to, "--to")?;
+    let defaults = Config::default();
+    let request_id = std::process::id();
+    let behaviour = match action {
+        Action::Status => None,
+        Action::Stand => Some(Behaviour::Stand),
+        Action::Crouch => Some(Behaviour::Crouch),
+        Action::Stop => Some(Behaviour::Stop),
+        Action::Walk => {
+            let (gait, section) = match gait {
+                GaitArg::Crawl => (Gait::Crawl, &defaults.crawl),
+                GaitArg::Trot => (Gait::Trot, &defaults.trot),
+            };
+            let speed = speed.unwrap_or((section.step_length / section.period) as f32);
+            Some(Behaviour::Walk(Walk {
+                gait,
+                speed,
+                steering: steer,
+            }))
+        }
+        Action::Sway | Action::Wiggle => {
+            let base = if matches!(action, Action::Sway) {
+                defaults.sway
+            } else {
+                defaults.wiggle
+            };
+            let e = Exercise {
+                amplitude: amplitude.unwrap_or(base.amplitude as f32),
+                period: period.unwrap_or(base.period as f32),
+            };
+            Some(if matches!(action, Action::Sway) {
+                Behaviour::Sway(e)
+            } else {
+                Behaviour::Wiggle(e)
+            })
+        }
+    };
+    let message = match behaviour {
+        Some(behaviour) => Message::Behaviour(BehaviourRequest {
+            request_id,
+            behaviour,
+        }),
+        None => Message::StatusQuery(StatusQuery { request_id }),
+    };
+    let status = operator::request(to, &message, Duration::from_secs(2))?;
+    println!(
+        "{:?}: behaviour {:?}, loop {} Hz, jitter {} µs, overruns {}, link loss {:.1} %, battery {:.2} V, faults {:#x}",
+        status.outcome,
+        status.behaviour,
+        status.loop_rate,
+        status.jitter,
+        status.overruns,
+        100.0 * status.link_loss,
+        status.battery_voltage,
+        status.faults.0
+    );
+    Ok(if status.outcome == Outcome::Accepted {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
 }

@@ -1,20 +1,31 @@
 //! The std side of untether's onboard stack.
 //!
-//! This crate will hold everything of the onboard computer that needs an operating
-//! system, built on the allocation-free `untether-core`:
-//! - links: the robot link over UDP (a `RobotLink` trait with the UDP implementation
-//!   the HIL and a real robot's adapter share), operator messages, motion capture,
-//!   serial ports (COBS-framed, through `serialport`);
-//! - camera sources (V4L2, files, the HIL's stream), calibration (intrinsics,
-//!   body→camera extrinsics, latency) and vision through OpenCV;
-//! - ground mapping, footstep planning, line following and marker navigation;
-//! - the 100 Hz control loop, behaviours, configuration (TOML) and recording (MCAP).
+//! Built on the allocation-free `untether-core`, this crate holds everything of the
+//! onboard computer that needs an operating system:
+//! - [`config`]: the TOML configuration, every key checked;
+//! - [`controller`]: the behaviours (stand, walk, sway, wiggle, crouch, stop) and
+//!   the safety check of every command, without sockets or a clock;
+//! - [`link`]: the robot link (a `RobotLink` trait, its UDP implementation with the
+//!   version handshake);
+//! - [`operator`]: operator messages over UDP, both ends;
+//! - [`runner`]: the 100 Hz loop on a monotonic deadline schedule;
+//! - [`plan`]: behaviour sequences from the command line.
+//!
+//! Later: camera sources, calibration and vision (OpenCV), mapping, planning,
+//! serial links, recording (MCAP).
 //!
 //! It must not contain the world: `untether-hil` is reached only over sockets, never
 //! imported, exactly as the real robot is. Algorithms that a microcontroller could
 //! run belong in `untether-core`, not here.
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
+
+pub mod config;
+pub mod controller;
+pub mod link;
+pub mod operator;
+pub mod plan;
+pub mod runner;
 
 use untether_core::selftest::{self, Check, Summary};
 

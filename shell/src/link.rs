@@ -1,0 +1,211 @@
+//! The robot link: how the onboard computer reaches the robot's low-level computer.
+//!
+//! [`RobotLink`] is the interface the control loop uses; [`UdpRobotLink`] speaks the
+//! core protocol over UDP, to the HIL now and to a real robot's adapter later. It
+//! starts with the version handshake and refuses to go on, naming both versions,
+//! when the robot speaks another.
+
+use std::io;
+use std::net::{SocketAddr, UdpSocket};
+use std::time::{Duration, Instant};
+
+use untether_core::protocol::{self, Command, Hello, MAX_FRAME, Message, Peer, State, VERSION};
+
+/// What the control loop needs of a robot link.
+pub trait RobotLink {
+    /// Sends a command.
+    fn send(&mut self, command: &Command) -> io::Result<()>;
+    /// The next state received, without waiting; `None` if none is waiting.
+    fn try_receive(&mut self) -> io::Result<Option<State>>;
+    /// What the link has counted.
+    fn counters(&self) -> LinkCounters;
+}
+
+/// What the link saw.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct LinkCounters {
+    /// States received and taken.
+    pub states: u64,
+    /// States dropped as duplicates or out of order (sequence not above the newest).
+    pub stale: u64,
+    /// States missing: gaps in the sequence numbers.
+    pub missing: u64,
+    /// Datagrams that did not decode, or were not states.
+    pub dropped: u64,
+    /// Commands sent.
+    pub commands: u64,
+}
+
+/// Why the link could not be opened.
+#[derive(Debug, thiserror::Error)]
+pub enum LinkError {
+    /// A socket operation failed.
+    #[error("robot link: {0}")]
+    Io(#[from] io::Error),
+    /// Nothing answered the Hello in time.
+    #[error(
+        "robot link: no answer from {robot} within {timeout:?} (is the robot or the HIL running?)"
+    )]
+    NoAnswer {
+        /// Where the Hello went.
+        robot: SocketAddr,
+        /// How long we waited.
+        timeout: Duration,
+    },
+    /// The robot speaks another protocol version.
+    #[error("robot link: {robot} speaks protocol version {theirs}, this untether speaks {ours}")]
+    VersionMismatch {
+        /// The robot.
+        robot: SocketAddr,
+        /// Our version.
+        ours: u8,
+        /// Theirs.
+        theirs: u8,
+    },
+}
+
+/// The robot link over UDP.
+pub struct UdpRobotLink {
+    socket: UdpSocket,
+    robot: SocketAddr,
+    newest: Option<u32>,
+    counters: LinkCounters,
+    pending: Vec<State>,
+}
+
+impl UdpRobotLink {
+    /// Opens the link: sends Hello (again every 100 ms) until the robot answers or
+    /// `timeout` passes.
+    pub fn connect(robot: SocketAddr, timeout: Duration, session: u32) -> Result<Self, LinkError> {
+        let bind: SocketAddr = if robot.is_ipv4() {
+            "0.0.0.0:0"
+        } else {
+            "[::]:0"
+        }
+        .parse()
+        .map_err(|_| io::Error::other("bad bind address"))?;
+        let socket = UdpSocket::bind(bind)?;
+        socket.connect(robot)?;
+        let hello = Message::Hello(Hello {
+            protocol_version: VERSION,
+            peer: Peer::Onboard,
+            session,
+        });
+        let mut buffer = [0u8; MAX_FRAME];
+        let frame = protocol::encode(&hello, &mut buffer)
+            .map_err(|e| io::Error::new(io::ErrorKind::InvalidData, e))?
+            .to_vec();
+        let started = Instant::now();
+        let mut link = UdpRobotLink {
+            socket,
+            robot,
+            newest: None,
+            counters: LinkCounters::default(),
+            pending: Vec::new(),
+        };
+        while started.elapsed() < timeout {
+            // The robot may not be up yet: a refusal is a reason to try again.
+            match link.socket.send(&frame) {
+                Ok(_) => {}
+                Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => {}
+                Err(e) => return Err(e.into()),
+            }
+            let answer_by = Instant::now() + Duration::from_millis(100);
+            while Instant::now() < answer_by {
+                link.socket
+                    .set_read_timeout(Some(Duration::from_millis(20)))?;
+                let mut datagram = [0u8; MAX_FRAME];
+                let len = match link.socket.recv(&mut datagram) {
+                    Ok(len) => len,
+                    Err(e)
+                        if matches!(
+                            e.kind(),
+                            io::ErrorKind::WouldBlock
+                                | io::ErrorKind::TimedOut
+                                | io::ErrorKind::ConnectionRefused
+                        ) =>
+                    {
+                        continue;
+                    }
+                    Err(e) => return Err(e.into()),
+                };
+                match protocol::decode(&datagram[..len]) {
+                    Ok(Message::Hello(h)) if h.protocol_version == VERSION => {
+                        link.socket.set_nonblocking(true)?;
+                        return Ok(link);
+                    }
+                    Ok(Message::Hello(h)) => {
+                        return Err(LinkError::VersionMismatch {
+                            robot,
+                            ours: VERSION,
+                            theirs: h.protocol_version,
+                        });
+                    }
+                    // A state from before our Hello was answered: keep it.
+                    Ok(Message::State(s)) => link.take(s),
+                    _ => link.counters.dropped += 1,
+                }
+            }
+        }
+        Err(LinkError::NoAnswer { robot, timeout })
+    }
+
+    fn take(&mut self, state: State) {
+        match self.newest {
+            Some(n) if state.sequence <= n => self.counters.stale += 1,
+            _ => {
+                if let Some(n) = self.newest {
+                    self.counters.missing += u64::from(state.sequence - n - 1);
+                }
+                self.newest = Some(state.sequence);
+                self.counters.states += 1;
+                self.pending.push(state);
+            }
+        }
+    }
+
+    /// The robot's address.
+    pub fn robot(&self) -> SocketAddr {
+        self.robot
+    }
+}
+
+impl RobotLink for UdpRobotLink {
+    fn send(&mut self, command: &Command) -> io::Result<()> {
+        let mut buffer = [0u8; MAX_FRAME];
+        let frame = protocol::encode(&Message::Command(*command), &mut buffer)
+            .map_err(|e| io::Error::new(io::ErrorKind::InvalidData, e))?;
+        match self.socket.send(frame) {
+            Ok(_) => {
+                self.counters.commands += 1;
+                Ok(())
+            }
+            // The robot went away for a moment; the loop goes on and its watchdog acts.
+            Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => Ok(()),
+            Err(e) => Err(e),
+        }
+    }
+
+    fn try_receive(&mut self) -> io::Result<Option<State>> {
+        let mut datagram = [0u8; MAX_FRAME];
+        loop {
+            if !self.pending.is_empty() {
+                return Ok(Some(self.pending.remove(0)));
+            }
+            let len = match self.socket.recv(&mut datagram) {
+                Ok(len) => len,
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => return Ok(None),
+                Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => return Ok(None),
+                Err(e) => return Err(e),
+            };
+            match protocol::decode(&datagram[..len]) {
+                Ok(Message::State(s)) => self.take(s),
+                _ => self.counters.dropped += 1,
+            }
+        }
+    }
+
+    fn counters(&self) -> LinkCounters {
+        self.counters
+    }
+}

@@ -1,0 +1,169 @@
+//! Behaviour sequences from the command line: `untether run --behaviour stand,for=2
+//! --behaviour walk,gait=crawl,steps=40 --behaviour stop`.
+//!
+//! Each item is a behaviour name, then `key=value` pairs: `for=SECONDS` or
+//! `steps=N` (walk: gait cycles) end it and start the next; an item without either
+//! runs until an operator switches or the run ends. Parameters: walk `gait`
+//! (crawl|trot), `speed` (m/s), `steer` ([-1, 1]); sway and wiggle `amplitude`,
+//! `period`. Omitted parameters come from the configuration.
+
+use std::time::Duration;
+
+use untether_core::protocol::{Behaviour, Exercise, Gait, Walk};
+
+use crate::config::Config;
+
+/// When an item ends.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Until {
+    /// Until something else switches.
+    Switched,
+    /// After this long.
+    Elapsed(Duration),
+    /// After this many gait cycles (walk only).
+    Steps(u64),
+}
+
+/// One item of a plan.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlanStep {
+    /// The behaviour.
+    pub behaviour: Behaviour,
+    /// When it ends.
+    pub until: Until,
+}
+
+/// Parses one `--behaviour` argument; the error names the bad part.
+pub fn parse_step(text: &str, config: &Config) -> Result<PlanStep, String> {
+    let mut parts = text.split(',');
+    let name = parts.next().unwrap_or_default().trim();
+    let mut until = Until::Switched;
+    let mut gait = Gait::Crawl;
+    let (mut speed, mut steer, mut amplitude, mut period) = (None, 0.0f32, None, None);
+    for part in parts {
+        let (key, value) = part
+            .split_once('=')
+            .ok_or_else(|| format!("{text:?}: expected key=value, got {part:?}"))?;
+        let number = || {
+            value
+                .parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| format!("{text:?}: {key} must be a number, got {value:?}"))
+        };
+        match key {
+            "for" => {
+                let s = number()?;
+                if s <= 0.0 {
+                    return Err(format!("{text:?}: for must be > 0 s, got {s}"));
+                }
+                until = Until::Elapsed(Duration::from_secs_f64(s));
+            }
+            "steps" => {
+                let n = value.parse::<u64>().map_err(|_| {
+                    format!("{text:?}: steps must be a whole number, got {value:?}")
+                })?;
+                until = Until::Steps(n);
+            }
+            "gait" => {
+                gait = match value {
+                    "crawl" => Gait::Crawl,
+                    "trot" => Gait::Trot,
+                    _ => {
+                        return Err(format!(
+                            "{text:?}: gait must be crawl or trot, got {value:?}"
+                        ));
+                    }
+                }
+            }
+            "speed" => speed = Some(number()? as f32),
+            "steer" => steer = number()? as f32,
+            "amplitude" => amplitude = Some(number()? as f32),
+            "period" => period = Some(number()? as f32),
+            _ => return Err(format!("{text:?}: unknown key {key:?}")),
+        }
+    }
+    let behaviour = match name {
+        "stand" => Behaviour::Stand,
+        "crouch" => Behaviour::Crouch,
+        "stop" => Behaviour::Stop,
+        "walk" => {
+            let section = match gait {
+                Gait::Crawl => &config.crawl,
+                Gait::Trot => &config.trot,
+            };
+            let default_speed = (section.step_length / section.period) as f32;
+            Behaviour::Walk(Walk {
+                gait,
+                speed: speed.unwrap_or(default_speed),
+                steering: steer,
+            })
+        }
+        "sway" | "wiggle" => {
+            let base = if name == "sway" {
+                config.sway
+            } else {
+                config.wiggle
+            };
+            let e = Exercise {
+                amplitude: amplitude.unwrap_or(base.amplitude as f32),
+                period: period.unwrap_or(base.period as f32),
+            };
+            if name == "sway" {
+                Behaviour::Sway(e)
+            } else {
+                Behaviour::Wiggle(e)
+            }
+        }
+        other => {
+            return Err(format!(
+                "{text:?}: unknown behaviour {other:?} (stand, walk, sway, wiggle, crouch, stop)"
+            ));
+        }
+    };
+    if matches!(until, Until::Steps(_)) && !matches!(behaviour, Behaviour::Walk(_)) {
+        return Err(format!("{text:?}: steps= is for walk only"));
+    }
+    Ok(PlanStep { behaviour, until })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn items_parse_with_defaults_and_errors_name_the_part() {
+        let c = Config::default();
+        let walk = parse_step("walk,gait=crawl,steps=40,steer=0.3", &c).unwrap();
+        assert_eq!(walk.until, Until::Steps(40));
+        let Behaviour::Walk(w) = walk.behaviour else {
+            panic!()
+        };
+        assert_eq!((w.gait, w.steering), (Gait::Crawl, 0.3));
+        assert!((f64::from(w.speed) - 0.08 / 2.4).abs() < 1e-6);
+        assert_eq!(
+            parse_step("stand,for=2", &c).unwrap().until,
+            Until::Elapsed(Duration::from_secs(2))
+        );
+        assert!(
+            parse_step("fly", &c)
+                .unwrap_err()
+                .contains("unknown behaviour \"fly\"")
+        );
+        assert!(
+            parse_step("walk,gait=gallop", &c)
+                .unwrap_err()
+                .contains("crawl or trot")
+        );
+        assert!(
+            parse_step("stand,steps=3", &c)
+                .unwrap_err()
+                .contains("walk only")
+        );
+        assert!(
+            parse_step("walk,speed=fast", &c)
+                .unwrap_err()
+                .contains("speed must be a number")
+        );
+    }
+}
