@@ -362,6 +362,11 @@ impl Gait {
         self.params
     }
 
+    /// The parameters the next cycle will use (the pending ones, else those in force).
+    pub fn next_params(&self) -> GaitParams {
+        self.pending.unwrap_or(self.params)
+    }
+
     /// New parameters, in force from the next cycle boundary.
     pub fn set_params(&mut self, params: GaitParams) -> Result<(), GaitError> {
         params.validate()?;

@@ -204,10 +204,11 @@ fn run(
     )?;
     let l = link.counters();
     println!(
-        "untether: {} ticks, {} overruns ({:.2} %), worst jitter {} µs; states {} ({} missing, {} stale), commands {}, safety refusals {}; ended in {:?}",
+        "untether: {} ticks, {} overruns ({:.2} %), {} slots skipped by late wake-ups, worst jitter {} µs; states {} ({} missing, {} stale), commands {}, safety refusals {}; ended in {:?}",
         summary.ticks,
         summary.overruns,
         100.0 * summary.overruns as f64 / summary.ticks.max(1) as f64,
+        summary.skipped,
         summary.worst_jitter_us,
         l.states,
         l.missing,

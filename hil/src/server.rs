@@ -212,13 +212,16 @@ impl Server {
         }
     }
 
-    /// Real time: receives and delivers datagrams until `deadline`.
+    /// Real time: receives and delivers datagrams until `deadline`. Even when the
+    /// HIL is behind (a deadline already past), what has arrived is taken first, so a
+    /// stalled HIL catching up does not starve the robot of its commands.
     fn serve_until(
         &mut self,
         deadline: Instant,
         started: Instant,
         stop: &AtomicBool,
     ) -> io::Result<()> {
+        self.drain(started)?;
         loop {
             self.deliver(started)?;
             let now = Instant::now();
@@ -260,7 +263,9 @@ impl Server {
 
     /// Reads datagrams for up to `wait`, passing each to the inbound fault injector.
     fn receive_for(&mut self, wait: Duration, started: Instant) -> io::Result<()> {
-        self.robot.set_read_timeout(Some(wait))?;
+        if !wait.is_zero() {
+            self.robot.set_read_timeout(Some(wait))?;
+        }
         let mut buffer = [0u8; MAX_FRAME + 64];
         loop {
             match self.robot.recv_from(&mut buffer) {
@@ -292,6 +297,14 @@ impl Server {
         }
         self.accept_subscribers();
         Ok(())
+    }
+
+    /// Takes every datagram already waiting, without waiting for more.
+    fn drain(&mut self, started: Instant) -> io::Result<()> {
+        self.robot.set_nonblocking(true)?;
+        let result = self.receive_for(Duration::ZERO, started);
+        self.robot.set_nonblocking(false)?;
+        result
     }
 
     fn accept_subscribers(&mut self) {

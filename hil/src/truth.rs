@@ -89,3 +89,56 @@ impl<W: Write> TruthLog<W> {
         self.out.flush()
     }
 }
+
+/// One row of a truth log, as read back.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TruthRow {
+    /// Simulated time, s.
+    pub time: f64,
+    /// Body position, m.
+    pub position: [f64; 3],
+    /// Body yaw, rad.
+    pub yaw: f64,
+    /// Body tilt from vertical, rad.
+    pub tilt: f64,
+    /// The state's fault bits.
+    pub faults: u32,
+}
+
+/// Reads a truth log (complete rows only: the HIL may be writing it still).
+pub fn read(path: &std::path::Path) -> Vec<TruthRow> {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let columns = HEADER.split(',').count();
+    text.lines()
+        .skip(1)
+        .filter_map(|line| {
+            let v: Vec<&str> = line.split(',').collect();
+            if v.len() != columns {
+                return None;
+            }
+            let f = |i: usize| v[i].parse::<f64>().ok();
+            let (qw, qx, qy, qz) = (f(6)?, f(7)?, f(8)?, f(9)?);
+            let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                qw, qx, qy, qz,
+            ));
+            Some(TruthRow {
+                time: f(0)? * 1e-6,
+                position: [f(3)?, f(4)?, f(5)?],
+                yaw: q.euler_angles().2,
+                tilt: (q * nalgebra::Vector3::z()).z.clamp(-1.0, 1.0).acos(),
+                faults: v[columns - 1].parse().ok()?,
+            })
+        })
+        .collect()
+}
+
+/// Heading change along rows, unwrapped, degrees.
+pub fn heading_change(rows: &[TruthRow]) -> f64 {
+    rows.windows(2)
+        .map(|w| {
+            let d = w[1].yaw - w[0].yaw + std::f64::consts::PI;
+            d.rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+        })
+        .sum::<f64>()
+        .to_degrees()
+}

@@ -27,7 +27,12 @@ const FALL_CONFIRM_TICKS: u32 = 5;
 #[derive(Clone, Debug)]
 enum Running {
     Stand,
-    Walk { gait: Box<Gait>, request: Walk },
+    Walk {
+        gait: Box<Gait>,
+        request: Walk,
+        /// The heading the walk holds (rad), from the robot's yaw when it began.
+        heading: Option<f64>,
+    },
     Sway(Exercise),
     Wiggle(Exercise),
     Crouch,
@@ -85,6 +90,42 @@ pub struct Controller {
 fn smooth(s: Real) -> Real {
     let s = s.clamp(0.0, 1.0);
     0.5 - 0.5 * (core::f64::consts::PI * s).cos()
+}
+
+/// Steering per radian of heading error. The correction acts a cycle after it is
+/// measured (new steering waits for the cycle boundary); at the default turn rate
+/// this gain makes that loop critically damped (a quarter of the error per cycle).
+const HEADING_GAIN: f64 = 1.0;
+
+/// The body's yaw from an orientation quaternion `[w, x, y, z]`, rad.
+fn yaw_of(q: [f32; 4]) -> f64 {
+    let [w, x, y, z] = q.map(f64::from);
+    (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
+}
+
+/// Walks hold their heading with the robot's attitude: the requested steering sets
+/// a turn rate, the heading to hold integrates it, and the gait's steering is the
+/// request plus a correction toward that heading (in force from the next cycle).
+/// Without it, slip and backlash turn an open-loop crawl by degrees per metre.
+fn hold_heading(
+    gait: &mut Gait,
+    request: &Walk,
+    heading: &mut Option<f64>,
+    state: &State,
+    dt: f64,
+) {
+    let yaw = yaw_of(state.orientation);
+    let params = gait.next_params();
+    let requested = f64::from(request.steering);
+    let target = heading.get_or_insert(yaw);
+    *target += requested * params.max_turn / params.period * dt;
+    let error = (*target - yaw + core::f64::consts::PI).rem_euclid(core::f64::consts::TAU)
+        - core::f64::consts::PI;
+    let steering = (requested + HEADING_GAIN * error).clamp(-1.0, 1.0);
+    if (steering - params.steering).abs() > 0.01 {
+        // Within range by the clamp; a refusal would leave the last steering.
+        let _ = gait.set_params(untether_core::gait::GaitParams { steering, ..params });
+    }
 }
 
 impl Controller {
@@ -180,7 +221,7 @@ impl Controller {
                 }
                 // Already walking this gait: new speed and steering from the next cycle.
                 if let Some(Active {
-                    running: Running::Walk { gait, request },
+                    running: Running::Walk { gait, request, .. },
                     ..
                 }) = &mut self.active
                     && gait.kind() == kind
@@ -197,6 +238,7 @@ impl Controller {
                     Ok(gait) => Running::Walk {
                         gait: Box::new(gait),
                         request: w,
+                        heading: None,
                     },
                     Err(_) => return Outcome::Refused(Refusal::OutOfRange),
                 }
@@ -288,6 +330,8 @@ impl Controller {
         }
         let mut active = self.active.take()?;
         let elapsed = (now - active.since).secs();
+        let dt = self.last_tick.map(|t| (now - t).secs());
+        self.last_tick = Some(now);
         let mut sample = None;
         let targets = if elapsed < active.blend {
             let first = self.posture(&mut active, now, true);
@@ -296,15 +340,19 @@ impl Controller {
                 std::array::from_fn(|i| active.from[i] + (to[i] - active.from[i]) * s)
             })
         } else {
-            if let Running::Walk { gait, .. } = &mut active.running {
+            if let Running::Walk {
+                gait,
+                request,
+                heading,
+            } = &mut active.running
+            {
+                hold_heading(gait, request, heading, state, dt.unwrap_or(0.0));
                 sample = Some(gait.sample(now));
             }
             self.posture(&mut active, now, false)
         };
         let kind = active.kind;
         self.active = Some(active);
-        let dt = self.last_tick.map(|t| (now - t).secs());
-        self.last_tick = Some(now);
         let mut violation = None;
         let chosen = match targets {
             Some(q) => {
@@ -369,7 +417,11 @@ mod tests {
     }
 
     fn walk(steering: f32, speed: f32) -> Behaviour {
-        Behaviour::Walk(Walk { gait: WireGait::Crawl, speed, steering })
+        Behaviour::Walk(Walk {
+            gait: WireGait::Crawl,
+            speed,
+            steering,
+        })
     }
 
     #[test]
@@ -380,8 +432,14 @@ mod tests {
         let behaviours = [
             Behaviour::Stand,
             walk(0.0, 0.033),
-            Behaviour::Sway(Exercise { amplitude: 0.03, period: 2.0 }),
-            Behaviour::Wiggle(Exercise { amplitude: 1.0, period: 6.0 }),
+            Behaviour::Sway(Exercise {
+                amplitude: 0.03,
+                period: 2.0,
+            }),
+            Behaviour::Wiggle(Exercise {
+                amplitude: 1.0,
+                period: 6.0,
+            }),
             Behaviour::Crouch,
         ];
         let mut t = 10;
@@ -401,7 +459,10 @@ mod tests {
                 t += 10;
                 last = c.tick(at(t), &s).unwrap().command.targets.map(f64::from);
             }
-            assert!(joint_distance(&last, &CROUCH) < 1e-5, "{b:?} did not end crouched");
+            assert!(
+                joint_distance(&last, &CROUCH) < 1e-5,
+                "{b:?} did not end crouched"
+            );
             t += 10;
         }
     }
@@ -409,11 +470,26 @@ mod tests {
     #[test]
     fn out_of_range_requests_are_refused_and_nothing_changes() {
         let mut c = Controller::new(Config::default());
-        assert_eq!(c.request(&walk(1.5, 0.03), at(0)), Outcome::Refused(Refusal::OutOfRange));
-        assert_eq!(c.request(&walk(0.0, 1.0), at(0)), Outcome::Refused(Refusal::OutOfRange));
-        assert_eq!(c.request(&walk(0.0, -0.01), at(0)), Outcome::Refused(Refusal::OutOfRange));
-        let sway = Behaviour::Sway(Exercise { amplitude: 0.2, period: 2.0 });
-        assert_eq!(c.request(&sway, at(0)), Outcome::Refused(Refusal::OutOfRange));
+        assert_eq!(
+            c.request(&walk(1.5, 0.03), at(0)),
+            Outcome::Refused(Refusal::OutOfRange)
+        );
+        assert_eq!(
+            c.request(&walk(0.0, 1.0), at(0)),
+            Outcome::Refused(Refusal::OutOfRange)
+        );
+        assert_eq!(
+            c.request(&walk(0.0, -0.01), at(0)),
+            Outcome::Refused(Refusal::OutOfRange)
+        );
+        let sway = Behaviour::Sway(Exercise {
+            amplitude: 0.2,
+            period: 2.0,
+        });
+        assert_eq!(
+            c.request(&sway, at(0)),
+            Outcome::Refused(Refusal::OutOfRange)
+        );
         assert_eq!(c.behaviour(), BehaviourKind::Idle);
     }
 
@@ -432,7 +508,10 @@ mod tests {
         }
         assert!(fallen);
         assert_eq!(c.behaviour(), BehaviourKind::Stop);
-        assert_eq!(c.request(&Behaviour::Stand, at(200)), Outcome::Refused(Refusal::NotNow));
+        assert_eq!(
+            c.request(&Behaviour::Stand, at(200)),
+            Outcome::Refused(Refusal::NotNow)
+        );
         assert_eq!(c.request(&Behaviour::Crouch, at(200)), Outcome::Accepted);
     }
 }

@@ -1,12 +1,17 @@
 //! The 100 Hz control loop.
 //!
-//! Ticks run on a monotonic deadline schedule: tick k is due at start + k × 10 ms,
+//! Ticks run on a monotonic deadline schedule: slot k is due at start + k × 10 ms,
 //! whatever the previous tick took, so lateness does not accumulate. Each tick the
 //! loop takes the newest robot state, answers operator messages, advances the
-//! command-line plan, asks the [`Controller`] for the command and sends it. It
-//! measures its own period jitter (how late each tick starts) and counts overruns
-//! (ticks whose work ran past the next deadline), and logs a status line once a
-//! second.
+//! command-line plan, asks the [`Controller`] for the command and sends it.
+//!
+//! It measures itself three ways: *jitter*, how late each tick starts after its
+//! deadline; *overruns*, ticks whose own work took longer than the period (the
+//! computer is too slow for the loop); and *skipped* slots, deadlines that passed
+//! while the operating system had not woken the loop (a late wake-up of more than a
+//! period runs one tick, not a burst of stale ones). The controller's clock counts
+//! ticks, so a late wake-up pauses the behaviour rather than making it jump. It logs
+//! a status line once a second.
 
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -30,8 +35,10 @@ pub const PERIOD: Duration = Duration::from_millis(10);
 pub struct RunSummary {
     /// Ticks run.
     pub ticks: u64,
-    /// Ticks whose work ran past the next deadline.
+    /// Ticks whose own work took longer than the period.
     pub overruns: u64,
+    /// Deadlines skipped because the loop was woken more than a period late.
+    pub skipped: u64,
     /// Latest start of a tick after its deadline, µs.
     pub worst_jitter_us: u64,
     /// The link's counters.
@@ -69,6 +76,7 @@ pub fn run(
     let mut summary = RunSummary {
         ticks: 0,
         overruns: 0,
+        skipped: 0,
         worst_jitter_us: 0,
         link: link.counters(),
         violations: 0,
@@ -80,17 +88,28 @@ pub fn run(
     let mut window = Window::default();
     let mut last_status = 0u64;
     let mut last_window = Window::default();
+    let mut slot: u32 = 0;
     loop {
-        let due = started + PERIOD * summary.ticks as u32;
+        let due = started + PERIOD * slot;
         let now_wall = WallClock::now();
         if now_wall < due {
             std::thread::sleep(due - now_wall);
         }
         let woke = WallClock::now();
+        // Woken more than a period late: run this tick in the current slot.
+        let current = ((woke - started).as_micros() / PERIOD.as_micros()) as u32;
+        if current > slot {
+            summary.skipped += u64::from(current - slot);
+            slot = current;
+        }
+        slot += 1;
         let jitter = micros(woke.saturating_duration_since(due));
         summary.worst_jitter_us = summary.worst_jitter_us.max(jitter);
         window.worst_jitter_us = window.worst_jitter_us.max(jitter);
-        let now = Instant::from_micros(micros(woke - started));
+        // The controller's clock advances one period per tick run: when the system
+        // wakes the loop late, behaviours pause for the gap instead of jumping
+        // ahead (a jump would move a swinging foot centimetres in one command).
+        let now = Instant::from_micros(summary.ticks * micros(PERIOD));
         if stop.load(Ordering::Relaxed) || duration.is_some_and(|d| woke - started >= d) {
             break;
         }
@@ -186,10 +205,11 @@ pub fn run(
                 0.0
             };
             tracing::info!(
-                "status: loop {} Hz, jitter ≤ {} µs, overruns {}, link loss {:.1} %, battery {:.2} V, behaviour {:?}",
+                "status: loop {} Hz, jitter ≤ {} µs, overruns {}, skipped {}, link loss {:.1} %, battery {:.2} V, behaviour {:?}",
                 window.ticks,
                 window.worst_jitter_us,
                 summary.overruns,
+                summary.skipped,
                 100.0 * loss,
                 newest.as_ref().map_or(0.0, |s| s.battery_voltage),
                 controller.behaviour()
@@ -201,7 +221,7 @@ pub fn run(
                 ..Window::default()
             };
         }
-        if WallClock::now() > started + PERIOD * summary.ticks as u32 {
+        if woke.elapsed() > PERIOD {
             summary.overruns += 1;
         }
     }
@@ -246,4 +266,100 @@ fn status_reply(
 /// Where the operator server listens by default.
 pub fn operator_addr(config: &Config) -> SocketAddr {
     SocketAddr::from(([127, 0, 0, 1], config.operator.port))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Mutex;
+    use untether_core::protocol::{Behaviour, BehaviourRequest, Command, golden};
+
+    /// A robot that answers every tick with the same state and keeps the commands.
+    struct MockLink {
+        state: State,
+        fresh: bool,
+        commands: Arc<Mutex<Vec<Command>>>,
+    }
+
+    impl RobotLink for MockLink {
+        fn send(&mut self, command: &Command) -> std::io::Result<()> {
+            self.commands.lock().unwrap().push(*command);
+            self.fresh = true;
+            Ok(())
+        }
+        fn try_receive(&mut self) -> std::io::Result<Option<State>> {
+            if self.fresh || self.state.sequence == 0 {
+                self.fresh = false;
+                self.state.sequence += 1;
+                return Ok(Some(self.state));
+            }
+            Ok(None)
+        }
+        fn counters(&self) -> LinkCounters {
+            LinkCounters::default()
+        }
+    }
+
+    #[test]
+    fn an_operator_request_takes_effect_within_two_ticks() {
+        let Message::State(mut state) = golden::EXAMPLES[2].message else {
+            unreachable!()
+        };
+        state.sequence = 0;
+        state.faults = Faults::NONE;
+        let commands = Arc::new(Mutex::new(Vec::new()));
+        let mut link = MockLink {
+            state,
+            fresh: false,
+            commands: commands.clone(),
+        };
+        let mut server = OperatorServer::bind("127.0.0.1:0".parse().unwrap()).unwrap();
+        let to = server.local_addr().unwrap();
+        let plan = [crate::plan::parse_step("stand", &Config::default()).unwrap()];
+        let sent_after = Arc::new(Mutex::new(None));
+        let (watch, mark) = (commands.clone(), sent_after.clone());
+        let operator = std::thread::spawn(move || {
+            while watch.lock().unwrap().len() < 50 {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            // Record how many commands had gone out, then ask, all under the lock so
+            // no tick slips between the two.
+            let guard = watch.lock().unwrap();
+            *mark.lock().unwrap() = Some(guard.len());
+            let request = Message::Behaviour(BehaviourRequest {
+                request_id: 5,
+                behaviour: Behaviour::Crouch,
+            });
+            let mut buffer = [0u8; untether_core::protocol::MAX_FRAME];
+            let frame = untether_core::protocol::encode(&request, &mut buffer).unwrap();
+            let socket = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+            socket.send_to(frame, to).unwrap();
+            drop(guard);
+        });
+        let stop = Arc::new(AtomicBool::new(false));
+        run(
+            &Config::default(),
+            &mut link,
+            Some(&mut server),
+            &plan,
+            Some(Duration::from_secs(2)),
+            &stop,
+            |_, _| {},
+        )
+        .unwrap();
+        operator.join().unwrap();
+        let before = sent_after.lock().unwrap().expect("the request was sent");
+        let commands = commands.lock().unwrap();
+        let crouch_kp = Config::default().gains.crouch.kp as f32;
+        let switched = commands
+            .iter()
+            .position(|c| c.gains[0].kp == crouch_kp)
+            .expect("switched to crouch");
+        // The command at index `before` is the first tick after the request left.
+        assert!(
+            switched <= before + 1,
+            "switched {} ticks after the request",
+            switched + 1 - before
+        );
+    }
 }

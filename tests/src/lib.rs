@@ -256,3 +256,96 @@ pub fn walk(
         Some(q.map(|v| v as f32))
     })
 }
+
+/// A child process that is killed when dropped, so a failing test leaves nothing
+/// running.
+pub struct Process {
+    /// The child.
+    pub child: std::process::Child,
+    /// Its first line of standard output.
+    pub first_line: String,
+}
+
+impl Drop for Process {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Process {
+    /// Starts the workspace binary `name` with `args` and reads its first line.
+    pub fn start(name: &str, args: &[&str]) -> Process {
+        use std::io::BufRead;
+        let mut child = std::process::Command::new(binary(name))
+            .args(args)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::inherit())
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot start {name}: {e}"));
+        let stdout = child.stdout.take().expect("piped");
+        let mut reader = std::io::BufReader::new(stdout);
+        let mut first_line = String::new();
+        reader
+            .read_line(&mut first_line)
+            .expect("reads the start line");
+        // Keep draining the rest so the child never blocks on a full pipe.
+        std::thread::spawn(move || {
+            let _ = std::io::copy(&mut reader, &mut std::io::sink());
+        });
+        Process { child, first_line }
+    }
+
+    /// The address printed after `key` in the start line.
+    pub fn address_after(&self, key: &str) -> std::net::SocketAddr {
+        let line = &self.first_line;
+        let at = line
+            .find(key)
+            .unwrap_or_else(|| panic!("no {key:?} in {line:?}"))
+            + key.len();
+        line[at..]
+            .split_whitespace()
+            .next()
+            .unwrap_or_default()
+            .trim_end_matches(',')
+            .parse()
+            .unwrap_or_else(|e| panic!("{key:?} in {line:?}: {e}"))
+    }
+
+    /// Waits up to `timeout` for the child to exit.
+    pub fn wait_for_exit(
+        &mut self,
+        timeout: std::time::Duration,
+    ) -> Option<std::process::ExitStatus> {
+        let until = std::time::Instant::now() + timeout;
+        while std::time::Instant::now() < until {
+            if let Ok(Some(status)) = self.child.try_wait() {
+                return Some(status);
+            }
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+        None
+    }
+}
+
+/// The path of the workspace binary `name`, built beside the running test.
+///
+/// `cargo test --workspace` builds `untether` and `untether-hil` before any test runs
+/// (their own packages' tests need them).
+pub fn binary(name: &str) -> std::path::PathBuf {
+    let exe = std::env::current_exe().expect("the test knows where it is");
+    // target/<profile>/deps/<test> → target/<profile>/<name>
+    let dir = exe
+        .parent()
+        .and_then(|d| d.parent())
+        .expect("target/<profile>/deps");
+    let path = dir.join(name);
+    assert!(
+        path.exists(),
+        "{} is not built: run `cargo build --workspace --bins` (cargo xtask ci does)",
+        path.display()
+    );
+    path
+}
+
+pub use untether_hil::truth::{TruthRow, heading_change, read as read_truth};

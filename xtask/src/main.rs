@@ -24,7 +24,9 @@ const USAGE: &str = "\
 usage: cargo xtask <command>
 
   ci      every check CI makes: fmt, clippy, doc, tests, board, mcu
-  demo    the self-test on the host, the board (qemu-i386) and two Cortex-M (qemu-system-arm)
+  demo    the thesis's trial (HIL + untether, 40 crawl steps), then the self-test on
+          the host, the board (qemu-i386) and two Cortex-M (qemu-system-arm)
+  trial   the thesis's trial alone
   board   build untether for the board, gate its instructions, run it under qemu-i386
   mcu     build and run the Cortex-M self-test firmware under qemu-system-arm
   gate F  check binary F for instructions the board's CPU lacks";
@@ -35,6 +37,7 @@ fn main() -> ExitCode {
     let result = match args.iter().map(String::as_str).collect::<Vec<_>>()[..] {
         ["ci"] => ci(&ctx),
         ["demo"] => demo(&ctx),
+        ["trial"] => trial(&ctx).map(|line| println!("{line}")),
         ["board"] => board(&ctx).map(|r| println!("{}", r.row())),
         ["mcu"] => mcu(&ctx).map(|rows| rows.iter().for_each(|r| println!("{}", r.row()))),
         ["gate", path] => gate_binary(Path::new(path)).map(|summary| println!("{summary}")),
@@ -287,10 +290,100 @@ fn mcu(ctx: &Ctx) -> Result<Vec<TargetRun>> {
     mcu_with(ctx, &host)
 }
 
+/// The thesis's trial: `untether-hil` and `untether` as processes over UDP, 40 crawl
+/// steps of 8 cm; returns where the robot ended by the HIL's truth.
+fn trial(ctx: &Ctx) -> Result<String> {
+    use std::io::{BufRead, BufReader};
+    run(ctx.cargo(&[
+        "build",
+        "--release",
+        "-p",
+        "untether-hil",
+        "-p",
+        "untether-firmware",
+    ]))?;
+    let bin = ctx.target_dir.join("release");
+    let runs = ctx.root.join("runs");
+    std::fs::create_dir_all(&runs)?;
+    let stamp = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let truth = runs.join(format!("trial-{stamp}.truth.csv"));
+    let scenario = ctx.root.join("hil/scenarios/flat.toml");
+    let mut hil = Command::new(bin.join("untether-hil"))
+        .arg("--scenario")
+        .arg(&scenario)
+        .args([
+            "--robot-port",
+            "0",
+            "--mocap-port",
+            "0",
+            "--duration",
+            "140",
+            "--truth",
+        ])
+        .arg(&truth)
+        .stdout(Stdio::piped())
+        .spawn()
+        .context("cannot start untether-hil")?;
+    let mut line = String::new();
+    BufReader::new(hil.stdout.take().context("piped")?).read_line(&mut line)?;
+    print!("{line}");
+    let key = "robot link listens on udp ";
+    let robot = line
+        .find(key)
+        .and_then(|at| line[at + key.len()..].split_whitespace().next())
+        .context("untether-hil did not print its robot address")?
+        .to_string();
+    let status = Command::new(bin.join("untether"))
+        .args(["run", "--robot", &robot, "--operator-port", "0"])
+        .args([
+            "--behaviour",
+            "stand,for=2",
+            "--behaviour",
+            "walk,gait=crawl,steps=40",
+        ])
+        .args(["--behaviour", "stand,for=1"])
+        .status()
+        .context("cannot start untether")?;
+    std::thread::sleep(std::time::Duration::from_millis(1200));
+    let _ = hil.kill();
+    let _ = hil.wait();
+    ensure!(status.success(), "untether failed ({status})");
+    // From the settled stand until untether left: then the HIL's watchdog crouches
+    // the robot for good.
+    const WATCHDOG: u32 = 1;
+    let mut rows: Vec<_> = untether_hil::truth::read(&truth)
+        .into_iter()
+        .filter(|r| r.time >= 2.0)
+        .collect();
+    let end = rows
+        .iter()
+        .rposition(|r| r.faults & WATCHDOG == 0)
+        .map_or(0, |i| i + 1);
+    rows.truncate(end);
+    let (first, last) = (
+        rows.first().context("no truth")?,
+        rows.last().context("no truth")?,
+    );
+    let heading = untether_hil::truth::heading_change(&rows);
+    let upright = rows.iter().all(|r| r.tilt < 0.5);
+    Ok(format!(
+        "trial: 40 crawl steps of 8 cm (plan 3.2 m): by the HIL's truth the body went {:.3} m ahead and {:.3} m to the left, heading changed {heading:.1}°, {} (truth log {})",
+        last.position[0] - first.position[0],
+        last.position[1] - first.position[1],
+        if upright { "never fell" } else { "FELL" },
+        truth.display()
+    ))
+}
+
 fn demo(ctx: &Ctx) -> Result<()> {
+    let trial = trial(ctx)?;
     let host = host_report(ctx)?;
     let board = board_with(ctx, &host)?;
     let mcus = mcu_with(ctx, &host)?;
+    println!();
+    println!("{trial}");
     println!();
     println!("untether self-test on every target");
     println!(
@@ -388,7 +481,11 @@ fn ci(ctx: &Ctx) -> Result<()> {
         ),
         (
             "test",
-            Box::new(|| run(ctx.cargo(&["test", "--workspace"]))),
+            Box::new(|| {
+                // The end-to-end tests start the workspace's binaries as processes.
+                run(ctx.cargo(&["build", "--workspace", "--bins"]))?;
+                run(ctx.cargo(&["test", "--workspace"]))
+            }),
         ),
         (
             "test-f32",
