@@ -201,6 +201,9 @@ mod tests {
     use super::*;
     use crate::kinematics::LITTLEDOG;
 
+    /// Rounding of the chosen scalar over a few operations on angles of a few rad.
+    const ROUNDING: Real = if cfg!(feature = "f32") { 1e-5 } else { 1e-9 };
+
     const STAND: [Real; 12] = [
         0.0, 0.665, -1.399, 0.0, 0.665, -1.399, 0.0, -0.665, 1.399, 0.0, -0.665, 1.399,
     ];
@@ -277,12 +280,12 @@ mod tests {
                 // Within limits and at most the stop velocity (plus rounding).
                 assert_eq!(check_targets(&LITTLEDOG, &limits, &q, None), Ok(()));
                 for i in 0..12 {
-                    assert!((q[i] - previous[i]).abs() <= limits.stop_joint_velocity * 0.01 + 1e-9);
+                    assert!((q[i] - previous[i]).abs() <= limits.stop_joint_velocity * 0.01 + ROUNDING);
                 }
                 previous = q;
             }
             assert!(stop.done(Instant::from_millis(10 * ticks)));
-            assert!(joint_distance(&previous, &CROUCH) < 1e-9);
+            assert!(joint_distance(&previous, &CROUCH) < ROUNDING);
         }
     }
 }
