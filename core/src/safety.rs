@@ -280,7 +280,9 @@ mod tests {
                 // Within limits and at most the stop velocity (plus rounding).
                 assert_eq!(check_targets(&LITTLEDOG, &limits, &q, None), Ok(()));
                 for i in 0..12 {
-                    assert!((q[i] - previous[i]).abs() <= limits.stop_joint_velocity * 0.01 + ROUNDING);
+                    assert!(
+                        (q[i] - previous[i]).abs() <= limits.stop_joint_velocity * 0.01 + ROUNDING
+                    );
                 }
                 previous = q;
             }

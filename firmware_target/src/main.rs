@@ -14,13 +14,11 @@ use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
-use untether_core::protocol::{
-    Behaviour, BehaviourRequest, Exercise, Gait, Message, Outcome, StatusQuery, Walk,
-};
+use untether_core::protocol::{BehaviourRequest, Gait, Message, Outcome, StatusQuery};
 use untether_shell::config::Config;
 use untether_shell::link::{RobotLink, UdpRobotLink};
 use untether_shell::operator::{self, OperatorServer};
-use untether_shell::plan::parse_step;
+use untether_shell::plan::{self, Parameters, parse_step};
 use untether_shell::runner;
 
 /// untether: onboard software for a LittleDog-class quadruped.
@@ -230,42 +228,31 @@ fn ctl(
     period: Option<f32>,
 ) -> Result<ExitCode> {
     let to = resolve(to, "--to")?;
-    let defaults = Config::default();
     let request_id = std::process::id();
-    let behaviour = match action {
+    let name = match action {
         Action::Status => None,
-        Action::Stand => Some(Behaviour::Stand),
-        Action::Crouch => Some(Behaviour::Crouch),
-        Action::Stop => Some(Behaviour::Stop),
-        Action::Walk => {
-            let (gait, section) = match gait {
-                GaitArg::Crawl => (Gait::Crawl, &defaults.crawl),
-                GaitArg::Trot => (Gait::Trot, &defaults.trot),
-            };
-            let speed = speed.unwrap_or((section.step_length / section.period) as f32);
-            Some(Behaviour::Walk(Walk {
-                gait,
-                speed,
-                steering: steer,
-            }))
-        }
-        Action::Sway | Action::Wiggle => {
-            let base = if matches!(action, Action::Sway) {
-                defaults.sway
-            } else {
-                defaults.wiggle
-            };
-            let e = Exercise {
-                amplitude: amplitude.unwrap_or(base.amplitude as f32),
-                period: period.unwrap_or(base.period as f32),
-            };
-            Some(if matches!(action, Action::Sway) {
-                Behaviour::Sway(e)
-            } else {
-                Behaviour::Wiggle(e)
-            })
-        }
+        Action::Stand => Some("stand"),
+        Action::Walk => Some("walk"),
+        Action::Sway => Some("sway"),
+        Action::Wiggle => Some("wiggle"),
+        Action::Crouch => Some("crouch"),
+        Action::Stop => Some("stop"),
     };
+    let parameters = Parameters {
+        gait: match gait {
+            GaitArg::Crawl => Gait::Crawl,
+            GaitArg::Trot => Gait::Trot,
+        },
+        speed,
+        steering: steer,
+        amplitude,
+        period,
+    };
+    // The console does not read the robot's configuration: defaults are LittleDog's.
+    let behaviour = name
+        .map(|n| plan::behaviour(n, &parameters, &Config::default()))
+        .transpose()
+        .map_err(anyhow::Error::msg)?;
     let message = match behaviour {
         Some(behaviour) => Message::Behaviour(BehaviourRequest {
             request_id,

@@ -83,20 +83,52 @@ pub fn parse_step(text: &str, config: &Config) -> Result<PlanStep, String> {
             _ => return Err(format!("{text:?}: unknown key {key:?}")),
         }
     }
-    let behaviour = match name {
+    let parameters = Parameters {
+        gait,
+        speed,
+        steering: steer,
+        amplitude,
+        period,
+    };
+    let behaviour = behaviour(name, &parameters, config).map_err(|e| format!("{text:?}: {e}"))?;
+    if matches!(until, Until::Steps(_)) && !matches!(behaviour, Behaviour::Walk(_)) {
+        return Err(format!("{text:?}: steps= is for walk only"));
+    }
+    Ok(PlanStep { behaviour, until })
+}
+
+/// A behaviour's parameters as a person gives them: any may be left out.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Parameters {
+    /// Walk: the gait.
+    pub gait: Gait,
+    /// Walk: forward speed, m/s (default: the gait's configured step length / period).
+    pub speed: Option<f32>,
+    /// Walk: steering in [-1, 1].
+    pub steering: f32,
+    /// Sway (m) or wiggle (scale) amplitude (default: the configuration's).
+    pub amplitude: Option<f32>,
+    /// Sway or wiggle period, s (default: the configuration's).
+    pub period: Option<f32>,
+}
+
+/// The behaviour `name` (stand, walk, sway, wiggle, crouch, stop) with these
+/// parameters, defaults from `config`.
+pub fn behaviour(name: &str, p: &Parameters, config: &Config) -> Result<Behaviour, String> {
+    Ok(match name {
         "stand" => Behaviour::Stand,
         "crouch" => Behaviour::Crouch,
         "stop" => Behaviour::Stop,
         "walk" => {
-            let section = match gait {
+            let section = match p.gait {
                 Gait::Crawl => &config.crawl,
                 Gait::Trot => &config.trot,
             };
             let default_speed = (section.step_length / section.period) as f32;
             Behaviour::Walk(Walk {
-                gait,
-                speed: speed.unwrap_or(default_speed),
-                steering: steer,
+                gait: p.gait,
+                speed: p.speed.unwrap_or(default_speed),
+                steering: p.steering,
             })
         }
         "sway" | "wiggle" => {
@@ -106,8 +138,8 @@ pub fn parse_step(text: &str, config: &Config) -> Result<PlanStep, String> {
                 config.wiggle
             };
             let e = Exercise {
-                amplitude: amplitude.unwrap_or(base.amplitude as f32),
-                period: period.unwrap_or(base.period as f32),
+                amplitude: p.amplitude.unwrap_or(base.amplitude as f32),
+                period: p.period.unwrap_or(base.period as f32),
             };
             if name == "sway" {
                 Behaviour::Sway(e)
@@ -117,14 +149,10 @@ pub fn parse_step(text: &str, config: &Config) -> Result<PlanStep, String> {
         }
         other => {
             return Err(format!(
-                "{text:?}: unknown behaviour {other:?} (stand, walk, sway, wiggle, crouch, stop)"
+                "unknown behaviour {other:?} (stand, walk, sway, wiggle, crouch, stop)"
             ));
         }
-    };
-    if matches!(until, Until::Steps(_)) && !matches!(behaviour, Behaviour::Walk(_)) {
-        return Err(format!("{text:?}: steps= is for walk only"));
-    }
-    Ok(PlanStep { behaviour, until })
+    })
 }
 
 #[cfg(test)]
