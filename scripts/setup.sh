@@ -2,13 +2,14 @@
 # Installs what untether's builds, checks and emulators need, and says what it
 # installs. Idempotent: on a machine that has everything it installs nothing.
 #   Debian: binutils (objdump), the i686 cross gcc and libc (links the board's i586
-#           binary), qemu-user (runs it), qemu-system-arm (runs the Cortex-M firmware).
+#           binary), qemu-user (runs it), qemu-system-arm (runs the Cortex-M firmware),
+#           valgrind (counts the board build's instructions per tick).
 #   Rust:   the toolchain rust-toolchain.toml pins, with rustfmt, clippy and the
 #           board's and the microcontrollers' targets.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-packages=(make binutils gcc-i686-linux-gnu libc6-dev-i386-cross qemu-user qemu-system-arm)
+packages=(make binutils gcc-i686-linux-gnu libc6-dev-i386-cross qemu-user qemu-system-arm valgrind)
 missing=()
 for p in "${packages[@]}"; do
     if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then

@@ -33,6 +33,13 @@ struct Cli {
 enum Command {
     /// Run the core's self-test: one line per check, then a summary; exit 1 on failure.
     Selftest,
+    /// Run N walking control ticks on a fixed state, no I/O, and print a checksum
+    /// (the workload `cargo xtask bench-tick` counts instructions of).
+    BenchTick {
+        /// Ticks to run after the warm-up.
+        #[arg(long, default_value_t = 1000)]
+        ticks: u64,
+    },
     /// Run the 100 Hz controller against a robot (or the HIL).
     Run {
         /// The robot link, HOST:PORT.
@@ -98,6 +105,10 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Selftest => return selftest(),
+        Command::BenchTick { ticks } => {
+            println!("checksum {}", untether_shell::bench::control_ticks(ticks));
+            return ExitCode::SUCCESS;
+        }
         Command::Run {
             robot,
             config,

@@ -9,7 +9,8 @@
 //!   version handshake);
 //! - [`operator`]: operator messages over UDP, both ends;
 //! - [`runner`]: the 100 Hz loop on a monotonic deadline schedule;
-//! - [`plan`]: behaviour sequences from the command line.
+//! - [`plan`]: behaviour sequences from the command line;
+//! - [`bench`]: a fixed workload of control ticks for instruction counts.
 //!
 //! Later: camera sources, calibration and vision (OpenCV), mapping, planning,
 //! serial links, recording (MCAP).
@@ -20,6 +21,7 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod bench;
 pub mod config;
 pub mod controller;
 pub mod link;

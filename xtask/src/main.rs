@@ -29,7 +29,8 @@ usage: cargo xtask <command>
   trial   the thesis's trial alone
   board   build untether for the board, gate its instructions, run it under qemu-i386
   mcu     build and run the Cortex-M self-test firmware under qemu-system-arm
-  gate F  check binary F for instructions the board's CPU lacks";
+  gate F  check binary F for instructions the board's CPU lacks
+  bench-tick  instructions of one walking control tick of the board's build (callgrind)";
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -38,6 +39,7 @@ fn main() -> ExitCode {
         ["ci"] => ci(&ctx),
         ["demo"] => demo(&ctx),
         ["trial"] => trial(&ctx).map(|line| println!("{line}")),
+        ["bench-tick"] => bench_tick(&ctx).map(|line| println!("{line}")),
         ["board"] => board(&ctx).map(|r| println!("{}", r.row())),
         ["mcu"] => mcu(&ctx).map(|rows| rows.iter().for_each(|r| println!("{}", r.row()))),
         ["gate", path] => gate_binary(Path::new(path)).map(|summary| println!("{summary}")),
@@ -288,6 +290,52 @@ fn mcu_with(ctx: &Ctx, host: &[report::CheckLine]) -> Result<Vec<TargetRun>> {
 fn mcu(ctx: &Ctx) -> Result<Vec<TargetRun>> {
     let host = host_report(ctx)?;
     mcu_with(ctx, &host)
+}
+
+/// Instructions of one control tick of the board's `untether`, by callgrind: the
+/// difference of 1000 walking ticks and none, both after the same warm-up, / 1000.
+fn bench_tick(ctx: &Ctx) -> Result<String> {
+    run(ctx.cargo(&[
+        "build",
+        "--release",
+        "-p",
+        "untether-firmware",
+        "--target",
+        BOARD_TARGET,
+    ]))?;
+    let binary = ctx.target_dir.join(BOARD_TARGET).join("release/untether");
+    let count = |ticks: u64| -> Result<u64> {
+        let out = std::env::temp_dir().join(format!(
+            "untether-callgrind-{}-{ticks}.out",
+            std::process::id()
+        ));
+        // The board's binary asks for /lib/ld-linux.so.2; Debian's cross loader stands in.
+        let mut c = Command::new("valgrind");
+        c.arg("--tool=callgrind")
+            .arg(format!("--callgrind-out-file={}", out.display()))
+            .arg("/usr/i686-linux-gnu/lib/ld-linux.so.2")
+            .args(["--library-path", "/usr/i686-linux-gnu/lib"])
+            .arg(&binary)
+            .args(["bench-tick", "--ticks", &ticks.to_string()]);
+        output(c)?;
+        let text = std::fs::read_to_string(&out).context("callgrind wrote no profile")?;
+        let _ = std::fs::remove_file(&out);
+        text.lines()
+            .find_map(|l| l.strip_prefix("summary: "))
+            .and_then(|v| v.trim().parse().ok())
+            .context("no summary line in the callgrind profile")
+    };
+    let (none, thousand) = (count(0)?, count(1000)?);
+    ensure!(
+        thousand > none,
+        "1000 ticks cost no more than none ({thousand} vs {none})"
+    );
+    let per_tick = (thousand - none) as f64 / 1000.0;
+    Ok(format!(
+        "bench-tick: one walking control tick of the i586 build costs {per_tick:.0} instructions (callgrind); at 300 MHz and one instruction per cycle that is {:.1} µs of the 10 ms period ({:.2} %)",
+        per_tick / 300.0,
+        per_tick / 3e6 * 100.0
+    ))
 }
 
 /// The thesis's trial: `untether-hil` and `untether` as processes over UDP, 40 crawl
