@@ -221,7 +221,8 @@ fn gate_binary(binary: &Path) -> Result<String> {
     ))
 }
 
-fn board_with(ctx: &Ctx, host: &[report::CheckLine]) -> Result<TargetRun> {
+/// Builds the board's `untether` (release, i586) and returns its path.
+fn build_board(ctx: &Ctx) -> Result<PathBuf> {
     run(ctx.cargo(&[
         "build",
         "--release",
@@ -230,7 +231,11 @@ fn board_with(ctx: &Ctx, host: &[report::CheckLine]) -> Result<TargetRun> {
         "--target",
         BOARD_TARGET,
     ]))?;
-    let binary = ctx.target_dir.join(BOARD_TARGET).join("release/untether");
+    Ok(ctx.target_dir.join(BOARD_TARGET).join("release/untether"))
+}
+
+fn board_with(ctx: &Ctx, host: &[report::CheckLine]) -> Result<TargetRun> {
+    let binary = build_board(ctx)?;
     println!("{}", gate_binary(&binary)?);
     let qemu = |arg: &str| {
         let mut c = Command::new("timeout");
@@ -295,15 +300,7 @@ fn mcu(ctx: &Ctx) -> Result<Vec<TargetRun>> {
 /// Instructions of one control tick of the board's `untether`, by callgrind: the
 /// difference of 1000 walking ticks and none, both after the same warm-up, / 1000.
 fn bench_tick(ctx: &Ctx) -> Result<String> {
-    run(ctx.cargo(&[
-        "build",
-        "--release",
-        "-p",
-        "untether-firmware",
-        "--target",
-        BOARD_TARGET,
-    ]))?;
-    let binary = ctx.target_dir.join(BOARD_TARGET).join("release/untether");
+    let binary = build_board(ctx)?;
     let count = |ticks: u64| -> Result<u64> {
         let out = std::env::temp_dir().join(format!(
             "untether-callgrind-{}-{ticks}.out",
