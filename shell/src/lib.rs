@@ -10,7 +10,7 @@
 //! - [`operator`]: operator messages over UDP, both ends;
 //! - [`runner`]: the 100 Hz loop on a monotonic deadline schedule;
 //! - [`plan`]: behaviour sequences from the command line;
-//! - [`bench`]: a fixed workload of control ticks for instruction counts.
+//! - [`bench`](mod@bench): a fixed workload of control ticks for instruction counts.
 //!
 //! Later: camera sources, calibration and vision (OpenCV), mapping, planning,
 //! serial links, recording (MCAP).
