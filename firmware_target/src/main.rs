@@ -209,7 +209,6 @@ fn run(
         &plan,
         duration,
         &stop,
-        |_, _| {},
     )?;
     let l = link.counters();
     println!(

@@ -85,6 +85,8 @@ pub struct Controller {
     sequence: u32,
     violations: u64,
     measured: Option<[Real; 12]>,
+    /// Body-frame feet of the standing posture (the crawl's home stance).
+    stand: [Vector3; 4],
 }
 
 fn smooth(s: Real) -> Real {
@@ -132,10 +134,26 @@ impl Controller {
     /// A controller with `config`, for LittleDog.
     pub fn new(config: Config) -> Controller {
         let limits = config.safety_limits();
+        let geometry = LITTLEDOG;
+        let stand = match Gait::new(
+            GaitKind::Crawl,
+            config.crawl.params(0.0),
+            geometry,
+            Instant::ZERO,
+        ) {
+            Ok(g) => Leg::ALL.map(|l| g.home(l)),
+            // A loaded configuration is validated; one built in code may not be, and
+            // then the core's defaults stand in.
+            Err(_) => Leg::ALL.map(|l| {
+                let o = geometry.leg(l).hip_roll_origin;
+                Vector3::new(o[0], o[1].signum() * 0.075, -0.15)
+            }),
+        };
         Controller {
+            stand,
             fall: FallDetector::new(limits.fall_tilt, FALL_CONFIRM_TICKS),
             config,
-            geometry: LITTLEDOG,
+            geometry,
             limits,
             active: None,
             targets: None,
@@ -159,23 +177,6 @@ impl Controller {
     /// Whether a fall is latched.
     pub fn fallen(&self) -> bool {
         self.fall.fallen()
-    }
-
-    fn stand_feet(&self) -> [Vector3; 4] {
-        let gait = Gait::new(
-            GaitKind::Crawl,
-            self.config.crawl.params(0.0),
-            self.geometry,
-            Instant::ZERO,
-        );
-        match gait {
-            Ok(g) => Leg::ALL.map(|l| g.home(l)),
-            // The configuration was validated; the core's defaults stand in regardless.
-            Err(_) => Leg::ALL.map(|l| {
-                let o = self.geometry.leg(l).hip_roll_origin;
-                Vector3::new(o[0], o[1].signum() * 0.075, -0.15)
-            }),
-        }
     }
 
     fn ik(&self, feet: &[Vector3; 4]) -> Option<[Real; 12]> {
@@ -283,7 +284,7 @@ impl Controller {
         } else {
             ((now - active.since).secs() - active.blend).max(0.0)
         };
-        let stand = self.stand_feet();
+        let stand = self.stand;
         match &mut active.running {
             Running::Stand => self.ik(&stand),
             Running::Crouch | Running::Stop => Some(CROUCH),

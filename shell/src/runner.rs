@@ -13,7 +13,6 @@
 //! ticks, so a late wake-up pauses the behaviour rather than making it jump. It logs
 //! a status line once a second.
 
-use std::net::SocketAddr;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant as WallClock};
@@ -59,8 +58,7 @@ struct Window {
 }
 
 /// Runs the loop over `link` until `stop` is set, `duration` passes, or the plan's
-/// last timed item ends. `observe` sees every tick's state and command (recording,
-/// tests).
+/// last timed item ends.
 pub fn run(
     config: &Config,
     link: &mut dyn RobotLink,
@@ -68,7 +66,6 @@ pub fn run(
     plan: &[PlanStep],
     duration: Option<Duration>,
     stop: &Arc<AtomicBool>,
-    mut observe: impl FnMut(&State, Option<&untether_core::protocol::Command>),
 ) -> std::io::Result<RunSummary> {
     let mut controller = Controller::new(config.clone());
     let mut operator = operator;
@@ -173,19 +170,16 @@ pub fn run(
             }
         }
 
-        let mut command = None;
-        if let Some(state) = newest.as_ref() {
-            if let Some(report) = controller.tick(now, state) {
-                link.send(&report.command)?;
-                if let Some(why) = report.rejected {
-                    tracing::warn!(?why, "command refused by the safety check; stopping");
-                }
-                if let (Some(sample), Some((at, _))) = (report.gait, step_started) {
-                    step_started = Some((at, sample.cycle));
-                }
-                command = Some(report.command);
+        if let Some(state) = newest.as_ref()
+            && let Some(report) = controller.tick(now, state)
+        {
+            link.send(&report.command)?;
+            if let Some(why) = report.rejected {
+                tracing::warn!(?why, "command refused by the safety check; stopping");
             }
-            observe(state, command.as_ref());
+            if let (Some(sample), Some((at, _))) = (report.gait, step_started) {
+                step_started = Some((at, sample.cycle));
+            }
         }
 
         summary.ticks += 1;
@@ -261,11 +255,6 @@ fn status_reply(
         battery_voltage: state.map_or(0.0, |s| s.battery_voltage),
         faults: state.map_or(Faults::NONE, |s| s.faults),
     }
-}
-
-/// Where the operator server listens by default.
-pub fn operator_addr(config: &Config) -> SocketAddr {
-    SocketAddr::from(([127, 0, 0, 1], config.operator.port))
 }
 
 #[cfg(test)]
@@ -344,7 +333,6 @@ mod tests {
             &plan,
             Some(Duration::from_secs(2)),
             &stop,
-            |_, _| {},
         )
         .unwrap();
         operator.join().unwrap();
