@@ -13,6 +13,7 @@
 //! - [`rigid`]: best-fit rigid transforms between stance-foot sets (thesis 4.1);
 //! - [`safety`]: command checks, fall detection, the stop to a safe crouch;
 //! - [`protocol`]: the wire messages of the whole system, their frames and COBS;
+//! - [`recording`]: the channels and JSON Schemas of recorded runs (MCAP);
 //! - [`gait`]: the crawl and the trot, with steering, as foot and joint targets;
 //! - [`history`]: a ring buffer of timestamped states with interpolation;
 //! - [`selftest`]: a fixed set of checks every target runs.
@@ -27,6 +28,7 @@ pub mod history;
 pub mod kinematics;
 pub mod math;
 pub mod protocol;
+pub mod recording;
 pub mod rigid;
 pub mod safety;
 pub mod selftest;

@@ -9,17 +9,20 @@ use std::net::{SocketAddr, ToSocketAddrs};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
+use tracing_subscriber::layer::SubscriberExt;
+use tracing_subscriber::util::SubscriberInitExt;
 use untether_core::protocol::{BehaviourRequest, Gait, Message, Outcome, StatusQuery};
 use untether_shell::config::Config;
-use untether_shell::link::{RobotLink, UdpRobotLink};
+use untether_shell::link::{MocapLink, RobotLink, UdpRobotLink};
 use untether_shell::operator::{self, OperatorServer};
 use untether_shell::plan::{self, Parameters, parse_step};
-use untether_shell::runner;
+use untether_shell::record::{self, LogLayer, Recorder};
+use untether_shell::runner::{self, Io};
 
 /// untether: onboard software for a LittleDog-class quadruped.
 #[derive(Parser)]
@@ -58,6 +61,16 @@ enum Command {
         /// Stop after this many seconds.
         #[arg(long, value_name = "SECONDS")]
         duration: Option<f64>,
+        /// Subscribe to a motion-capture stream, HOST:PORT, and record it.
+        #[arg(long, value_name = "HOST:PORT")]
+        mocap: Option<String>,
+        /// Record the run to this MCAP file (default `runs/<start time>.mcap`;
+        /// docs/recording.md).
+        #[arg(long, value_name = "PATH", conflicts_with = "no_record")]
+        record: Option<PathBuf>,
+        /// Do not record the run.
+        #[arg(long)]
+        no_record: bool,
     },
     /// Send an operator message to a running `untether run`.
     Ctl {
@@ -115,7 +128,18 @@ fn main() -> ExitCode {
             behaviours,
             operator_port,
             duration,
-        } => run(&robot, config, &behaviours, operator_port, duration),
+            mocap,
+            record,
+            no_record,
+        } => run(&RunArgs {
+            robot,
+            config,
+            behaviours,
+            operator_port,
+            duration,
+            mocap,
+            record: (!no_record).then(|| record.unwrap_or_else(|| record::default_path(""))),
+        }),
         Command::Ctl {
             to,
             action,
@@ -156,35 +180,58 @@ fn resolve(address: &str, what: &str) -> Result<SocketAddr> {
         .with_context(|| format!("{what} {address:?}: no such host"))
 }
 
-fn run(
-    robot: &str,
+/// What `untether run` was asked.
+struct RunArgs {
+    robot: String,
     config: Option<PathBuf>,
-    behaviours: &[String],
+    behaviours: Vec<String>,
     operator_port: Option<u16>,
     duration: Option<f64>,
-) -> Result<ExitCode> {
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_target(false)
-        .init();
-    let config = match config {
-        Some(path) => Config::load(&path)?,
+    mocap: Option<String>,
+    record: Option<PathBuf>,
+}
+
+fn run(args: &RunArgs) -> Result<ExitCode> {
+    let config = match &args.config {
+        Some(path) => Config::load(path)?,
         None => Config::default(),
     };
-    let plan = behaviours
+    let plan = args
+        .behaviours
         .iter()
         .map(|b| parse_step(b, &config))
         .collect::<Result<Vec<_>, _>>()
         .map_err(anyhow::Error::msg)
         .context("--behaviour")?;
-    let duration = match duration {
+    let duration = match args.duration {
         Some(d) if d.is_finite() && d > 0.0 => Some(Duration::from_secs_f64(d)),
         Some(d) => bail!("--duration: must be a positive number of seconds, got {d}"),
         None => None,
     };
-    let robot = resolve(robot, "--robot")?;
+    let robot = resolve(&args.robot, "--robot")?;
+    let mocap = args
+        .mocap
+        .as_deref()
+        .map(|m| resolve(m, "--mocap"))
+        .transpose()?;
+    let mut recorder = args
+        .record
+        .as_deref()
+        .map(|path| {
+            Recorder::create(path, concat!("untether ", env!("CARGO_PKG_VERSION")))
+                .context("--record")
+        })
+        .transpose()?;
+    tracing_subscriber::registry()
+        .with(
+            tracing_subscriber::fmt::layer()
+                .with_writer(std::io::stderr)
+                .with_target(false),
+        )
+        .with(recorder.as_ref().map(|r| LogLayer::new(r.sink())))
+        .init();
     let mut operator_config = config.operator;
-    if let Some(port) = operator_port {
+    if let Some(port) = args.operator_port {
         operator_config.port = port;
     }
     let mut server = OperatorServer::bind(SocketAddr::from(([127, 0, 0, 1], operator_config.port)))
@@ -195,27 +242,46 @@ fn run(
         Duration::from_secs_f64(config.link.handshake_timeout),
         session,
     )?;
+    let mut mocap = mocap
+        .map(|m| MocapLink::subscribe(m, session).context("--mocap"))
+        .transpose()?;
     println!(
-        "untether {}: robot {robot} (protocol {}), operator listens on udp {}",
+        "untether {}: robot {robot} (protocol {}), operator listens on udp {}, mocap {}, recording {}",
         env!("CARGO_PKG_VERSION"),
         untether_core::protocol::VERSION,
-        server.local_addr()?
+        server.local_addr()?,
+        args.mocap.as_deref().unwrap_or("off"),
+        recorder
+            .as_ref()
+            .map_or("off".to_string(), |r| r.path().display().to_string()),
     );
+    // Ctrl-C or a SIGTERM ends the loop, so the recording is closed properly; the
+    // robot's watchdog then crouches it, as it does when the computer goes away.
     let stop = Arc::new(AtomicBool::new(false));
-    let summary = runner::run(
-        &config,
-        &mut link,
-        Some(&mut server),
-        &plan,
-        duration,
-        &stop,
-    )?;
+    let on_signal = stop.clone();
+    ctrlc::set_handler(move || on_signal.store(true, Ordering::Relaxed))
+        .context("cannot install the Ctrl-C handler")?;
+    let io = Io {
+        link: &mut link,
+        operator: Some(&mut server),
+        mocap: mocap.as_mut(),
+        recorder: recorder.as_mut(),
+    };
+    let result = runner::run(&config, io, &plan, duration, &stop);
+    // The recording is closed whatever ended the run.
+    let recorded = recorder.map(Recorder::finish).transpose();
+    let summary = result?;
     let l = link.counters();
+    let percent = |n: u64| 100.0 * n as f64 / summary.ticks.max(1) as f64;
     println!(
-        "untether: {} ticks, {} overruns ({:.2} %), {} slots skipped by late wake-ups, worst jitter {} µs; states {} ({} missing, {} stale), commands {}, safety refusals {}; ended in {:?}",
+        "untether: {} ticks, {} overruns ({:.2} %; own work per tick {} µs mean, {} µs worst), {} stalls ({:.2} %), {} slots skipped by late wake-ups, worst jitter {} µs; states {} ({} missing, {} stale), commands {}, safety refusals {}; ended in {:?}",
         summary.ticks,
         summary.overruns,
-        100.0 * summary.overruns as f64 / summary.ticks.max(1) as f64,
+        percent(summary.overruns),
+        summary.total_work_us / summary.ticks.max(1),
+        summary.worst_work_us,
+        summary.stalls,
+        percent(summary.stalls),
         summary.skipped,
         summary.worst_jitter_us,
         l.states,
@@ -225,6 +291,14 @@ fn run(
         summary.violations,
         summary.behaviour
     );
+    if let Some(recorded) = recorded.context("recording")? {
+        println!(
+            "untether: recorded {} messages to {} ({} dropped)",
+            recorded.messages,
+            recorded.path.display(),
+            recorded.dropped
+        );
+    }
     Ok(ExitCode::SUCCESS)
 }
 

@@ -18,6 +18,7 @@ pub mod faults;
 pub mod lowlevel;
 pub mod mocap;
 pub mod physics;
+pub mod record;
 pub mod rng;
 pub mod scenario;
 pub mod sensors;

@@ -17,18 +17,18 @@
 //!   [`LOCKSTEP_WAIT`] of wall time, when one was lost), and link delays count in
 //!   simulated time, so a run is as fast as both sides allow and repeatable.
 
-use std::io::{self, Write};
+use std::io;
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use untether_core::protocol::{self, Error as WireError, MAX_FRAME, Message};
+use untether_core::protocol::{self, Command, Error as WireError, MAX_FRAME, Message};
 
 use crate::faults::{FaultCounters, FaultInjector};
+use crate::record::Recorder;
 use crate::scenario::Scenario;
 use crate::sim::{Reception, Simulation, TICK_MICROS, Tick};
-use crate::truth::TruthLog;
 
 /// How simulated time advances.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -119,6 +119,8 @@ pub struct Server {
     counters: LinkCounters,
     last_sequence: Option<u32>,
     command_since_state: bool,
+    /// Commands accepted since the recorders last saw them, with simulated time.
+    applied: Vec<(u64, Command)>,
 }
 
 fn micros(d: Duration) -> u64 {
@@ -145,6 +147,7 @@ impl Server {
             counters: LinkCounters::default(),
             last_sequence: None,
             command_since_state: false,
+            applied: Vec::new(),
         })
     }
 
@@ -163,12 +166,13 @@ impl Server {
         self.counters
     }
 
-    /// Runs until `stop` is set or the configured duration is simulated, writing a
-    /// truth row per tick to `truth` if given.
-    pub fn run<W: Write>(
+    /// Runs until `stop` is set or the configured duration is simulated, handing
+    /// every accepted command and every tick to each of `recorders` (the MCAP
+    /// recording, the CSV truth log), and finishing them at the end.
+    pub fn run(
         &mut self,
         stop: &Arc<AtomicBool>,
-        mut truth: Option<&mut TruthLog<W>>,
+        recorders: &mut [&mut dyn Recorder],
     ) -> io::Result<RunSummary> {
         let started = Instant::now();
         let mut ticks: u64 = 0;
@@ -188,12 +192,16 @@ impl Server {
             let tick = self.sim.tick();
             ticks += 1;
             self.publish(&tick, started)?;
-            if let Some(log) = truth.as_deref_mut() {
-                log.write(&tick)?;
+            for r in recorders.iter_mut() {
+                for (at, command) in &self.applied {
+                    r.command(*at, command)?;
+                }
+                r.tick(&tick)?;
             }
+            self.applied.clear();
         }
-        if let Some(log) = truth {
-            log.flush()?;
+        for r in recorders.iter_mut() {
+            r.finish()?;
         }
         Ok(RunSummary {
             simulated: ticks as f64 * TICK_MICROS as f64 * 1e-6,
@@ -372,7 +380,11 @@ impl Server {
                 return Ok(());
             }
         }
-        match self.sim.receive(&message) {
+        let reception = self.sim.receive(&message);
+        if let (Reception::Accepted, Message::Command(c)) = (reception, &message) {
+            self.applied.push((self.sim.time_us(), *c));
+        }
+        match reception {
             Reception::Answer(hello) => {
                 let mut buffer = [0u8; MAX_FRAME];
                 if let Ok(frame) = protocol::encode(&Message::Hello(hello), &mut buffer) {

@@ -1,11 +1,13 @@
 //! The ground-truth log every HIL run writes: one CSV row per 10 ms tick with what
 //! the robot link never carries (the body's true pose and velocity, true contacts,
 //! true foot slip), beside the robot's own clock so that a run's recorded states can
-//! be matched to it. docs/truth-log.md documents the columns. (The controller issue
-//! moves recording to MCAP; this format stays as the HIL's plain export.)
+//! be matched to it. docs/truth-log.md documents the columns. The MCAP recording
+//! ([`crate::record`]) holds the same truth; this is its plain export, written when
+//! asked for with `--truth`.
 
 use std::io::{self, Write};
 
+use crate::record::Recorder;
 use crate::sim::Tick;
 
 /// The header row.
@@ -87,6 +89,20 @@ impl<W: Write> TruthLog<W> {
     /// Flushes what is buffered.
     pub fn flush(&mut self) -> io::Result<()> {
         self.out.flush()
+    }
+}
+
+impl<W: Write> Recorder for TruthLog<W> {
+    fn command(&mut self, _: u64, _: &untether_core::protocol::Command) -> io::Result<()> {
+        Ok(())
+    }
+
+    fn tick(&mut self, tick: &Tick) -> io::Result<()> {
+        self.write(tick)
+    }
+
+    fn finish(&mut self) -> io::Result<()> {
+        self.flush()
     }
 }
 

@@ -37,7 +37,7 @@ fn serves_the_robot_link_and_the_mocap_stream_at_the_addresses_it_prints() {
             "--mocap-port",
             "0",
         ])
-        .args(["--duration", "2", "--seed", "5", "--truth"])
+        .args(["--duration", "2", "--seed", "5", "--no-record", "--truth"])
         .arg(&truth)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())

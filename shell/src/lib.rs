@@ -27,6 +27,7 @@ pub mod controller;
 pub mod link;
 pub mod operator;
 pub mod plan;
+pub mod record;
 pub mod runner;
 
 use untether_core::selftest::{self, Check, Summary};

@@ -3,13 +3,16 @@
 //! [`RobotLink`] is the interface the control loop uses; [`UdpRobotLink`] speaks the
 //! core protocol over UDP, to the HIL now and to a real robot's adapter later. It
 //! starts with the version handshake and refuses to go on, naming both versions,
-//! when the robot speaks another.
+//! when the robot speaks another. [`MocapLink`] subscribes to a motion-capture
+//! stream.
 
 use std::io;
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
-use untether_core::protocol::{self, Command, Hello, MAX_FRAME, Message, Peer, State, VERSION};
+use untether_core::protocol::{
+    self, Command, Hello, MAX_FRAME, Message, MocapFrame, Peer, State, VERSION,
+};
 
 /// What the control loop needs of a robot link.
 pub trait RobotLink {
@@ -207,5 +210,101 @@ impl RobotLink for UdpRobotLink {
 
     fn counters(&self) -> LinkCounters {
         self.counters
+    }
+}
+
+/// A motion-capture subscription over UDP: any datagram to the capture server's
+/// port subscribes its sender (the HIL's rule), so the subscriber sends a `Hello`
+/// at start, and again each second while no frame arrives (a lost datagram, or a
+/// server that started later).
+pub struct MocapLink {
+    socket: UdpSocket,
+    hello: Vec<u8>,
+    last_heard: Option<Instant>,
+    last_asked: Instant,
+    frames: u64,
+    dropped: u64,
+}
+
+/// How long the subscriber waits for frames before it asks again.
+const RESUBSCRIBE: Duration = Duration::from_secs(1);
+
+impl MocapLink {
+    /// Subscribes to the capture server at `server`.
+    pub fn subscribe(server: SocketAddr, session: u32) -> io::Result<Self> {
+        let bind: SocketAddr = if server.is_ipv4() {
+            SocketAddr::from(([0, 0, 0, 0], 0))
+        } else {
+            SocketAddr::from(([0u16; 8], 0))
+        };
+        let socket = UdpSocket::bind(bind)?;
+        socket.connect(server)?;
+        socket.set_nonblocking(true)?;
+        let mut buffer = [0u8; MAX_FRAME];
+        let hello = protocol::encode(
+            &Message::Hello(Hello {
+                protocol_version: VERSION,
+                peer: Peer::Onboard,
+                session,
+            }),
+            &mut buffer,
+        )
+        .map_err(|e| io::Error::new(io::ErrorKind::InvalidData, e))?
+        .to_vec();
+        let mut link = MocapLink {
+            socket,
+            hello,
+            last_heard: None,
+            last_asked: Instant::now(),
+            frames: 0,
+            dropped: 0,
+        };
+        link.ask()?;
+        Ok(link)
+    }
+
+    fn ask(&mut self) -> io::Result<()> {
+        self.last_asked = Instant::now();
+        match self.socket.send(&self.hello) {
+            Ok(_) => Ok(()),
+            Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => Ok(()),
+            Err(e) => Err(e),
+        }
+    }
+
+    /// The next frame received, without waiting; `None` if none is waiting.
+    pub fn try_receive(&mut self) -> io::Result<Option<MocapFrame>> {
+        let mut datagram = [0u8; MAX_FRAME];
+        loop {
+            let len = match self.socket.recv(&mut datagram) {
+                Ok(len) => len,
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        io::ErrorKind::WouldBlock | io::ErrorKind::ConnectionRefused
+                    ) =>
+                {
+                    let quiet = self.last_heard.is_none_or(|t| t.elapsed() > RESUBSCRIBE);
+                    if quiet && self.last_asked.elapsed() > RESUBSCRIBE {
+                        self.ask()?;
+                    }
+                    return Ok(None);
+                }
+                Err(e) => return Err(e),
+            };
+            match protocol::decode(&datagram[..len]) {
+                Ok(Message::Mocap(frame)) => {
+                    self.last_heard = Some(Instant::now());
+                    self.frames += 1;
+                    return Ok(Some(frame));
+                }
+                _ => self.dropped += 1,
+            }
+        }
+    }
+
+    /// Frames received, and datagrams dropped as not frames.
+    pub fn counters(&self) -> (u64, u64) {
+        (self.frames, self.dropped)
     }
 }

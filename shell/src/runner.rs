@@ -5,11 +5,14 @@
 //! loop takes the newest robot state, answers operator messages, advances the
 //! command-line plan, asks the [`Controller`] for the command and sends it.
 //!
-//! It measures itself three ways: *jitter*, how late each tick starts after its
-//! deadline; *overruns*, ticks whose own work took longer than the period (the
-//! computer is too slow for the loop); and *skipped* slots, deadlines that passed
-//! while the operating system had not woken the loop (a late wake-up of more than a
-//! period runs one tick, not a burst of stale ones). The controller's clock counts
+//! It measures itself four ways: *jitter*, how late each tick starts after its
+//! deadline; *overruns*, ticks whose own work (the loop thread's CPU time) took longer
+//! than the period, so the computer is too slow for the loop; *stalls*, ticks that
+//! took longer than the period from wake-up to end on the wall clock while their own
+//! work did not (the operating system preempted the loop mid-tick, or a system call
+//! blocked); and *skipped* slots, deadlines that passed while the operating system
+//! had not woken the loop (a late wake-up of more than a period runs one tick, not a
+//! burst of stale ones). The worst own work of a tick is kept too. The controller's clock counts
 //! ticks, so a late wake-up pauses the behaviour rather than making it jump. It logs
 //! a status line once a second.
 
@@ -22,9 +25,10 @@ use untether_core::time::Instant;
 
 use crate::config::Config;
 use crate::controller::Controller;
-use crate::link::{LinkCounters, RobotLink};
+use crate::link::{LinkCounters, MocapLink, RobotLink};
 use crate::operator::{OperatorServer, Request};
 use crate::plan::{PlanStep, Until};
+use crate::record::{Entry, Recorder};
 
 /// The control period.
 pub const PERIOD: Duration = Duration::from_millis(10);
@@ -34,8 +38,14 @@ pub const PERIOD: Duration = Duration::from_millis(10);
 pub struct RunSummary {
     /// Ticks run.
     pub ticks: u64,
-    /// Ticks whose own work took longer than the period.
+    /// Ticks whose own work (CPU time of the loop thread) took longer than the period.
     pub overruns: u64,
+    /// Ticks longer than the period on the wall clock whose own work was not.
+    pub stalls: u64,
+    /// The most CPU time one tick took, µs.
+    pub worst_work_us: u64,
+    /// CPU time of all ticks, µs.
+    pub total_work_us: u64,
     /// Deadlines skipped because the loop was woken more than a period late.
     pub skipped: u64,
     /// Latest start of a tick after its deadline, µs.
@@ -57,22 +67,59 @@ struct Window {
     missing_before: u64,
 }
 
-/// Runs the loop over `link` until `stop` is set, `duration` passes, or the plan's
-/// last timed item ends.
+/// What the loop talks to: the robot, and optionally operators, a motion-capture
+/// stream and a recording of it all.
+pub struct Io<'a> {
+    /// The robot.
+    pub link: &'a mut dyn RobotLink,
+    /// Where operator messages arrive.
+    pub operator: Option<&'a mut OperatorServer>,
+    /// A motion-capture subscription (recorded; the controller does not use it).
+    pub mocap: Option<&'a mut MocapLink>,
+    /// Where the run is recorded.
+    pub recorder: Option<&'a mut Recorder>,
+}
+
+impl<'a> Io<'a> {
+    /// The robot alone.
+    pub fn robot(link: &'a mut dyn RobotLink) -> Self {
+        Io {
+            link,
+            operator: None,
+            mocap: None,
+            recorder: None,
+        }
+    }
+}
+
+/// Runs the loop until `stop` is set, `duration` passes, or the plan's last timed
+/// item ends.
 pub fn run(
     config: &Config,
-    link: &mut dyn RobotLink,
-    operator: Option<&mut OperatorServer>,
+    io: Io<'_>,
     plan: &[PlanStep],
     duration: Option<Duration>,
     stop: &Arc<AtomicBool>,
 ) -> std::io::Result<RunSummary> {
     let mut controller = Controller::new(config.clone());
-    let mut operator = operator;
+    let Io {
+        link,
+        mut operator,
+        mut mocap,
+        mut recorder,
+    } = io;
+    let mut record = |entry: Entry| {
+        if let Some(r) = recorder.as_deref_mut() {
+            r.record(entry);
+        }
+    };
     let started = WallClock::now();
     let mut summary = RunSummary {
         ticks: 0,
         overruns: 0,
+        stalls: 0,
+        worst_work_us: 0,
+        total_work_us: 0,
         skipped: 0,
         worst_jitter_us: 0,
         link: link.counters(),
@@ -93,6 +140,7 @@ pub fn run(
             std::thread::sleep(due - now_wall);
         }
         let woke = WallClock::now();
+        let work = cpu_time::ThreadTime::now();
         // Woken more than a period late: run this tick in the current slot.
         let current = ((woke - started).as_micros() / PERIOD.as_micros()) as u32;
         if current > slot {
@@ -111,8 +159,15 @@ pub fn run(
             break;
         }
 
+        let t_receive = work.elapsed();
         while let Some(state) = link.try_receive()? {
+            record(Entry::State(state));
             newest = Some(state);
+        }
+        if let Some(m) = mocap.as_deref_mut() {
+            while let Some(frame) = m.try_receive()? {
+                record(Entry::Mocap(frame));
+            }
         }
 
         // The plan: start the first item, and the next when one ends.
@@ -138,9 +193,10 @@ pub fn run(
             }
         }
 
+        let t_operator = work.elapsed();
         if let Some(server) = operator.as_deref_mut() {
             while let Some((from, request)) = server.poll()? {
-                let (request_id, outcome) = match request {
+                let (request_id, outcome) = match &request {
                     Request::Message(Message::Behaviour(b)) => {
                         let outcome = controller.request(&b.behaviour, now);
                         tracing::info!(behaviour = ?b.behaviour, ?outcome, %from, "operator");
@@ -154,7 +210,7 @@ pub fn run(
                     Request::Message(_) => (0, Outcome::Refused(Refusal::UnexpectedKind)),
                     Request::Refused(why) => {
                         tracing::warn!(%from, ?why, "operator message refused");
-                        (0, Outcome::Refused(why))
+                        (0, Outcome::Refused(*why))
                     }
                 };
                 let status = status_reply(
@@ -167,21 +223,39 @@ pub fn run(
                     link.counters(),
                 );
                 server.reply(from, &status)?;
+                let (request, refused) = match request {
+                    Request::Message(m) => (Some(m), None),
+                    Request::Refused(why) => (None, Some(why)),
+                };
+                record(Entry::Operator {
+                    from,
+                    request,
+                    refused,
+                    reply: status,
+                });
             }
         }
 
+        let t_control = work.elapsed();
         if let Some(state) = newest.as_ref()
             && let Some(report) = controller.tick(now, state)
         {
             link.send(&report.command)?;
+            record(Entry::Command(report.command));
             if let Some(why) = report.rejected {
                 tracing::warn!(?why, "command refused by the safety check; stopping");
             }
             if let (Some(sample), Some((at, _))) = (report.gait, step_started) {
                 step_started = Some((at, sample.cycle));
             }
+            record(Entry::Controller {
+                time_us: now.micros(),
+                robot_time: state.robot_time,
+                report,
+            });
         }
 
+        let t_status = work.elapsed();
         summary.ticks += 1;
         window.ticks += 1;
         summary.behaviour = controller.behaviour();
@@ -199,10 +273,11 @@ pub fn run(
                 0.0
             };
             tracing::info!(
-                "status: loop {} Hz, jitter ≤ {} µs, overruns {}, skipped {}, link loss {:.1} %, battery {:.2} V, behaviour {:?}",
+                "status: loop {} Hz, jitter ≤ {} µs, overruns {}, stalls {}, skipped {}, link loss {:.1} %, battery {:.2} V, behaviour {:?}",
                 window.ticks,
                 window.worst_jitter_us,
                 summary.overruns,
+                summary.stalls,
                 summary.skipped,
                 100.0 * loss,
                 newest.as_ref().map_or(0.0, |s| s.battery_voltage),
@@ -215,8 +290,23 @@ pub fn run(
                 ..Window::default()
             };
         }
-        if woke.elapsed() > PERIOD {
+        let work = work.elapsed();
+        summary.worst_work_us = summary.worst_work_us.max(micros(work));
+        summary.total_work_us += micros(work);
+        if work > PERIOD {
             summary.overruns += 1;
+            tracing::warn!(
+                "overrun: tick {} took {} µs of CPU: {} before the robot link, {} receiving and planning, {} answering operators, {} controlling, sending and recording, {} on statistics",
+                summary.ticks,
+                micros(work),
+                micros(t_receive),
+                micros(t_operator - t_receive),
+                micros(t_control - t_operator),
+                micros(t_status - t_control),
+                micros(work - t_status),
+            );
+        } else if woke.elapsed() > PERIOD {
+            summary.stalls += 1;
         }
     }
     Ok(summary)
@@ -326,10 +416,13 @@ mod tests {
             drop(guard);
         });
         let stop = Arc::new(AtomicBool::new(false));
+        let io = Io {
+            operator: Some(&mut server),
+            ..Io::robot(&mut link)
+        };
         run(
             &Config::default(),
-            &mut link,
-            Some(&mut server),
+            io,
             &plan,
             Some(Duration::from_secs(2)),
             &stop,

@@ -5,9 +5,13 @@
 //! This library holds what those tests share: scripted joint trajectories (a stand,
 //! a weight shift with a leg lift, an open-loop crawl) built on the core's inverse
 //! kinematics, until the controller brings the real gaits, and a lock-step driver
-//! that feeds them to the HIL in-process.
+//! that feeds them to the HIL in-process; process helpers; and [`recording`], which
+//! reads MCAP recordings back and checks their messages against their schemas.
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
+
+pub mod recording;
+pub mod trial;
 
 use untether_core::kinematics::{LITTLEDOG, Leg};
 use untether_core::protocol::{Command, Message, PdGains};
@@ -264,6 +268,8 @@ pub struct Process {
     pub child: std::process::Child,
     /// Its first line of standard output.
     pub first_line: String,
+    /// The lines of standard output after the first, as they come.
+    pub rest: std::sync::Arc<std::sync::Mutex<Vec<String>>>,
 }
 
 impl Drop for Process {
@@ -276,24 +282,44 @@ impl Drop for Process {
 impl Process {
     /// Starts the workspace binary `name` with `args` and reads its first line.
     pub fn start(name: &str, args: &[&str]) -> Process {
+        let mut command = std::process::Command::new(binary(name));
+        command.args(args);
+        Process::spawn(command)
+    }
+
+    /// Starts `command` and reads its first line of standard output.
+    pub fn spawn(mut command: std::process::Command) -> Process {
         use std::io::BufRead;
-        let mut child = std::process::Command::new(binary(name))
-            .args(args)
+        let mut child = command
             .stdout(std::process::Stdio::piped())
             .stderr(std::process::Stdio::inherit())
             .spawn()
-            .unwrap_or_else(|e| panic!("cannot start {name}: {e}"));
+            .unwrap_or_else(|e| panic!("cannot start {command:?}: {e}"));
         let stdout = child.stdout.take().expect("piped");
         let mut reader = std::io::BufReader::new(stdout);
         let mut first_line = String::new();
         reader
             .read_line(&mut first_line)
             .expect("reads the start line");
-        // Keep draining the rest so the child never blocks on a full pipe.
+        // Keep reading the rest so the child never blocks on a full pipe.
+        let rest = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let lines = rest.clone();
         std::thread::spawn(move || {
-            let _ = std::io::copy(&mut reader, &mut std::io::sink());
+            for line in reader.lines().map_while(Result::ok) {
+                lines.lock().expect("not poisoned").push(line);
+            }
         });
-        Process { child, first_line }
+        Process {
+            child,
+            first_line,
+            rest,
+        }
+    }
+
+    /// The first line after the start line that begins with `prefix`, if one came.
+    pub fn line_starting(&self, prefix: &str) -> Option<String> {
+        let lines = self.rest.lock().expect("not poisoned");
+        lines.iter().find(|l| l.starts_with(prefix)).cloned()
     }
 
     /// The address printed after `key` in the start line.
@@ -328,17 +354,24 @@ impl Process {
     }
 }
 
-/// The path of the workspace binary `name`, built beside the running test.
+/// The path of the workspace binary `name`: in the folder `UNTETHER_BIN_DIR` names
+/// if it is set (`cargo xtask board-trial` points it at the release builds), else
+/// built beside the running test.
 ///
 /// `cargo test --workspace` builds `untether` and `untether-hil` before any test runs
 /// (their own packages' tests need them).
 pub fn binary(name: &str) -> std::path::PathBuf {
-    let exe = std::env::current_exe().expect("the test knows where it is");
-    // target/<profile>/deps/<test> → target/<profile>/<name>
-    let dir = exe
-        .parent()
-        .and_then(|d| d.parent())
-        .expect("target/<profile>/deps");
+    let dir = match std::env::var_os("UNTETHER_BIN_DIR") {
+        Some(dir) => std::path::PathBuf::from(dir),
+        None => {
+            let exe = std::env::current_exe().expect("the test knows where it is");
+            // target/<profile>/deps/<test> → target/<profile>/<name>
+            exe.parent()
+                .and_then(|d| d.parent())
+                .expect("target/<profile>/deps")
+                .to_path_buf()
+        }
+    };
     let path = dir.join(name);
     assert!(
         path.exists(),

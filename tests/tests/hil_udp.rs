@@ -35,9 +35,8 @@ fn start(scenario: Scenario, seed: u64, pace: Pace, seconds: f64) -> Running {
     let handle = thread::spawn(move || {
         let mut truth = TruthLog::new(Vec::new()).unwrap();
         let summary = server
-            .run(&Arc::new(AtomicBool::new(false)), Some(&mut truth))
+            .run(&Arc::new(AtomicBool::new(false)), &mut [&mut truth])
             .unwrap();
-        truth.flush().unwrap();
         (summary, truth.into_inner())
     });
     Running { client, handle }

@@ -1,108 +1,93 @@
 //! `untether-hil` and `untether` as real processes talking UDP on 127.0.0.1, judged by
 //! the HIL's ground truth.
 
-use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use untether_core::protocol::{
     Behaviour, BehaviourKind, BehaviourRequest, Exercise, Faults, Gait, Message, Outcome, Walk,
 };
-use untether_tests::{Process, TruthRow, heading_change, read_truth};
-
-fn temp(name: &str) -> PathBuf {
-    std::env::temp_dir().join(format!("untether-e2e-{}-{name}", std::process::id()))
-}
-
-fn scenario(file: &str) -> String {
-    format!("{}/../hil/scenarios/{file}", env!("CARGO_MANIFEST_DIR"))
-}
-
-struct Trial {
-    hil: Process,
-    truth: PathBuf,
-}
-
-fn start_hil(scenario_path: &str, name: &str, seconds: u32) -> Trial {
-    let truth = temp(&format!("{name}.csv"));
-    let hil = Process::start(
-        "untether-hil",
-        &[
-            "--scenario",
-            scenario_path,
-            "--robot-port",
-            "0",
-            "--mocap-port",
-            "0",
-            "--duration",
-            &seconds.to_string(),
-            "--truth",
-            truth.to_str().unwrap(),
-        ],
-    );
-    Trial { hil, truth }
-}
-
-fn untether(trial: &Trial, args: &[&str]) -> Process {
-    let robot = trial
-        .hil
-        .address_after("robot link listens on udp ")
-        .to_string();
-    let mut all = vec!["run", "--robot", &robot, "--operator-port", "0"];
-    all.extend_from_slice(args);
-    Process::start("untether", &all)
-}
-
-/// Runs a plan to its end and returns the truth rows from when it began walking
-/// (after `settle` seconds of simulated time).
-fn plan_run(
-    scenario_path: &str,
-    name: &str,
-    plan: &[&str],
-    seconds: u32,
-    settle: f64,
-) -> Vec<TruthRow> {
-    let trial = start_hil(scenario_path, name, seconds);
-    let mut args = Vec::new();
-    for item in plan {
-        args.extend_from_slice(&["--behaviour", item]);
-    }
-    let mut onboard = untether(&trial, &args);
-    let status = onboard
-        .wait_for_exit(Duration::from_secs(u64::from(seconds)))
-        .expect("the plan ends");
-    assert!(status.success());
-    std::thread::sleep(Duration::from_millis(1200)); // the truth log flushes each second
-    let rows = read_truth(&trial.truth);
-    let _ = std::fs::remove_file(&trial.truth);
-    // From the settled stand to when untether left: the HIL's watchdog then crouches
-    // the robot for good (another test's business).
-    let rows: Vec<TruthRow> = rows.into_iter().filter(|r| r.time >= settle).collect();
-    let end = rows
-        .iter()
-        .rposition(|r| r.faults & Faults::WATCHDOG.0 == 0)
-        .map_or(0, |i| i + 1);
-    rows[..end].to_vec()
-}
+use untether_tests::recording::Recording;
+use untether_tests::trial::{
+    FORTY_STEPS, Onboard, Trial, assert_forty_steps, plan_run, scenario, temp,
+};
+use untether_tests::{TruthRow, heading_change, read_truth};
 
 #[test]
 fn forty_crawl_steps_of_8_cm_go_3_2_m_straight() {
-    let rows = plan_run(
+    let walked = plan_run(
+        &Onboard::Host,
         &scenario("flat.toml"),
         "forty",
-        &["stand,for=2", "walk,gait=crawl,steps=40", "stand,for=1"],
+        &FORTY_STEPS,
         140,
         2.0,
     );
-    let (a, b) = (rows.first().unwrap(), rows.last().unwrap());
-    let ahead = b.position[0] - a.position[0];
-    let heading = heading_change(&rows);
-    eprintln!(
-        "40 crawl steps: {ahead:.3} m ahead, {:.3} m aside, heading {heading:.1}°",
-        b.position[1] - a.position[1]
+    let (ahead, aside, heading) = assert_forty_steps(&walked.rows);
+    eprintln!("40 crawl steps: {ahead:.3} m ahead, {aside:.3} m aside, heading {heading:.1}°");
+    check_recording(&walked.trial, 40);
+}
+
+/// The onboard computer's recording of a walk: every channel holds messages, each
+/// message fits its schema, and the controller's channel shows the gait's stance
+/// sets and all `steps` cycles.
+fn check_recording(trial: &Trial, steps: u64) {
+    let recording = Recording::read(&trial.recording);
+    let counts = recording.counts();
+    eprintln!("recording {}: {counts:?}", trial.recording.display());
+    for channel in untether_shell::record::CHANNELS {
+        assert!(
+            recording.schemas.contains_key(channel.topic),
+            "{} not registered",
+            channel.topic
+        );
+        assert!(
+            counts.get(channel.topic).copied().unwrap_or(0) > 0,
+            "nothing on {}",
+            channel.topic
+        );
+    }
+    if let Err(why) = recording.check_schemas() {
+        panic!("{why}");
+    }
+    let (states, commands) = (counts["/robot/state"], counts["/robot/command"]);
+    assert!(
+        commands > 9000 && states + 100 > commands,
+        "{states} states, {commands} commands"
     );
-    assert!(rows.iter().all(|r| r.tilt < 0.5), "fell");
-    assert!((ahead - 3.2).abs() <= 0.32, "went {ahead:.3} m");
-    assert!(heading.abs() < 10.0, "turned {heading:.1}°");
+    // Motion capture runs at 120 Hz, the loop at 100 Hz.
+    assert!(counts["/mocap"] > commands, "{counts:?}");
+    let walking: Vec<&serde_json::Value> = recording
+        .on("/controller")
+        .filter(|c| c["behaviour"] == "Walk" && !c["phase"].is_null())
+        .collect();
+    let three_down = walking
+        .iter()
+        .filter(|c| {
+            c["stance"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter(|s| **s == true)
+                .count()
+                == 3
+        })
+        .count();
+    assert!(
+        three_down > walking.len() / 4,
+        "{three_down} of {} ticks with a foot in flight",
+        walking.len()
+    );
+    let cycles = walking.iter().filter_map(|c| c["cycle"].as_u64()).max();
+    assert_eq!(cycles, Some(steps), "cycles completed while walking");
+    let exchange = recording.on("/operator").next().unwrap();
+    assert_eq!(exchange["request_id"], 77);
+    assert_eq!(exchange["reply"]["outcome"], "Accepted");
+    assert!(
+        recording
+            .on("/log")
+            .any(|l| l["message"].as_str().unwrap().starts_with("status: loop")),
+        "the status lines are in the log"
+    );
 }
 
 #[test]
@@ -114,21 +99,17 @@ fn the_forty_steps_pass_with_10_percent_loss_and_5_ms_jitter() {
         format!("name = \"faulty\"\n[link.to_robot]\n{link}[link.from_robot]\n{link}"),
     )
     .unwrap();
-    let rows = plan_run(
+    let walked = plan_run(
+        &Onboard::Host,
         faulty.to_str().unwrap(),
         "faulty",
-        &["stand,for=2", "walk,gait=crawl,steps=40", "stand,for=1"],
+        &FORTY_STEPS,
         140,
         2.0,
     );
     let _ = std::fs::remove_file(&faulty);
-    let (a, b) = (rows.first().unwrap(), rows.last().unwrap());
-    let ahead = b.position[0] - a.position[0];
-    let heading = heading_change(&rows);
+    let (ahead, _, heading) = assert_forty_steps(&walked.rows);
     eprintln!("40 crawl steps through a lossy link: {ahead:.3} m ahead, heading {heading:.1}°");
-    assert!(rows.iter().all(|r| r.tilt < 0.5), "fell");
-    assert!((ahead - 3.2).abs() <= 0.32, "went {ahead:.3} m");
-    assert!(heading.abs() < 10.0, "turned {heading:.1}°");
 }
 
 #[test]
@@ -136,18 +117,21 @@ fn steering_turns_left_and_right_and_a_trot_stays_up() {
     for (steer, sign) in [("0.5", 1.0), ("-0.5", -1.0)] {
         let walk = format!("walk,gait=crawl,steps=20,steer={steer}");
         let rows = plan_run(
+            &Onboard::Host,
             &scenario("flat.toml"),
             &format!("steer{steer}"),
             &["stand,for=2", &walk, "stand,for=1"],
             80,
             2.0,
-        );
+        )
+        .rows;
         let turned = heading_change(&rows);
         eprintln!("steering {steer}: turned {turned:.1}° over 20 steps");
         assert!(rows.iter().all(|r| r.tilt < 0.5), "fell");
         assert!(sign * turned > 45.0, "steering {steer} turned {turned:.1}°");
     }
     let rows = plan_run(
+        &Onboard::Host,
         &scenario("flat.toml"),
         "trot",
         &[
@@ -157,7 +141,8 @@ fn steering_turns_left_and_right_and_a_trot_stays_up() {
         ],
         40,
         2.0,
-    );
+    )
+    .rows;
     assert!(rows.last().unwrap().time > 22.0);
     assert!(
         rows.iter().all(|r| r.tilt < 0.5 && r.position[2] > 0.1),
@@ -185,8 +170,8 @@ fn ask(
 
 #[test]
 fn operators_switch_behaviours_at_once_and_stop_crouches_from_every_one() {
-    let trial = start_hil(&scenario("flat.toml"), "operator", 60);
-    let onboard = untether(&trial, &[]);
+    let trial = Trial::start(&scenario("flat.toml"), "operator", 60);
+    let onboard = trial.untether(&Onboard::Host, &[]);
     let to = onboard.address_after("operator listens on udp ");
     let walk = Behaviour::Walk(Walk {
         gait: Gait::Crawl,
@@ -242,13 +227,12 @@ fn operators_switch_behaviours_at_once_and_stop_crouches_from_every_one() {
         other => panic!("{other:?}"),
     }
     drop(onboard);
-    let _ = std::fs::remove_file(&trial.truth);
 }
 
 #[test]
 fn killing_untether_makes_the_hils_watchdog_crouch_the_robot() {
-    let trial = start_hil(&scenario("flat.toml"), "kill", 30);
-    let mut onboard = untether(&trial, &["--behaviour", "stand"]);
+    let trial = Trial::start(&scenario("flat.toml"), "kill", 30);
+    let mut onboard = trial.untether(&Onboard::Host, &["--behaviour", "stand"]);
     std::thread::sleep(Duration::from_secs(3));
     onboard.child.kill().unwrap();
     let killed_at = read_truth(&trial.truth).last().map_or(0.0, |r| r.time);
@@ -264,5 +248,4 @@ fn killing_untether_makes_the_hils_watchdog_crouch_the_robot() {
         last.position[2] > 0.07 && last.position[2] < 0.12 && last.tilt < 0.2,
         "{last:?}"
     );
-    let _ = std::fs::remove_file(&trial.truth);
 }

@@ -18,7 +18,7 @@ use anyhow::{Context, Result, bail, ensure};
 /// The tolerance of the cross-target comparison (the foundation issue's 1e-5).
 const RELATIVE_TOLERANCE: f64 = 1e-5;
 const BOARD_TARGET: &str = "i586-unknown-linux-gnu";
-const QEMU_I386: [&str; 4] = ["-cpu", "pentium2", "-L", "/usr/i686-linux-gnu"];
+use untether_tests::trial::QEMU_I386;
 
 const USAGE: &str = "\
 usage: cargo xtask <command>
@@ -28,6 +28,7 @@ usage: cargo xtask <command>
           the host, the board (qemu-i386) and two Cortex-M (qemu-system-arm)
   trial   the thesis's trial alone
   board   build untether for the board, gate its instructions, run it under qemu-i386
+  board-trial  the board's build walks the thesis's trial under qemu-i386 in real time
   mcu     build and run the Cortex-M self-test firmware under qemu-system-arm
   gate F  check binary F for instructions the board's CPU lacks
   bench-tick  instructions of one walking control tick of the board's build (callgrind)";
@@ -40,6 +41,7 @@ fn main() -> ExitCode {
         ["demo"] => demo(&ctx),
         ["trial"] => trial(&ctx).map(|line| println!("{line}")),
         ["bench-tick"] => bench_tick(&ctx).map(|line| println!("{line}")),
+        ["board-trial"] => board_trial(&ctx),
         ["board"] => board(&ctx).map(|r| println!("{}", r.row())),
         ["mcu"] => mcu(&ctx).map(|rows| rows.iter().for_each(|r| println!("{}", r.row()))),
         ["gate", path] => gate_binary(Path::new(path)).map(|summary| println!("{summary}")),
@@ -353,7 +355,10 @@ fn trial(ctx: &Ctx) -> Result<String> {
     let stamp = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_secs());
+    let stamp = untether_core::recording::file_stamp(stamp);
     let truth = runs.join(format!("trial-{stamp}.truth.csv"));
+    let hil_recording = runs.join(format!("trial-{stamp}.hil.mcap"));
+    let recording = runs.join(format!("trial-{stamp}.mcap"));
     let scenario = ctx.root.join("hil/scenarios/flat.toml");
     let mut hil = Command::new(bin.join("untether-hil"))
         .arg("--scenario")
@@ -368,20 +373,27 @@ fn trial(ctx: &Ctx) -> Result<String> {
             "--truth",
         ])
         .arg(&truth)
+        .arg("--record")
+        .arg(&hil_recording)
         .stdout(Stdio::piped())
         .spawn()
         .context("cannot start untether-hil")?;
     let mut line = String::new();
     BufReader::new(hil.stdout.take().context("piped")?).read_line(&mut line)?;
     print!("{line}");
-    let key = "robot link listens on udp ";
-    let robot = line
-        .find(key)
-        .and_then(|at| line[at + key.len()..].split_whitespace().next())
-        .context("untether-hil did not print its robot address")?
-        .to_string();
+    let address = |key: &str| {
+        line.find(key)
+            .and_then(|at| line[at + key.len()..].split_whitespace().next())
+            .map(|a| a.trim_end_matches(',').to_string())
+            .with_context(|| format!("untether-hil did not print {key:?}"))
+    };
+    let robot = address("robot link listens on udp ")?;
+    let mocap = address("mocap listens on udp ")?;
     let status = Command::new(bin.join("untether"))
         .args(["run", "--robot", &robot, "--operator-port", "0"])
+        .args(["--mocap", &mocap])
+        .arg("--record")
+        .arg(&recording)
         .args([
             "--behaviour",
             "stand,for=2",
@@ -392,7 +404,10 @@ fn trial(ctx: &Ctx) -> Result<String> {
         .status()
         .context("cannot start untether")?;
     std::thread::sleep(std::time::Duration::from_millis(1200));
-    let _ = hil.kill();
+    // SIGINT: the HIL closes its recording and exits.
+    let _ = Command::new("kill")
+        .args(["-INT", &hil.id().to_string()])
+        .status();
     let _ = hil.wait();
     ensure!(status.success(), "untether failed ({status})");
     // From the settled stand until untether left: then the HIL's watchdog crouches
@@ -414,12 +429,36 @@ fn trial(ctx: &Ctx) -> Result<String> {
     let heading = untether_hil::truth::heading_change(&rows);
     let upright = rows.iter().all(|r| r.tilt < 0.5);
     Ok(format!(
-        "trial: 40 crawl steps of 8 cm (plan 3.2 m): by the HIL's truth the body went {:.3} m ahead and {:.3} m to the left, heading changed {heading:.1}°, {} (truth log {})",
+        "trial: 40 crawl steps of 8 cm (plan 3.2 m): by the HIL's truth the body went {:.3} m ahead and {:.3} m to the left, heading changed {heading:.1}°, {}\nrecordings: {} (untether), {} (HIL, with the truth; CSV {})",
         last.position[0] - first.position[0],
         last.position[1] - first.position[1],
         if upright { "never fell" } else { "FELL" },
+        recording.display(),
+        hil_recording.display(),
         truth.display()
     ))
+}
+
+/// The board's build walks the 40-step trial under qemu-i386 against the HIL in real
+/// time: the ignored end-to-end test tests/tests/board_e2e.rs, given the build.
+fn board_trial(ctx: &Ctx) -> Result<()> {
+    let binary = build_board(ctx)?;
+    // The HIL as it is meant to run: optimised (the test profile's build of its own
+    // code takes enough of the 2 cores to add overruns to the emulated board).
+    run(ctx.cargo(&["build", "--release", "-p", "untether-hil"]))?;
+    let mut test = ctx.cargo(&[
+        "test",
+        "-p",
+        "untether-tests",
+        "--test",
+        "board_e2e",
+        "--",
+        "--ignored",
+        "--nocapture",
+    ]);
+    test.env("UNTETHER_BOARD_BIN", &binary)
+        .env("UNTETHER_BIN_DIR", ctx.target_dir.join("release"));
+    run(test)
 }
 
 fn demo(ctx: &Ctx) -> Result<()> {
@@ -540,6 +579,7 @@ fn ci(ctx: &Ctx) -> Result<()> {
             "board",
             Box::new(|| board(ctx).map(|r| println!("{}", r.row()))),
         ),
+        ("board-trial", Box::new(|| board_trial(ctx))),
         (
             "mcu",
             Box::new(|| mcu(ctx).map(|rows| rows.iter().for_each(|r| println!("{}", r.row())))),

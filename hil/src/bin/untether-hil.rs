@@ -4,13 +4,15 @@
 use std::fs::File;
 use std::io::BufWriter;
 use std::net::{IpAddr, Ipv4Addr, SocketAddr};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use clap::Parser;
+use untether_core::recording;
+use untether_hil::record::{McapLog, Recorder};
 use untether_hil::scenario::Scenario;
 use untether_hil::server::{Pace, Server, ServerConfig};
 use untether_hil::truth::TruthLog;
@@ -43,12 +45,16 @@ struct Cli {
     /// Stop after this many seconds of simulated time.
     #[arg(long, value_name = "SECONDS")]
     duration: Option<f64>,
-    /// Ground-truth log (CSV, docs/truth-log.md); default runs/hil-<unix time>.truth.csv.
-    #[arg(long, value_name = "PATH", conflicts_with = "no_truth")]
-    truth: Option<PathBuf>,
-    /// Write no ground-truth log.
+    /// Record the run, with its ground truth, to this MCAP file (default
+    /// `runs/hil-<start time>.mcap`; docs/recording.md).
+    #[arg(long, value_name = "PATH", conflicts_with = "no_record")]
+    record: Option<PathBuf>,
+    /// Do not record the run.
     #[arg(long)]
-    no_truth: bool,
+    no_record: bool,
+    /// Also write the ground truth as CSV to this file (docs/truth-log.md).
+    #[arg(long, value_name = "PATH")]
+    truth: Option<PathBuf>,
 }
 
 fn main() -> ExitCode {
@@ -86,43 +92,52 @@ fn run(cli: &Cli) -> Result<(), String> {
     };
     let mut server =
         Server::bind(&config).map_err(|e| format!("cannot bind the HIL's sockets: {e}"))?;
-    let truth_path = if cli.no_truth {
-        None
-    } else {
-        Some(cli.truth.clone().unwrap_or_else(|| {
+    let record_path = (!cli.no_record).then(|| {
+        cli.record.clone().unwrap_or_else(|| {
             let secs = SystemTime::now()
                 .duration_since(UNIX_EPOCH)
                 .map_or(0, |d| d.as_secs());
-            PathBuf::from(format!("runs/hil-{secs}.truth.csv"))
-        }))
-    };
-    let mut truth = match &truth_path {
-        Some(path) => {
-            if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-                std::fs::create_dir_all(dir)
-                    .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
-            }
-            let file =
-                File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
-            Some(TruthLog::new(BufWriter::new(file)).map_err(|e| e.to_string())?)
-        }
-        None => None,
-    };
+            PathBuf::from("runs").join(format!("hil-{}.mcap", recording::file_stamp(secs)))
+        })
+    });
+    let mut mcap = record_path
+        .as_deref()
+        .map(|path| create(path).and_then(|f| McapLog::new(f).map_err(|e| e.to_string())))
+        .transpose()?;
+    let mut truth = cli
+        .truth
+        .as_deref()
+        .map(|path| create(path).and_then(|f| TruthLog::new(f).map_err(|e| e.to_string())))
+        .transpose()?;
     let robot = server.robot_addr().map_err(|e| e.to_string())?;
     let mocap = server.mocap_addr().map_err(|e| e.to_string())?;
     println!(
-        "untether-hil {}: scenario {} seed {} {}: robot link listens on udp {robot} (states to the Hello's sender), mocap listens on udp {mocap} (frames to subscribers), truth log {}",
+        "untether-hil {}: scenario {} seed {} {}: robot link listens on udp {robot} (states to the Hello's sender), mocap listens on udp {mocap} (frames to subscribers), recording {}{}",
         env!("CARGO_PKG_VERSION"),
         scenario.name,
         cli.seed,
         if cli.lockstep { "lockstep" } else { "realtime" },
-        truth_path
+        record_path
             .as_ref()
             .map_or("off".to_string(), |p| p.display().to_string()),
+        cli.truth
+            .as_ref()
+            .map_or(String::new(), |p| format!(", truth log {}", p.display())),
     );
+    // Ctrl-C or a SIGTERM ends the run cleanly: the recording is closed.
     let stop = Arc::new(AtomicBool::new(false));
+    let on_signal = stop.clone();
+    ctrlc::set_handler(move || on_signal.store(true, Ordering::Relaxed))
+        .map_err(|e| format!("cannot install the Ctrl-C handler: {e}"))?;
+    let mut recorders: Vec<&mut dyn Recorder> = Vec::new();
+    if let Some(m) = mcap.as_mut() {
+        recorders.push(m);
+    }
+    if let Some(t) = truth.as_mut() {
+        recorders.push(t);
+    }
     let summary = server
-        .run(&stop, truth.as_mut())
+        .run(&stop, &mut recorders)
         .map_err(|e| format!("link failed: {e}"))?;
     let l = summary.link;
     eprintln!(
@@ -140,4 +155,14 @@ fn run(cli: &Cli) -> Result<(), String> {
         l.unexpected,
     );
     Ok(())
+}
+
+/// Creates `path` and its folder, for writing.
+fn create(path: &Path) -> Result<BufWriter<File>, String> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+    }
+    let file = File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
+    Ok(BufWriter::new(file))
 }

@@ -1,0 +1,200 @@
+//! Trials: `untether-hil` and `untether` as processes over UDP on 127.0.0.1, the
+//! onboard computer either the host build or the board's i586 build under
+//! `qemu-i386`, judged by the HIL's ground truth.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use untether_core::protocol::{Faults, Message, Outcome, StatusQuery};
+
+use crate::{Process, TruthRow, heading_change, read_truth};
+
+/// Which build of `untether` runs.
+#[derive(Clone, Debug)]
+pub enum Onboard {
+    /// The workspace's host build.
+    Host,
+    /// The board's i586 build at this path, under `qemu-i386 -cpu pentium2`.
+    Board(PathBuf),
+}
+
+/// How the board's build is run: a Pentium II (the closest qemu has to the GX1 that
+/// runs no i686-only instruction of ours: the objdump gate checks), Debian's i386
+/// libraries.
+pub const QEMU_I386: [&str; 4] = ["-cpu", "pentium2", "-L", "/usr/i686-linux-gnu"];
+
+/// A file in the temporary folder, named for this test process.
+pub fn temp(name: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("untether-e2e-{}-{name}", std::process::id()))
+}
+
+/// The path of a shipped scenario file.
+pub fn scenario(file: &str) -> String {
+    format!("{}/../hil/scenarios/{file}", env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A HIL run and where it and the onboard computer record; the files go when it does.
+pub struct Trial {
+    /// The HIL.
+    pub hil: Process,
+    /// Its CSV truth log.
+    pub truth: PathBuf,
+    /// Its MCAP recording.
+    pub hil_recording: PathBuf,
+    /// The onboard computer's MCAP recording.
+    pub recording: PathBuf,
+}
+
+impl Drop for Trial {
+    fn drop(&mut self) {
+        for file in [&self.truth, &self.hil_recording, &self.recording] {
+            let _ = std::fs::remove_file(file);
+        }
+    }
+}
+
+impl Trial {
+    /// Starts the HIL in real time on `scenario_path` for `seconds`.
+    pub fn start(scenario_path: &str, name: &str, seconds: u32) -> Trial {
+        let truth = temp(&format!("{name}.csv"));
+        let hil_recording = temp(&format!("{name}.hil.mcap"));
+        let hil = Process::start(
+            "untether-hil",
+            &[
+                "--scenario",
+                scenario_path,
+                "--robot-port",
+                "0",
+                "--mocap-port",
+                "0",
+                "--duration",
+                &seconds.to_string(),
+                "--truth",
+                truth.to_str().unwrap(),
+                "--record",
+                hil_recording.to_str().unwrap(),
+            ],
+        );
+        Trial {
+            hil,
+            truth,
+            hil_recording,
+            recording: temp(&format!("{name}.mcap")),
+        }
+    }
+
+    /// Starts `untether run` against the HIL, subscribed to its motion capture and
+    /// recording, with further `args`.
+    pub fn untether(&self, onboard: &Onboard, args: &[&str]) -> Process {
+        let robot = self
+            .hil
+            .address_after("robot link listens on udp ")
+            .to_string();
+        let mocap = self.hil.address_after("mocap listens on udp ").to_string();
+        let recording = self.recording.to_str().unwrap();
+        let mut all = vec![
+            "run",
+            "--robot",
+            &robot,
+            "--operator-port",
+            "0",
+            "--mocap",
+            &mocap,
+            "--record",
+            recording,
+        ];
+        all.extend_from_slice(args);
+        match onboard {
+            Onboard::Host => Process::start("untether", &all),
+            Onboard::Board(binary) => {
+                let mut command = std::process::Command::new("qemu-i386");
+                command.args(QEMU_I386).arg(binary).args(&all);
+                Process::spawn(command)
+            }
+        }
+    }
+}
+
+/// A finished plan run.
+pub struct Walked {
+    /// Truth rows from the settled stand until untether left.
+    pub rows: Vec<TruthRow>,
+    /// The trial, its recordings complete.
+    pub trial: Trial,
+    /// `untether`'s closing summary line.
+    pub summary: String,
+}
+
+impl Walked {
+    /// The overrun percentage `untether` reported.
+    pub fn overrun_percent(&self) -> f64 {
+        let s = &self.summary;
+        s.find(" overruns (")
+            .and_then(|at| s[at + 11..].split_whitespace().next())
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("no overrun figure in {s:?}"))
+    }
+}
+
+/// Runs a plan to its end, asking for the status once on the way, and returns the
+/// truth rows from when it began walking (after `settle` seconds of simulated time).
+pub fn plan_run(
+    onboard: &Onboard,
+    scenario_path: &str,
+    name: &str,
+    plan: &[&str],
+    seconds: u32,
+    settle: f64,
+) -> Walked {
+    let trial = Trial::start(scenario_path, name, seconds);
+    let mut args = Vec::new();
+    for item in plan {
+        args.extend_from_slice(&["--behaviour", item]);
+    }
+    let mut process = trial.untether(onboard, &args);
+    let to = process.address_after("operator listens on udp ");
+    let status = untether_shell::operator::request(
+        to,
+        &Message::StatusQuery(StatusQuery { request_id: 77 }),
+        Duration::from_secs(2),
+    )
+    .expect("the onboard computer answers a status query");
+    assert_eq!(status.outcome, Outcome::Accepted);
+    let status = process
+        .wait_for_exit(Duration::from_secs(u64::from(seconds)))
+        .expect("the plan ends");
+    assert!(status.success());
+    std::thread::sleep(Duration::from_millis(1200)); // the truth log flushes each second
+    let summary = process
+        .line_starting("untether: ")
+        .expect("untether printed its summary");
+    let rows = read_truth(&trial.truth);
+    // From the settled stand to when untether left: the HIL's watchdog then crouches
+    // the robot for good (another test's business).
+    let rows: Vec<TruthRow> = rows.into_iter().filter(|r| r.time >= settle).collect();
+    let end = rows
+        .iter()
+        .rposition(|r| r.faults & Faults::WATCHDOG.0 == 0)
+        .map_or(0, |i| i + 1);
+    Walked {
+        rows: rows[..end].to_vec(),
+        trial,
+        summary,
+    }
+}
+
+/// The thesis's trial: stand 2 s, 40 crawl steps, stand 1 s.
+pub const FORTY_STEPS: [&str; 3] = ["stand,for=2", "walk,gait=crawl,steps=40", "stand,for=1"];
+
+/// Checks a 40-step trial by the truth: 3.2 m ± 10 % ahead, heading change under
+/// 10°, never fallen. Returns (ahead, aside, heading change in degrees).
+pub fn assert_forty_steps(rows: &[TruthRow]) -> (f64, f64, f64) {
+    let (a, b) = (rows.first().unwrap(), rows.last().unwrap());
+    let ahead = b.position[0] - a.position[0];
+    let aside = b.position[1] - a.position[1];
+    let heading = heading_change(rows);
+    assert!(rows.iter().all(|r| r.tilt < 0.5), "fell");
+    assert!((ahead - 3.2).abs() <= 0.32, "went {ahead:.3} m");
+    assert!(heading.abs() < 10.0, "turned {heading:.1}°");
+    (ahead, aside, heading)
+}

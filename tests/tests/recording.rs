@@ -1,0 +1,154 @@
+//! The recorded channels' schemas hold the messages written to them: the protocol's
+//! golden examples through the core's views, checked by the same checker the
+//! end-to-end tests apply to whole recordings.
+
+use serde::Serialize;
+use serde_json::Value;
+use untether_core::protocol::{Message, golden};
+use untether_core::recording::{
+    COMMAND, Channel, FrameTransform, LOG_SCHEMA, Log, MOCAP, MOCAP_TRANSFORM, STATE, Time,
+    mocap_frame,
+};
+use untether_tests::recording::{Recording, check};
+
+fn conforms<T: Serialize>(channel: &Channel, message: &T) {
+    let schema: Value = serde_json::from_str(channel.schema).expect("the schema is JSON");
+    assert_eq!(schema["title"], channel.schema_name, "{}", channel.topic);
+    let value = serde_json::to_value(message).unwrap();
+    if let Err(why) = check(&schema, &value, channel.topic) {
+        panic!("{why}");
+    }
+}
+
+#[test]
+fn protocol_messages_conform_to_their_channels_schemas() {
+    for example in golden::EXAMPLES {
+        match example.message {
+            Message::State(mut s) => {
+                conforms(&STATE, &s);
+                s.ir_range = None;
+                conforms(&STATE, &s);
+            }
+            Message::Command(c) => conforms(&COMMAND, &c),
+            Message::Mocap(m) => {
+                conforms(&MOCAP, &m);
+                let child = mocap_frame(m.body_id);
+                conforms(&MOCAP_TRANSFORM, &FrameTransform::from_mocap(&m, &child));
+            }
+            _ => {}
+        }
+    }
+    let log = Log {
+        timestamp: Time::from_micros(1),
+        level: 2,
+        message: "hello",
+        name: "untether",
+        file: "x.rs",
+        line: 3,
+    };
+    let schema: Value = serde_json::from_str(LOG_SCHEMA).unwrap();
+    check(&schema, &serde_json::to_value(log).unwrap(), "/log").unwrap();
+}
+
+#[test]
+fn the_checker_refuses_what_a_schema_does_not_allow() {
+    let schema: Value = serde_json::from_str(STATE.schema).unwrap();
+    let Message::State(s) = golden::EXAMPLES[2].message else {
+        unreachable!()
+    };
+    let good = serde_json::to_value(s).unwrap();
+    assert!(check(&schema, &good, "s").is_ok());
+    let mut short = good.clone();
+    short["joint_angles"].as_array_mut().unwrap().pop();
+    let mut extra = good.clone();
+    extra["extra"] = Value::Bool(true);
+    let mut missing = good.clone();
+    missing.as_object_mut().unwrap().remove("faults");
+    let mut wrong = good.clone();
+    wrong["sequence"] = Value::from(1.5);
+    for bad in [short, extra, missing, wrong] {
+        assert!(check(&schema, &bad, "s").is_err(), "{bad}");
+    }
+}
+
+/// A HIL run's recording: every channel holds messages that fit its schema, one
+/// truth message per 10 ms tick, and the commands the robot accepted.
+#[test]
+fn a_hil_run_records_every_channel_with_its_ground_truth() {
+    use std::time::{Duration, Instant};
+    use untether_tests::{Process, RobotLinkClient, command, joint_targets, stand_feet};
+
+    let path = std::env::temp_dir().join(format!("untether-hil-rec-{}.mcap", std::process::id()));
+    let scenario = format!("{}/../hil/scenarios/boxes.toml", env!("CARGO_MANIFEST_DIR"));
+    let mut hil = Process::start(
+        "untether-hil",
+        &[
+            "--scenario",
+            &scenario,
+            "--robot-port",
+            "0",
+            "--mocap-port",
+            "0",
+            "--duration",
+            "2",
+            "--record",
+            path.to_str().unwrap(),
+        ],
+    );
+    assert!(
+        hil.first_line
+            .contains(&format!("recording {}", path.display())),
+        "{}",
+        hil.first_line
+    );
+    let client = RobotLinkClient::new(hil.address_after("robot link listens on udp ")).unwrap();
+    client.handshake().expect("the HIL answers");
+    let targets = joint_targets(&stand_feet());
+    let started = Instant::now();
+    let mut sent = 0u32;
+    while started.elapsed() < Duration::from_millis(1500) {
+        sent += 1;
+        client
+            .send(&command(sent, u64::from(sent) * 10_000, targets))
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let status = hil
+        .wait_for_exit(Duration::from_secs(10))
+        .expect("the HIL ends");
+    assert!(status.success());
+
+    let recording = Recording::read(&path);
+    let counts = recording.counts();
+    for channel in untether_hil::record::CHANNELS {
+        assert!(
+            counts.get(channel.topic).copied().unwrap_or(0) > 0,
+            "nothing on {}: {counts:?}",
+            channel.topic
+        );
+    }
+    if let Err(why) = recording.check_schemas() {
+        panic!("{why}");
+    }
+    assert_eq!(counts["/truth"], 200, "one truth per tick of 2 s");
+    assert_eq!(counts["/truth/pose"], 200);
+    assert_eq!(counts["/robot/state"], 200);
+    let commands = counts["/robot/command"] as u32;
+    assert!(
+        commands > 100 && commands <= sent,
+        "{commands} of {sent} commands"
+    );
+    // The robot (1) and the scenario's chessboard (2) are both tracked.
+    let frames: std::collections::BTreeSet<&str> = recording
+        .on("/mocap/tf")
+        .map(|t| t["child_frame_id"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        frames.into_iter().collect::<Vec<_>>(),
+        ["mocap_body_1", "mocap_body_2"]
+    );
+    // The truth starts where the scenario puts the robot, standing.
+    let first = recording.on("/truth").next().unwrap();
+    assert!(first["position"][2].as_f64().unwrap() > 0.1, "{first}");
+    let _ = std::fs::remove_file(path);
+}
