@@ -119,6 +119,8 @@ pub struct FootTruth {
 
 const ROBOT_GROUP: Group = Group::GROUP_1;
 const WORLD_GROUP: Group = Group::GROUP_2;
+/// Largest gap between a foot and the world that still counts as touching, m.
+const TOUCHING: f32 = 5e-4;
 
 fn v(x: f64, y: f64, z: f64) -> Vector {
     Vector::new(x as f32, y as f32, z as f32)
@@ -464,7 +466,13 @@ impl Physics {
             let mut normal = na::Vector3::z();
             let mut in_contact = false;
             for pair in self.world.narrow_phase.contact_pairs_with(self.feet[i]) {
-                if !pair.has_any_active_contact() {
+                // Rapier keeps contacts within its prediction distance (a foot
+                // centimetres above the floor): touching means no gap.
+                let touching = pair
+                    .manifolds()
+                    .iter()
+                    .any(|m| m.points.iter().any(|p| p.dist <= TOUCHING));
+                if !touching {
                     continue;
                 }
                 in_contact = true;

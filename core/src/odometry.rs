@@ -1,0 +1,440 @@
+//! Dead reckoning of the body pose from the legs (thesis chapter 4).
+//!
+//! Each model is its own type behind one small trait, [`Odometry`]: it takes every
+//! robot state with the stance set the gait reports and the time, and keeps a body
+//! pose estimate (body → world). They need no storage beyond their own fields and
+//! read no clock, so a recorded run replays through them to the same numbers on
+//! every target.
+//!
+//! - [`Naive`] (thesis 4.1): stance feet are fixed ball joints. A foot's world
+//!   position is recorded when it lands; the body pose is the rigid-transform fit of
+//!   the stance feet's body-frame positions (forward kinematics) to those recorded
+//!   world positions, with three stance feet or more.
+//! - [`Rolling`] (thesis 4.2): the feet are spheres that roll on the ground. The body
+//!   orientation comes from the robot's attitude filter (the IMU); the ground normal
+//!   from a plane through the stance feet; each stance foot's centre moves as the
+//!   sphere rolls on the plane (its contact point travels along the arc), and the body
+//!   position is the least-squares fit over all stance feet, so one stance foot is
+//!   enough.
+
+use crate::kinematics::{Leg, RobotGeometry};
+use crate::protocol::{LEGS, State};
+use crate::rigid::fit_rigid;
+use crate::time::Instant;
+use crate::{Isometry3, Real, Rotation3, UnitQuaternion, Vector3};
+
+/// A 6×6 covariance: rotation (rad, as a rotation vector) then position (m).
+pub type Covariance = nalgebra::Matrix6<Real>;
+
+/// What every odometry model does.
+pub trait Odometry {
+    /// Takes one robot state, with the feet the gait holds planted and the time.
+    fn update(&mut self, state: &State, stance: [bool; LEGS], now: Instant);
+    /// The body pose estimate, body → world.
+    fn pose(&self) -> Isometry3;
+    /// The covariance of [`Odometry::pose`], if the model keeps one.
+    fn covariance(&self) -> Option<Covariance> {
+        None
+    }
+}
+
+/// The robot's joint angles in the core's scalar, per leg.
+fn leg_angles(state: &State, leg: Leg) -> [Real; 3] {
+    let i = 3 * leg.index();
+    [0, 1, 2].map(|j| state.joint_angles[i + j] as Real)
+}
+
+/// The attitude filter's orientation, body → world.
+pub fn imu_orientation(state: &State) -> UnitQuaternion {
+    let [w, x, y, z] = state.orientation.map(|v| v as Real);
+    UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z))
+}
+
+/// Foot centres in the body frame, by forward kinematics, in [`Leg`] order.
+pub fn feet_in_body(geometry: &RobotGeometry, state: &State) -> [Vector3; LEGS] {
+    Leg::ALL.map(|leg| geometry.leg(leg).foot_position(leg_angles(state, leg)))
+}
+
+/// The naive model (thesis 4.1): stance feet are ball joints fixed where they landed.
+#[derive(Clone, Copy, Debug)]
+pub struct Naive {
+    geometry: RobotGeometry,
+    pose: Isometry3,
+    /// World position of each planted foot's centre, recorded when it landed.
+    anchors: [Option<Vector3>; LEGS],
+    residual: Real,
+}
+
+impl Naive {
+    /// A model that starts at `start`.
+    pub fn new(geometry: RobotGeometry, start: Isometry3) -> Self {
+        Naive {
+            geometry,
+            pose: start,
+            anchors: [None; LEGS],
+            residual: 0.0,
+        }
+    }
+
+    /// RMS residual of the last fit, m: how far the feet disagree with a rigid motion.
+    pub fn residual(&self) -> Real {
+        self.residual
+    }
+}
+
+impl Odometry for Naive {
+    fn update(&mut self, state: &State, stance: [bool; LEGS], _now: Instant) {
+        let feet = feet_in_body(&self.geometry, state);
+        let mut from = [Vector3::zeros(); LEGS];
+        let mut to = [Vector3::zeros(); LEGS];
+        let mut n = 0;
+        for i in 0..LEGS {
+            if let (true, Some(anchor)) = (stance[i], self.anchors[i]) {
+                from[n] = feet[i];
+                to[n] = anchor;
+                n += 1;
+            }
+        }
+        // With fewer than three anchored feet (or a degenerate set) the pose holds.
+        if let Ok(fit) = fit_rigid(&from[..n], &to[..n]) {
+            self.pose = fit.transform;
+            self.residual = fit.rms_residual;
+        }
+        for i in 0..LEGS {
+            if !stance[i] {
+                self.anchors[i] = None;
+            } else if self.anchors[i].is_none() {
+                self.anchors[i] = Some(self.pose.transform_point(&feet[i].into()).coords);
+            }
+        }
+    }
+
+    fn pose(&self) -> Isometry3 {
+        self.pose
+    }
+}
+
+/// The rolling-contact model (thesis 4.2).
+#[derive(Clone, Copy, Debug)]
+pub struct Rolling {
+    geometry: RobotGeometry,
+    position: Vector3,
+    orientation: UnitQuaternion,
+    /// Turns the attitude filter's orientation into the world frame of the start
+    /// pose (its yaw origin is its own).
+    imu_to_world: Option<UnitQuaternion>,
+    start: Isometry3,
+    /// World position of each planted foot's centre, rolled along.
+    centres: [Option<Vector3>; LEGS],
+    /// World orientation of each planted foot's lower leg at the last update.
+    shins: [Option<UnitQuaternion>; LEGS],
+    /// Unit ground normal, world frame.
+    normal: Vector3,
+}
+
+impl Rolling {
+    /// A model that starts at `start`, on level ground.
+    pub fn new(geometry: RobotGeometry, start: Isometry3) -> Self {
+        Rolling {
+            geometry,
+            position: start.translation.vector,
+            orientation: start.rotation,
+            imu_to_world: None,
+            start,
+            centres: [None; LEGS],
+            shins: [None; LEGS],
+            normal: Vector3::z(),
+        }
+    }
+
+    /// The ground normal the model uses, world frame.
+    pub fn ground_normal(&self) -> Vector3 {
+        self.normal
+    }
+
+    /// A plane through the planted feet's centres, in polygon order (FL, FR, HR, HL):
+    /// Newell's normal, which for three points is their cross product and for four is
+    /// the least-squares plane's of a planar quadrilateral. `None` below three.
+    fn plane_normal(&self) -> Option<Vector3> {
+        const POLYGON: [usize; 4] = [0, 1, 3, 2];
+        let mut points = [Vector3::zeros(); LEGS];
+        let mut n = 0;
+        for &i in &POLYGON {
+            if let Some(c) = self.centres[i] {
+                points[n] = c;
+                n += 1;
+            }
+        }
+        if n < 3 {
+            return None;
+        }
+        let mut normal = Vector3::zeros();
+        for k in 0..n {
+            let (a, b) = (points[k], points[(k + 1) % n]);
+            normal += Vector3::new(
+                (a.y - b.y) * (a.z + b.z),
+                (a.z - b.z) * (a.x + b.x),
+                (a.x - b.x) * (a.y + b.y),
+            );
+        }
+        let norm = normal.norm();
+        if !(norm.is_finite() && norm > 1e-12) {
+            return None;
+        }
+        // Polygon order runs clockwise seen from above: the sum points down.
+        let normal = normal / norm;
+        Some(if normal.z < 0.0 { -normal } else { normal })
+    }
+}
+
+impl Odometry for Rolling {
+    fn update(&mut self, state: &State, stance: [bool; LEGS], _now: Instant) {
+        let imu = imu_orientation(state);
+        let imu_to_world = *self
+            .imu_to_world
+            .get_or_insert_with(|| self.start.rotation * imu.inverse());
+        self.orientation = imu_to_world * imu;
+        let rotation = self.orientation.to_rotation_matrix();
+        let r = self.geometry.foot_radius;
+        let mut feet = [Vector3::zeros(); LEGS];
+        let mut shins = [UnitQuaternion::identity(); LEGS];
+        for leg in Leg::ALL {
+            let i = leg.index();
+            let pose = self.geometry.leg(leg).pose(leg_angles(state, leg));
+            feet[i] = pose.foot_center;
+            // As a quaternion: its rotation vector stays finite in f32 for the tiny
+            // turns of one tick, where the matrix's trace can round past 3.
+            let shin = Rotation3::from_matrix_unchecked(pose.lower_leg_rotation);
+            shins[i] = self.orientation * UnitQuaternion::from_rotation_matrix(&shin);
+        }
+        // Roll each planted foot: its centre moves by r (Δθ × n), Δθ the foot's
+        // rotation since the last update, so that the contact point stays put.
+        for i in 0..LEGS {
+            if let (true, Some(centre), Some(before)) = (stance[i], self.centres[i], self.shins[i])
+            {
+                let turn = (shins[i] * before.inverse()).scaled_axis();
+                self.centres[i] = Some(centre + turn.cross(&self.normal) * r);
+            }
+        }
+        // Body position: least squares over the planted feet, the orientation known.
+        let mut sum = Vector3::zeros();
+        let mut n = 0;
+        for i in 0..LEGS {
+            if let (true, Some(centre)) = (stance[i], self.centres[i]) {
+                sum += centre - rotation * feet[i];
+                n += 1;
+            }
+        }
+        if n > 0 {
+            self.position = sum / n as Real;
+        }
+        for i in 0..LEGS {
+            if !stance[i] {
+                self.centres[i] = None;
+                self.shins[i] = None;
+            } else {
+                if self.centres[i].is_none() {
+                    self.centres[i] = Some(self.position + rotation * feet[i]);
+                }
+                self.shins[i] = Some(shins[i]);
+            }
+        }
+        if let Some(normal) = self.plane_normal() {
+            self.normal = normal;
+        }
+    }
+
+    fn pose(&self) -> Isometry3 {
+        Isometry3::from_parts(self.position.into(), self.orientation)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::LITTLEDOG;
+    use crate::protocol::{Faults, JOINTS};
+
+    /// A state whose encoders read the joint angles that put each foot centre at
+    /// `feet` (world) with the body at `body`, and whose IMU reads `body`'s rotation.
+    fn state_for(body: &Isometry3, feet: &[Vector3; LEGS]) -> State {
+        let mut joint_angles = [0.0f32; JOINTS];
+        for leg in Leg::ALL {
+            let local = body
+                .inverse_transform_point(&feet[leg.index()].into())
+                .coords;
+            let q = LITTLEDOG.leg(leg).inverse(local).expect("reachable");
+            for j in 0..3 {
+                joint_angles[3 * leg.index() + j] = q[j] as f32;
+            }
+        }
+        let q = body.rotation.quaternion();
+        State {
+            robot_time: 0,
+            sequence: 0,
+            command_echo: 0,
+            joint_angles,
+            orientation: [q.w as f32, q.i as f32, q.j as f32, q.k as f32],
+            angular_rate: [0.0; 3],
+            linear_acceleration: [0.0, 0.0, 9.81],
+            foot_forces: [7.0; LEGS],
+            ir_range: None,
+            battery_voltage: 8.4,
+            faults: Faults::NONE,
+        }
+    }
+
+    /// The stance feet's centres under a body at the origin, 15 cm up.
+    fn standing() -> (Isometry3, [Vector3; LEGS]) {
+        let body = Isometry3::translation(0.0, 0.0, 0.15);
+        let feet = Leg::ALL.map(|leg| {
+            let hip = LITTLEDOG.leg(leg).hip_roll_origin;
+            let side = if leg.is_left() { 0.06 } else { -0.06 };
+            Vector3::new(hip[0], hip[1] + side, LITTLEDOG.foot_radius)
+        });
+        (body, feet)
+    }
+
+    fn close(a: &Isometry3, b: &Isometry3, tolerance: Real) -> bool {
+        (a.translation.vector - b.translation.vector).norm() < tolerance
+            && a.rotation.angle_to(&b.rotation) < tolerance
+    }
+
+    /// Moves the body over planted feet: the feet's body-frame positions come from
+    /// the encoders; the naive model follows the body exactly (f32 encoders: within
+    /// their rounding).
+    #[test]
+    fn the_naive_model_follows_a_body_moving_over_planted_feet() {
+        let (start, feet) = standing();
+        let mut model = Naive::new(LITTLEDOG, start);
+        let mut body = start;
+        for k in 0..100 {
+            let t = k as Real * 0.01;
+            body = Isometry3::from_parts(
+                Vector3::new(0.02 * t, -0.01 * t, 0.15 + 0.01 * t).into(),
+                UnitQuaternion::from_euler_angles(0.05 * t, -0.04 * t, 0.1 * t),
+            );
+            model.update(&state_for(&body, &feet), [true; 4], Instant::ZERO);
+        }
+        assert!(
+            close(&model.pose(), &body, 1e-5),
+            "{:?} vs {body:?}",
+            model.pose()
+        );
+        assert!(model.residual() < 1e-5);
+    }
+
+    /// A lifted foot is forgotten and anchored again where it lands; with three feet
+    /// planted the pose holds through the swing.
+    #[test]
+    fn the_naive_model_re_anchors_a_foot_that_stepped() {
+        let (start, mut feet) = standing();
+        let mut model = Naive::new(LITTLEDOG, start);
+        model.update(&state_for(&start, &feet), [true; 4], Instant::ZERO);
+        // FL swings 5 cm ahead; the body does not move.
+        for k in 1..=10 {
+            let mut swing = feet;
+            swing[0].x += 0.005 * k as Real;
+            swing[0].z += 0.02;
+            model.update(
+                &state_for(&start, &swing),
+                [false, true, true, true],
+                Instant::ZERO,
+            );
+        }
+        feet[0].x += 0.05;
+        model.update(&state_for(&start, &feet), [true; 4], Instant::ZERO);
+        // Then the body moves 3 cm ahead over all four.
+        let moved = Isometry3::translation(0.03, 0.0, 0.15);
+        model.update(&state_for(&moved, &feet), [true; 4], Instant::ZERO);
+        assert!(close(&model.pose(), &moved, 1e-5), "{:?}", model.pose());
+    }
+
+    /// The true motion of a spherical foot rolling without slip: its centre moves by
+    /// r (Δθ × n) as its lower leg turns by Δθ. Built by fixed-point iteration of the
+    /// leg's inverse kinematics, so the test does not reuse the model's own update.
+    fn roll_feet(
+        before: &Isometry3,
+        after: &Isometry3,
+        feet: &[Vector3; LEGS],
+        planted: [bool; LEGS],
+    ) -> [Vector3; LEGS] {
+        let shin = |body: &Isometry3, leg: Leg, centre: Vector3| {
+            let local = body.inverse_transform_point(&centre.into()).coords;
+            let q = LITTLEDOG.leg(leg).inverse(local).expect("reachable");
+            let lower =
+                Rotation3::from_matrix_unchecked(LITTLEDOG.leg(leg).pose(q).lower_leg_rotation);
+            body.rotation * UnitQuaternion::from_rotation_matrix(&lower)
+        };
+        let mut out = *feet;
+        for leg in Leg::ALL {
+            let i = leg.index();
+            if !planted[i] {
+                continue;
+            }
+            let from = shin(before, leg, feet[i]);
+            let mut centre = feet[i];
+            for _ in 0..20 {
+                let turn = (shin(after, leg, centre) * from.inverse()).scaled_axis();
+                centre = feet[i] + turn.cross(&Vector3::z()) * LITTLEDOG.foot_radius;
+            }
+            out[i] = centre;
+        }
+        out
+    }
+
+    #[test]
+    fn the_rolling_model_follows_rolling_feet_and_the_naive_one_does_not() {
+        let (start, mut feet) = standing();
+        let mut rolling = Rolling::new(LITTLEDOG, start);
+        let mut naive = Naive::new(LITTLEDOG, start);
+        rolling.update(&state_for(&start, &feet), [true; 4], Instant::ZERO);
+        naive.update(&state_for(&start, &feet), [true; 4], Instant::ZERO);
+        let mut body = start;
+        for k in 1..=200 {
+            // The body moves 4 cm ahead and pitches 3°: the shins turn, the feet roll.
+            let t = k as Real / 200.0;
+            let next = Isometry3::from_parts(
+                Vector3::new(0.04 * t, 0.0, 0.15).into(),
+                UnitQuaternion::from_euler_angles(0.0, 0.05 * t, 0.0),
+            );
+            feet = roll_feet(&body, &next, &feet, [true; 4]);
+            body = next;
+            let state = state_for(&body, &feet);
+            rolling.update(&state, [true; 4], Instant::ZERO);
+            naive.update(&state, [true; 4], Instant::ZERO);
+        }
+        let error =
+            |m: &dyn Odometry| (m.pose().translation.vector - body.translation.vector).norm();
+        let rolled = (feet[0] - standing().1[0]).norm();
+        assert!(rolled > 5e-4, "the feet rolled {rolled} m");
+        assert!(error(&rolling) < 2e-5, "rolling off by {}", error(&rolling));
+        assert!(
+            error(&naive) > 10.0 * error(&rolling),
+            "naive off by {}",
+            error(&naive)
+        );
+        assert!((rolling.ground_normal() - Vector3::z()).norm() < 1e-6);
+    }
+
+    /// One planted foot is enough: the orientation comes from the IMU.
+    #[test]
+    fn the_rolling_model_needs_only_one_stance_foot() {
+        let (start, feet) = standing();
+        let mut model = Rolling::new(LITTLEDOG, start);
+        model.update(&state_for(&start, &feet), [true; 4], Instant::ZERO);
+        // The body sinks 1 cm on its hind right foot alone.
+        let moved = Isometry3::translation(0.0, 0.0, 0.14);
+        let hind_right = [false, false, false, true];
+        let mut body = start;
+        let mut feet = feet;
+        for k in 1..=50 {
+            let next = Isometry3::translation(0.0, 0.0, 0.15 - 0.0002 * k as Real);
+            feet = roll_feet(&body, &next, &feet, hind_right);
+            body = next;
+            model.update(&state_for(&body, &feet), hind_right, Instant::ZERO);
+        }
+        let error = (model.pose().translation.vector - moved.translation.vector).norm();
+        assert!(error < 2e-5, "{error}");
+    }
+}
