@@ -6,7 +6,7 @@
 
 use std::io::Write;
 use std::net::{SocketAddr, ToSocketAddrs};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -19,6 +19,7 @@ use tracing_subscriber::util::SubscriberInitExt;
 use untether_core::protocol::{BehaviourRequest, Gait, Message, Outcome, StatusQuery};
 use untether_shell::config::Config;
 use untether_shell::link::{MocapLink, RobotLink, UdpRobotLink};
+use untether_shell::odometry;
 use untether_shell::operator::{self, OperatorServer};
 use untether_shell::plan::{self, Parameters, parse_step};
 use untether_shell::record::{self, LogLayer, Recorder};
@@ -44,33 +45,11 @@ enum Command {
         ticks: u64,
     },
     /// Run the 100 Hz controller against a robot (or the HIL).
-    Run {
-        /// The robot link, HOST:PORT.
-        #[arg(long)]
-        robot: String,
-        /// Configuration file (TOML; docs/configuration.md).
-        #[arg(long, value_name = "FILE")]
-        config: Option<PathBuf>,
-        /// Behaviours to run in order: NAME[,key=value...], e.g. stand,for=2 or
-        /// walk,gait=crawl,steps=40,steer=0.3.
-        #[arg(long = "behaviour", value_name = "ITEM")]
-        behaviours: Vec<String>,
-        /// UDP port for operator messages (default from the configuration).
-        #[arg(long)]
-        operator_port: Option<u16>,
-        /// Stop after this many seconds.
-        #[arg(long, value_name = "SECONDS")]
-        duration: Option<f64>,
-        /// Subscribe to a motion-capture stream, HOST:PORT, and record it.
-        #[arg(long, value_name = "HOST:PORT")]
-        mocap: Option<String>,
-        /// Record the run to this MCAP file (default `runs/<start time>.mcap`;
-        /// docs/recording.md).
-        #[arg(long, value_name = "PATH", conflicts_with = "no_record")]
-        record: Option<PathBuf>,
-        /// Do not record the run.
-        #[arg(long)]
-        no_record: bool,
+    Run(RunArgs),
+    /// Odometry: replay a recorded run through the estimators.
+    Odometry {
+        #[command(subcommand)]
+        action: OdometryAction,
     },
     /// Send an operator message to a running `untether run`.
     Ctl {
@@ -95,6 +74,42 @@ enum Command {
         #[arg(long)]
         period: Option<f32>,
     },
+}
+
+#[derive(Subcommand)]
+enum OdometryAction {
+    /// Replay a run through every estimator from the gait's start, judged by its
+    /// motion capture, and print each one's error: a recording of `untether run`
+    /// (with --mocap), or a fresh lock-step run on the HIL.
+    Eval(EvalArgs),
+}
+
+/// What `untether odometry eval` was asked.
+#[derive(clap::Args)]
+#[command(group(clap::ArgGroup::new("source").required(true).args(["log", "scenario"])))]
+struct EvalArgs {
+    /// The recording (MCAP; docs/recording.md).
+    #[arg(long, value_name = "RUN.mcap")]
+    log: Option<PathBuf>,
+    /// Instead: start `untether-hil --lockstep` on this scenario and walk it first.
+    #[arg(long, value_name = "FILE")]
+    scenario: Option<PathBuf>,
+    /// With --scenario: crawl steps (gait cycles) to walk.
+    #[arg(long, default_value_t = 40, requires = "scenario")]
+    steps: u64,
+    /// With --scenario: the HIL's seed.
+    #[arg(long, default_value_t = 1, requires = "scenario")]
+    seed: u64,
+    /// With --scenario: where to record the walk (default
+    /// `runs/odometry-<start time>.mcap`).
+    #[arg(long, value_name = "PATH", requires = "scenario")]
+    record: Option<PathBuf>,
+    /// Print exactly one JSON object.
+    #[arg(long)]
+    json: bool,
+    /// The robot's motion-capture body id.
+    #[arg(long, default_value_t = 1)]
+    mocap_body: u16,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -122,24 +137,10 @@ fn main() -> ExitCode {
             println!("checksum {}", untether_shell::bench::control_ticks(ticks));
             return ExitCode::SUCCESS;
         }
-        Command::Run {
-            robot,
-            config,
-            behaviours,
-            operator_port,
-            duration,
-            mocap,
-            record,
-            no_record,
-        } => run(&RunArgs {
-            robot,
-            config,
-            behaviours,
-            operator_port,
-            duration,
-            mocap,
-            record: (!no_record).then(|| record.unwrap_or_else(|| record::default_path(""))),
-        }),
+        Command::Run(args) => run(&args),
+        Command::Odometry {
+            action: OdometryAction::Eval(args),
+        } => odometry_eval(&args),
         Command::Ctl {
             to,
             action,
@@ -181,14 +182,34 @@ fn resolve(address: &str, what: &str) -> Result<SocketAddr> {
 }
 
 /// What `untether run` was asked.
+#[derive(clap::Args)]
 struct RunArgs {
+    /// The robot link, HOST:PORT.
+    #[arg(long)]
     robot: String,
+    /// Configuration file (TOML; docs/configuration.md).
+    #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
+    /// Behaviours to run in order: NAME[,key=value...], e.g. stand,for=2 or
+    /// walk,gait=crawl,steps=40,steer=0.3.
+    #[arg(long = "behaviour", value_name = "ITEM")]
     behaviours: Vec<String>,
+    /// UDP port for operator messages (default from the configuration).
+    #[arg(long)]
     operator_port: Option<u16>,
+    /// Stop after this many seconds.
+    #[arg(long, value_name = "SECONDS")]
     duration: Option<f64>,
+    /// Subscribe to a motion-capture stream, HOST:PORT, and record it.
+    #[arg(long, value_name = "HOST:PORT")]
     mocap: Option<String>,
+    /// Record the run to this MCAP file (default `runs/<start time>.mcap`;
+    /// docs/recording.md).
+    #[arg(long, value_name = "PATH", conflicts_with = "no_record")]
     record: Option<PathBuf>,
+    /// Do not record the run.
+    #[arg(long)]
+    no_record: bool,
 }
 
 fn run(args: &RunArgs) -> Result<ExitCode> {
@@ -214,8 +235,12 @@ fn run(args: &RunArgs) -> Result<ExitCode> {
         .as_deref()
         .map(|m| resolve(m, "--mocap"))
         .transpose()?;
-    let mut recorder = args
-        .record
+    let record = (!args.no_record).then(|| {
+        args.record
+            .clone()
+            .unwrap_or_else(|| record::default_path(""))
+    });
+    let mut recorder = record
         .as_deref()
         .map(|path| {
             Recorder::create(path, concat!("untether ", env!("CARGO_PKG_VERSION")))
@@ -262,6 +287,7 @@ fn run(args: &RunArgs) -> Result<ExitCode> {
     ctrlc::set_handler(move || on_signal.store(true, Ordering::Relaxed))
         .context("cannot install the Ctrl-C handler")?;
     let io = Io {
+        pace: runner::Pace::Wall,
         link: &mut link,
         operator: Some(&mut server),
         mocap: mocap.as_mut(),
@@ -300,6 +326,116 @@ fn run(args: &RunArgs) -> Result<ExitCode> {
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+fn odometry_eval(args: &EvalArgs) -> Result<ExitCode> {
+    let log = match (&args.log, &args.scenario) {
+        (Some(log), _) => log.clone(),
+        (None, Some(scenario)) => walk_on_the_hil(scenario, args)?,
+        (None, None) => bail!("--log or --scenario: which run to evaluate"),
+    };
+    let replay = odometry::Replay::read(&log, args.mocap_body)?;
+    let evaluation = odometry::evaluate(&replay, untether_core::kinematics::LITTLEDOG, &log)?;
+    if args.json {
+        println!("{}", evaluation.to_json());
+    } else {
+        println!(
+            "odometry eval {}: {} steps, {:.3} m travelled by the motion capture; final position error:",
+            log.display(),
+            evaluation.steps,
+            evaluation.distance_m
+        );
+        let drift = evaluation.drift_percent();
+        for (i, name) in odometry::ESTIMATORS.iter().enumerate() {
+            println!(
+                "  {name:<18} {:.3} m ({:.2} % of the distance)",
+                evaluation.final_error_m[i], drift[i]
+            );
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Starts `untether-hil --lockstep` on `scenario`, walks the controller over it
+/// (stand 2 s, `steps` crawl cycles, stand 1 s) paced by the robot, recording with
+/// motion capture; returns the recording.
+fn walk_on_the_hil(scenario: &Path, args: &EvalArgs) -> Result<PathBuf> {
+    use std::io::BufRead;
+    // Beside this program (a build's target folder, an install's bin), else on PATH.
+    let hil = std::env::current_exe()
+        .ok()
+        .and_then(|exe| exe.parent().map(|d| d.join("untether-hil")))
+        .filter(|p| p.exists())
+        .unwrap_or_else(|| PathBuf::from("untether-hil"));
+    let mut child = std::process::Command::new(&hil)
+        .arg("--scenario")
+        .arg(scenario)
+        .args([
+            "--lockstep",
+            "--no-record",
+            "--robot-port",
+            "0",
+            "--mocap-port",
+            "0",
+        ])
+        .args(["--seed", &args.seed.to_string()])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .with_context(|| format!("cannot start {}", hil.display()))?;
+    let mut line = String::new();
+    std::io::BufReader::new(child.stdout.take().context("piped")?).read_line(&mut line)?;
+    let address = |key: &str| -> Result<SocketAddr> {
+        let at = line
+            .find(key)
+            .with_context(|| format!("untether-hil did not start: {line:?}"))?;
+        line[at + key.len()..]
+            .split_whitespace()
+            .next()
+            .unwrap_or_default()
+            .trim_end_matches(',')
+            .parse()
+            .with_context(|| format!("untether-hil printed {line:?}"))
+    };
+    let walked = (|| -> Result<PathBuf> {
+        let config = Config::default();
+        let plan = [
+            "stand,for=2",
+            &format!("walk,gait=crawl,steps={}", args.steps),
+            "stand,for=1",
+        ]
+        .iter()
+        .map(|item| parse_step(item, &config))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(anyhow::Error::msg)?;
+        let session = std::process::id();
+        let mut link = UdpRobotLink::connect(
+            address("robot link listens on udp ")?,
+            Duration::from_secs(5),
+            session,
+        )?;
+        let mut mocap = MocapLink::subscribe(address("mocap listens on udp ")?, session)?;
+        let path = args
+            .record
+            .clone()
+            .unwrap_or_else(|| record::default_path("odometry-"));
+        let mut recorder =
+            Recorder::create(&path, concat!("untether ", env!("CARGO_PKG_VERSION")))?;
+        let io = Io {
+            pace: runner::Pace::Robot,
+            link: &mut link,
+            operator: None,
+            mocap: Some(&mut mocap),
+            recorder: Some(&mut recorder),
+        };
+        let result = runner::run(&config, io, &plan, None, &Arc::new(AtomicBool::new(false)));
+        recorder.finish().context("recording")?;
+        result?;
+        Ok(path)
+    })();
+    let _ = child.kill();
+    let _ = child.wait();
+    walked
 }
 
 fn ctl(

@@ -300,6 +300,8 @@ impl Server {
                 }
                 // A previous send's ICMP "port unreachable" surfaces here: not ours.
                 Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => continue,
+                // A signal (Ctrl-C asking us to stop): the caller checks the flag.
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => break,
                 Err(e) => return Err(e),
             }
         }

@@ -8,6 +8,9 @@
 //! - [`link`]: the robot link (a `RobotLink` trait, its UDP implementation with the
 //!   version handshake);
 //! - [`operator`]: operator messages over UDP, both ends;
+//! - [`odometry`]: recorded runs replayed through the core's estimators, judged by
+//!   their motion capture;
+//! - [`record`]: the run's MCAP recording;
 //! - [`runner`]: the 100 Hz loop on a monotonic deadline schedule;
 //! - [`plan`]: behaviour sequences from the command line;
 //! - [`bench`](mod@bench): a fixed workload of control ticks for instruction counts.
@@ -25,6 +28,7 @@ pub mod bench;
 pub mod config;
 pub mod controller;
 pub mod link;
+pub mod odometry;
 pub mod operator;
 pub mod plan;
 pub mod record;

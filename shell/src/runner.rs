@@ -67,9 +67,26 @@ struct Window {
     missing_before: u64,
 }
 
+/// What clocks the loop.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Pace {
+    /// The wall clock: a tick every 10 ms (a robot, or the HIL in real time).
+    #[default]
+    Wall,
+    /// The robot: a tick for each state that arrives, as fast as it comes (the HIL
+    /// in lock-step, which waits for each command; evaluations and replays).
+    Robot,
+}
+
+/// How long a robot-paced loop waits for a state before it decides the robot has
+/// gone.
+pub const ROBOT_WAIT: Duration = Duration::from_secs(2);
+
 /// What the loop talks to: the robot, and optionally operators, a motion-capture
-/// stream and a recording of it all.
+/// stream and a recording of it all; and what clocks it.
 pub struct Io<'a> {
+    /// What clocks the loop.
+    pub pace: Pace,
     /// The robot.
     pub link: &'a mut dyn RobotLink,
     /// Where operator messages arrive.
@@ -84,6 +101,7 @@ impl<'a> Io<'a> {
     /// The robot alone.
     pub fn robot(link: &'a mut dyn RobotLink) -> Self {
         Io {
+            pace: Pace::Wall,
             link,
             operator: None,
             mocap: None,
@@ -103,6 +121,7 @@ pub fn run(
 ) -> std::io::Result<RunSummary> {
     let mut controller = Controller::new(config.clone());
     let Io {
+        pace,
         link,
         mut operator,
         mut mocap,
@@ -134,28 +153,48 @@ pub fn run(
     let mut last_window = Window::default();
     let mut slot: u32 = 0;
     loop {
-        let due = started + PERIOD * slot;
-        let now_wall = WallClock::now();
-        if now_wall < due {
-            std::thread::sleep(due - now_wall);
-        }
-        let woke = WallClock::now();
-        let work = cpu_time::ThreadTime::now();
-        // Woken more than a period late: run this tick in the current slot.
-        let current = ((woke - started).as_micros() / PERIOD.as_micros()) as u32;
-        if current > slot {
-            summary.skipped += u64::from(current - slot);
-            slot = current;
-        }
-        slot += 1;
-        let jitter = micros(woke.saturating_duration_since(due));
-        summary.worst_jitter_us = summary.worst_jitter_us.max(jitter);
-        window.worst_jitter_us = window.worst_jitter_us.max(jitter);
         // The controller's clock advances one period per tick run: when the system
         // wakes the loop late, behaviours pause for the gap instead of jumping
         // ahead (a jump would move a swinging foot centimetres in one command).
         let now = Instant::from_micros(summary.ticks * micros(PERIOD));
-        if stop.load(Ordering::Relaxed) || duration.is_some_and(|d| woke - started >= d) {
+        let woke = match pace {
+            Pace::Wall => {
+                let due = started + PERIOD * slot;
+                let now_wall = WallClock::now();
+                if now_wall < due {
+                    std::thread::sleep(due - now_wall);
+                }
+                let woke = WallClock::now();
+                // Woken more than a period late: run this tick in the current slot.
+                let current = ((woke - started).as_micros() / PERIOD.as_micros()) as u32;
+                if current > slot {
+                    summary.skipped += u64::from(current - slot);
+                    slot = current;
+                }
+                slot += 1;
+                let jitter = micros(woke.saturating_duration_since(due));
+                summary.worst_jitter_us = summary.worst_jitter_us.max(jitter);
+                window.worst_jitter_us = window.worst_jitter_us.max(jitter);
+                if duration.is_some_and(|d| woke - started >= d) {
+                    break;
+                }
+                woke
+            }
+            Pace::Robot => {
+                if duration.is_some_and(|d| now.micros() >= micros(d)) {
+                    break;
+                }
+                let Some(state) = wait_for_state(link)? else {
+                    tracing::warn!("no robot state for {ROBOT_WAIT:?}: the robot has gone");
+                    break;
+                };
+                record(Entry::State(state));
+                newest = Some(state);
+                WallClock::now()
+            }
+        };
+        let work = cpu_time::ThreadTime::now();
+        if stop.load(Ordering::Relaxed) {
             break;
         }
 
@@ -310,6 +349,20 @@ pub fn run(
         }
     }
     Ok(summary)
+}
+
+/// The next state, waiting up to [`ROBOT_WAIT`] for it (robot pace).
+fn wait_for_state(link: &mut dyn RobotLink) -> std::io::Result<Option<State>> {
+    let until = WallClock::now() + ROBOT_WAIT;
+    loop {
+        if let Some(state) = link.try_receive()? {
+            return Ok(Some(state));
+        }
+        if WallClock::now() >= until {
+            return Ok(None);
+        }
+        std::thread::sleep(Duration::from_micros(200));
+    }
 }
 
 fn micros(d: Duration) -> u64 {

@@ -4,7 +4,7 @@
 //! controller's stance sets, judged by the HIL's truth.
 
 use untether_core::kinematics::LITTLEDOG;
-use untether_core::odometry::{Naive, Odometry, Rolling};
+use untether_core::odometry::{Kinodynamic, Naive, Odometry, Rolling, Scheme};
 use untether_hil::sim::Simulation;
 use untether_shell::config::Config;
 use untether_tests::controlled::{Controlled, crawl};
@@ -48,6 +48,21 @@ fn rolling_contact_beats_the_naive_model_over_forty_crawl_steps() {
     let distance = distance(ticks);
     let naive = replay(ticks, &mut Naive::new(LITTLEDOG, start));
     let rolling = replay(ticks, &mut Rolling::new(LITTLEDOG, start));
+    let kino = replay(
+        ticks,
+        &mut Kinodynamic::new(LITTLEDOG, start, Scheme::Midpoint),
+    );
+    let euler = replay(
+        ticks,
+        &mut Kinodynamic::new(LITTLEDOG, start, Scheme::Euler),
+    );
+    eprintln!(
+        "kinodynamic: midpoint {:.1} cm ({:.2} %), Euler {:.1} cm ({:.2} %)",
+        kino * 100.0,
+        kino / distance * 100.0,
+        euler * 100.0,
+        euler / distance * 100.0
+    );
     eprintln!(
         "40 crawl steps, {distance:.3} m travelled: naive ends {:.1} cm off ({:.2} %), rolling {:.1} cm ({:.2} %)",
         naive * 100.0,
@@ -60,4 +75,42 @@ fn rolling_contact_beats_the_naive_model_over_forty_crawl_steps() {
         rolling < naive,
         "rolling {rolling:.3} m, naive {naive:.3} m"
     );
+}
+
+/// `untether odometry eval --scenario` starts the HIL in lock-step, walks it with the
+/// controller paced by the robot, records the walk and evaluates it.
+#[test]
+fn odometry_eval_walks_a_scenario_in_lock_step() {
+    let record = std::env::temp_dir().join(format!("untether-eval-{}.mcap", std::process::id()));
+    let out = std::process::Command::new(untether_tests::binary("untether"))
+        .args(["odometry", "eval", "--steps", "4", "--seed", "3", "--json"])
+        .arg("--scenario")
+        .arg(untether_tests::trial::scenario("flat.toml"))
+        .arg("--record")
+        .arg(&record)
+        .output()
+        .expect("untether runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert_eq!(text.trim().lines().count(), 1, "exactly one line: {text}");
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(v["steps"], 4);
+    let distance = v["distance_m"].as_f64().unwrap();
+    assert!((distance - 0.32).abs() < 0.08, "{distance}");
+    for key in untether_shell::odometry::ESTIMATORS {
+        let e = v["final_error_m"][key].as_f64().unwrap();
+        assert!(e.is_finite() && e < 0.2, "{key}: {e}");
+    }
+    // The walk was recorded as any run is, on every channel but the operator's.
+    let recording = untether_tests::recording::Recording::read(&record);
+    let counts = recording.counts();
+    assert!(
+        counts["/robot/state"] > 1000 && counts["/mocap"] > 1000,
+        "{counts:?}"
+    );
+    let _ = std::fs::remove_file(record);
 }

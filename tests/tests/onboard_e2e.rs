@@ -25,6 +25,34 @@ fn forty_crawl_steps_of_8_cm_go_3_2_m_straight() {
     let (ahead, aside, heading) = assert_forty_steps(&walked.rows);
     eprintln!("40 crawl steps: {ahead:.3} m ahead, {aside:.3} m aside, heading {heading:.1}°");
     check_recording(&walked.trial, 40);
+    check_odometry_eval(&walked.trial);
+}
+
+/// `untether odometry eval --json` on the walk's recording: one JSON object with
+/// every estimator, the thesis's ordering of naive and rolling.
+fn check_odometry_eval(trial: &Trial) {
+    let out = std::process::Command::new(untether_tests::binary("untether"))
+        .args(["odometry", "eval", "--json", "--log"])
+        .arg(&trial.recording)
+        .output()
+        .expect("untether runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert_eq!(text.trim().lines().count(), 1, "exactly one line: {text}");
+    let v: serde_json::Value = serde_json::from_str(&text).expect("JSON");
+    eprintln!("odometry eval: {v}");
+    assert_eq!(v["steps"], 40);
+    let distance = v["distance_m"].as_f64().unwrap();
+    assert!((distance - 3.2).abs() < 0.5, "{distance}");
+    let naive = v["final_error_m"]["naive"].as_f64().unwrap();
+    let rolling = v["final_error_m"]["rolling"].as_f64().unwrap();
+    assert!(rolling < naive, "rolling {rolling}, naive {naive}");
+    let drift = v["drift_percent"]["rolling"].as_f64().unwrap();
+    assert!((drift - 100.0 * rolling / distance).abs() < 1e-9);
 }
 
 /// The onboard computer's recording of a walk: every channel holds messages, each

@@ -71,30 +71,32 @@ fn the_checker_refuses_what_a_schema_does_not_allow() {
     }
 }
 
+/// Starts `untether-hil` on a shipped scenario on free ports, recording to `path`.
+fn recording_hil(scenario: &str, path: &std::path::Path, more: &[&str]) -> untether_tests::Process {
+    let scenario = untether_tests::trial::scenario(scenario);
+    let mut args = vec![
+        "--scenario",
+        &scenario,
+        "--robot-port",
+        "0",
+        "--mocap-port",
+        "0",
+        "--record",
+        path.to_str().unwrap(),
+    ];
+    args.extend_from_slice(more);
+    untether_tests::Process::start("untether-hil", &args)
+}
+
 /// A HIL run's recording: every channel holds messages that fit its schema, one
 /// truth message per 10 ms tick, and the commands the robot accepted.
 #[test]
 fn a_hil_run_records_every_channel_with_its_ground_truth() {
     use std::time::{Duration, Instant};
-    use untether_tests::{Process, RobotLinkClient, command, joint_targets, stand_feet};
+    use untether_tests::{RobotLinkClient, command, joint_targets, stand_feet};
 
     let path = std::env::temp_dir().join(format!("untether-hil-rec-{}.mcap", std::process::id()));
-    let scenario = format!("{}/../hil/scenarios/boxes.toml", env!("CARGO_MANIFEST_DIR"));
-    let mut hil = Process::start(
-        "untether-hil",
-        &[
-            "--scenario",
-            &scenario,
-            "--robot-port",
-            "0",
-            "--mocap-port",
-            "0",
-            "--duration",
-            "2",
-            "--record",
-            path.to_str().unwrap(),
-        ],
-    );
+    let mut hil = recording_hil("boxes.toml", &path, &["--duration", "2"]);
     assert!(
         hil.first_line
             .contains(&format!("recording {}", path.display())),
@@ -150,5 +152,61 @@ fn a_hil_run_records_every_channel_with_its_ground_truth() {
     // The truth starts where the scenario puts the robot, standing.
     let first = recording.on("/truth").next().unwrap();
     assert!(first["position"][2].as_f64().unwrap() > 0.1, "{first}");
+    let _ = std::fs::remove_file(path);
+}
+
+/// The evaluation refuses what it cannot use, naming the file and what is missing.
+#[test]
+fn odometry_eval_names_what_is_wrong_with_a_recording() {
+    let not_mcap = std::env::temp_dir().join(format!("untether-not-{}.mcap", std::process::id()));
+    std::fs::write(&not_mcap, b"hello").unwrap();
+    let hil_only = std::env::temp_dir().join(format!("untether-empty-{}.mcap", std::process::id()));
+    {
+        let file = std::io::BufWriter::new(std::fs::File::create(&hil_only).unwrap());
+        let mut log = untether_hil::record::McapLog::new(file).unwrap();
+        untether_hil::record::Recorder::finish(&mut log).unwrap();
+    }
+    for (path, says) in [
+        (&not_mcap, "not a readable MCAP recording"),
+        (&hil_only, "no robot states"),
+    ] {
+        let out = std::process::Command::new(untether_tests::binary("untether"))
+            .args(["odometry", "eval", "--log"])
+            .arg(path)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert!(
+            err.contains(path.to_str().unwrap()) && err.contains(says),
+            "{err}"
+        );
+    }
+    let _ = std::fs::remove_file(not_mcap);
+    let _ = std::fs::remove_file(hil_only);
+}
+
+/// Ctrl-C (SIGINT) ends `untether-hil` cleanly, its recording complete.
+#[test]
+fn an_interrupted_hil_closes_its_recording() {
+    use std::time::Duration;
+    use untether_tests::RobotLinkClient;
+    let path = std::env::temp_dir().join(format!("untether-hil-int-{}.mcap", std::process::id()));
+    let mut hil = recording_hil("flat.toml", &path, &[]);
+    let client = RobotLinkClient::new(hil.address_after("robot link listens on udp ")).unwrap();
+    client.handshake().expect("the HIL answers");
+    std::thread::sleep(Duration::from_millis(500));
+    let killed = std::process::Command::new("kill")
+        .args(["-INT", &hil.child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let status = hil
+        .wait_for_exit(Duration::from_secs(10))
+        .expect("the HIL stops");
+    assert!(status.success(), "{status}");
+    // Read asserts a complete file: summary, schemas, every message readable.
+    let recording = Recording::read(&path);
+    assert!(recording.counts()["/truth"] > 10);
     let _ = std::fs::remove_file(path);
 }

@@ -1,0 +1,330 @@
+//! Odometry evaluation: a recorded run replayed through the core's estimators and
+//! judged by the run's motion capture (`untether odometry eval`).
+//!
+//! The recording (docs/recording.md) holds what the estimators need: every robot
+//! state as it arrived (`/robot/state`), the stance set the controller used for it
+//! (`/controller`, matched by the state's `robot_time`), and the motion-capture
+//! frames (`/mocap`) that serve as the truth, as they did for the thesis. Both are
+//! stamped with the onboard computer's clock (log time), which lines the truth up
+//! with the states. The evaluation starts where the gait starts, each estimator at
+//! the motion-capture pose there, and runs to the end of the recording.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::Deserialize;
+use untether_core::kinematics::RobotGeometry;
+use untether_core::odometry::{self, Kinodynamic, Naive, Odometry, Rolling, Scheme};
+use untether_core::protocol::{MocapFrame, State};
+use untether_core::recording::{MOCAP, STATE};
+use untether_core::time::Instant;
+use untether_core::{Isometry3, Real, Vector3};
+
+use crate::record::CONTROLLER;
+
+/// Why a recording could not be evaluated.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// The file could not be read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The file is not a readable MCAP file.
+    #[error("{path}: not a readable MCAP recording: {why}")]
+    Mcap {
+        /// The file.
+        path: String,
+        /// What the reader said.
+        why: String,
+    },
+    /// A message did not decode as its channel's type.
+    #[error("{path}: a {topic} message does not decode: {why}")]
+    Message {
+        /// The file.
+        path: String,
+        /// Its channel.
+        topic: &'static str,
+        /// What serde said.
+        why: String,
+    },
+    /// Something the evaluation needs is not in the recording.
+    #[error("{path}: {what}")]
+    Missing {
+        /// The file.
+        path: String,
+        /// What is missing, and how to record it.
+        what: String,
+    },
+}
+
+/// The estimators, in the order they are reported: `kinodynamic` integrates by the
+/// better-conditioned scheme, `kinodynamic_euler` as the thesis did.
+pub const ESTIMATORS: [&str; 4] = ["naive", "rolling", "kinodynamic", "kinodynamic_euler"];
+
+/// One state of the replay, with the controller's stance set and the truth.
+#[derive(Clone, Copy, Debug)]
+pub struct Sample {
+    /// The state.
+    pub state: State,
+    /// The feet the controller held planted for it.
+    pub stance: [bool; 4],
+    /// Gait cycles completed, while walking.
+    pub cycle: Option<u64>,
+    /// When it arrived, onboard clock, ns.
+    pub at_ns: u64,
+}
+
+/// The controller channel's fields the replay reads.
+#[derive(Deserialize)]
+struct ControllerTick {
+    robot_time: u64,
+    stance: [bool; 4],
+    cycle: Option<u64>,
+}
+
+/// A recorded run, as the evaluation reads it.
+pub struct Replay {
+    /// States in arrival order, with their stance sets.
+    pub samples: Vec<Sample>,
+    /// Motion-capture frames of the robot body, in arrival order, with their log
+    /// times.
+    pub truth: Vec<(u64, MocapFrame)>,
+}
+
+impl Replay {
+    /// Reads a recording of `untether run`; `body_id` is the robot's motion-capture
+    /// body.
+    pub fn read(path: &Path, body_id: u16) -> Result<Replay, EvalError> {
+        let name = path.display().to_string();
+        let bytes = std::fs::read(path).map_err(|source| EvalError::Io {
+            path: name.clone(),
+            source,
+        })?;
+        let stream = mcap::MessageStream::new(&bytes).map_err(|e| EvalError::Mcap {
+            path: name.clone(),
+            why: e.to_string(),
+        })?;
+        let mut states = Vec::new();
+        let mut ticks: BTreeMap<u64, ControllerTick> = BTreeMap::new();
+        let mut truth = Vec::new();
+        for message in stream {
+            let message = message.map_err(|e| EvalError::Mcap {
+                path: name.clone(),
+                why: e.to_string(),
+            })?;
+            let decode_error = |topic: &'static str, e: serde_json::Error| EvalError::Message {
+                path: name.clone(),
+                topic,
+                why: e.to_string(),
+            };
+            let topic = message.channel.topic.as_str();
+            if topic == STATE.topic {
+                let state: State = serde_json::from_slice(&message.data)
+                    .map_err(|e| decode_error(STATE.topic, e))?;
+                states.push((message.log_time, state));
+            } else if topic == CONTROLLER.topic {
+                let tick: ControllerTick = serde_json::from_slice(&message.data)
+                    .map_err(|e| decode_error(CONTROLLER.topic, e))?;
+                ticks.insert(tick.robot_time, tick);
+            } else if topic == MOCAP.topic {
+                let frame: MocapFrame = serde_json::from_slice(&message.data)
+                    .map_err(|e| decode_error(MOCAP.topic, e))?;
+                if frame.body_id == body_id {
+                    truth.push((message.log_time, frame));
+                }
+            }
+        }
+        let missing = |what: String| EvalError::Missing {
+            path: name.clone(),
+            what,
+        };
+        if states.is_empty() {
+            return Err(missing("no robot states (/robot/state)".into()));
+        }
+        if ticks.is_empty() {
+            return Err(missing(
+                "no controller ticks (/controller): record with `untether run`".into(),
+            ));
+        }
+        if truth.is_empty() {
+            return Err(missing(format!(
+                "no motion capture of body {body_id} (/mocap): run `untether run` with --mocap"
+            )));
+        }
+        // A state the controller did not answer (it arrived in the same tick as a
+        // newer one) keeps the stance set in force.
+        let mut stance = [true; 4];
+        let mut cycle = None;
+        let samples = states
+            .into_iter()
+            .map(|(at_ns, state)| {
+                if let Some(t) = ticks.get(&state.robot_time) {
+                    stance = t.stance;
+                    cycle = t.cycle;
+                }
+                Sample {
+                    state,
+                    stance,
+                    cycle,
+                    at_ns,
+                }
+            })
+            .collect();
+        Ok(Replay { samples, truth })
+    }
+
+    /// The motion-capture pose at log time `at_ns`, interpolated between the frames
+    /// around it (held at the ends).
+    pub fn truth_at(&self, at_ns: u64) -> Isometry3 {
+        let after = self.truth.partition_point(|(t, _)| *t < at_ns);
+        if after == 0 {
+            return mocap_pose(&self.truth[0].1);
+        }
+        let Some((t1, f1)) = self.truth.get(after) else {
+            return mocap_pose(&self.truth[after - 1].1);
+        };
+        let (t0, f0) = &self.truth[after - 1];
+        let s = (at_ns - t0) as Real / (t1 - t0).max(1) as Real;
+        mocap_pose(f0).lerp_slerp(&mocap_pose(f1), s)
+    }
+}
+
+/// A motion-capture frame's pose, body → world.
+fn mocap_pose(frame: &MocapFrame) -> Isometry3 {
+    let p = frame.position.map(Real::from);
+    Isometry3::from_parts(
+        Vector3::new(p[0], p[1], p[2]).into(),
+        odometry::from_wxyz(frame.orientation),
+    )
+}
+
+/// What the evaluation found.
+#[derive(Clone, Debug)]
+pub struct Evaluation {
+    /// Gait cycles walked.
+    pub steps: u64,
+    /// Distance the body covered by the truth: its path through the positions at
+    /// the start of each gait cycle (the crawl's sway within a cycle is not
+    /// distance), m.
+    pub distance_m: f64,
+    /// Each estimator's position error at the end, m, in [`ESTIMATORS`] order.
+    pub final_error_m: [f64; ESTIMATORS.len()],
+    /// Seconds since the gait started, and each estimator's position error then.
+    pub series: Vec<(f64, [f64; ESTIMATORS.len()])>,
+}
+
+impl Evaluation {
+    /// Final error as a percentage of the distance.
+    pub fn drift_percent(&self) -> [f64; ESTIMATORS.len()] {
+        self.final_error_m
+            .map(|e| 100.0 * e / self.distance_m.max(f64::MIN_POSITIVE))
+    }
+
+    /// The one JSON object `untether odometry eval --json` prints.
+    pub fn to_json(&self) -> serde_json::Value {
+        let keyed = |values: [f64; ESTIMATORS.len()]| {
+            ESTIMATORS
+                .iter()
+                .zip(values)
+                .map(|(k, v)| ((*k).to_string(), serde_json::json!(v)))
+                .collect::<serde_json::Map<_, _>>()
+        };
+        serde_json::json!({
+            "steps": self.steps,
+            "distance_m": self.distance_m,
+            "final_error_m": keyed(self.final_error_m),
+            "drift_percent": keyed(self.drift_percent()),
+        })
+    }
+}
+
+/// Replays `replay` through every estimator from the gait's start.
+pub fn evaluate(
+    replay: &Replay,
+    geometry: RobotGeometry,
+    path: &Path,
+) -> Result<Evaluation, EvalError> {
+    let start = replay
+        .samples
+        .iter()
+        .position(|s| s.cycle.is_some())
+        .ok_or_else(|| EvalError::Missing {
+            path: path.display().to_string(),
+            what: "the controller never walked (no gait cycle in /controller)".into(),
+        })?;
+    let samples = &replay.samples[start..];
+    let origin = replay.truth_at(samples[0].at_ns);
+    let mut naive = Naive::new(geometry, origin);
+    let mut rolling = Rolling::new(geometry, origin);
+    let mut kinodynamic = Kinodynamic::new(geometry, origin, Scheme::Midpoint);
+    let mut kinodynamic_euler = Kinodynamic::new(geometry, origin, Scheme::Euler);
+    let mut series = Vec::with_capacity(samples.len());
+    let mut cycle_starts = vec![origin.translation.vector];
+    let mut errors = [0.0; ESTIMATORS.len()];
+    for (k, s) in samples.iter().enumerate() {
+        let now = Instant::from_micros(s.state.robot_time);
+        let models: [&mut dyn Odometry; ESTIMATORS.len()] = [
+            &mut naive,
+            &mut rolling,
+            &mut kinodynamic,
+            &mut kinodynamic_euler,
+        ];
+        for m in models {
+            m.update(&s.state, s.stance, now);
+        }
+        let truth = replay.truth_at(s.at_ns).translation.vector;
+        let models: [&dyn Odometry; ESTIMATORS.len()] =
+            [&naive, &rolling, &kinodynamic, &kinodynamic_euler];
+        errors = models.map(|m| (m.pose().translation.vector - truth).norm());
+        let t = (s.at_ns - samples[0].at_ns) as f64 * 1e-9;
+        series.push((t, errors));
+        if k > 0 && s.cycle != samples[k - 1].cycle && s.cycle.is_some() {
+            cycle_starts.push(truth);
+        }
+    }
+    let end = replay
+        .truth_at(samples[samples.len() - 1].at_ns)
+        .translation
+        .vector;
+    cycle_starts.push(end);
+    let distance_m = cycle_starts.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
+    Ok(Evaluation {
+        steps: samples.iter().filter_map(|s| s.cycle).max().unwrap_or(0),
+        distance_m,
+        final_error_m: errors,
+        series,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frame(x: f32, yaw: f32) -> MocapFrame {
+        let (s, c) = ((yaw / 2.0).sin(), (yaw / 2.0).cos());
+        MocapFrame {
+            timestamp: 0,
+            frame_number: 0,
+            body_id: 1,
+            position: [x, 0.0, 0.15],
+            orientation: [c, 0.0, 0.0, s],
+        }
+    }
+
+    #[test]
+    fn the_truth_is_interpolated_between_frames_and_held_at_the_ends() {
+        let replay = Replay {
+            samples: Vec::new(),
+            truth: vec![(1_000, frame(0.0, 0.0)), (2_000, frame(0.1, 0.2))],
+        };
+        let mid = replay.truth_at(1_500);
+        assert!((mid.translation.vector.x - 0.05).abs() < 1e-7);
+        assert!((mid.rotation.angle() - 0.1).abs() < 1e-6);
+        assert_eq!(replay.truth_at(0).translation.vector.x, 0.0);
+        assert!((replay.truth_at(9_000).translation.vector.x - 0.1).abs() < 1e-7);
+    }
+}
