@@ -11,7 +11,7 @@
 //! - [`kinematics`]: the leg model, forward and inverse kinematics, the leg Jacobian,
 //!   the contact point of a spherical foot (thesis 4.2);
 //! - [`rigid`]: best-fit rigid transforms between stance-foot sets (thesis 4.1);
-//! - [`odometry`]: dead reckoning from the legs: naive and rolling contact (thesis 4);
+//! - [`odometry`]: dead reckoning from the legs (thesis 4) and the fused EKF;
 //! - [`safety`]: command checks, fall detection, the stop to a safe crouch;
 //! - [`protocol`]: the wire messages of the whole system, their frames and COBS;
 //! - [`recording`]: the channels and JSON Schemas of recorded runs (MCAP);

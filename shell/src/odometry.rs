@@ -14,7 +14,9 @@ use std::path::Path;
 
 use serde::Deserialize;
 use untether_core::kinematics::RobotGeometry;
-use untether_core::odometry::{self, Kinodynamic, Naive, Odometry, Rolling, Scheme};
+use untether_core::odometry::{
+    self, Fused, FusedParams, Kinodynamic, Naive, Odometry, Rolling, Scheme,
+};
 use untether_core::protocol::{MocapFrame, State};
 use untether_core::recording::{MOCAP, STATE};
 use untether_core::time::Instant;
@@ -62,8 +64,15 @@ pub enum EvalError {
 }
 
 /// The estimators, in the order they are reported: `kinodynamic` integrates by the
-/// better-conditioned scheme, `kinodynamic_euler` as the thesis did.
-pub const ESTIMATORS: [&str; 4] = ["naive", "rolling", "kinodynamic", "kinodynamic_euler"];
+/// better-conditioned scheme, `kinodynamic_euler` as the thesis did; `fused` is the
+/// error-state EKF.
+pub const ESTIMATORS: [&str; 5] = [
+    "naive",
+    "rolling",
+    "kinodynamic",
+    "kinodynamic_euler",
+    "fused",
+];
 
 /// One state of the replay, with the controller's stance set and the truth.
 #[derive(Clone, Copy, Debug)]
@@ -262,6 +271,7 @@ pub fn evaluate(
     let mut rolling = Rolling::new(geometry, origin);
     let mut kinodynamic = Kinodynamic::new(geometry, origin, Scheme::Midpoint);
     let mut kinodynamic_euler = Kinodynamic::new(geometry, origin, Scheme::Euler);
+    let mut fused = Fused::new(geometry, origin, FusedParams::LITTLEDOG);
     let mut series = Vec::with_capacity(samples.len());
     let mut cycle_starts = vec![origin.translation.vector];
     let mut errors = [0.0; ESTIMATORS.len()];
@@ -272,13 +282,14 @@ pub fn evaluate(
             &mut rolling,
             &mut kinodynamic,
             &mut kinodynamic_euler,
+            &mut fused,
         ];
         for m in models {
             m.update(&s.state, s.stance, now);
         }
         let truth = replay.truth_at(s.at_ns).translation.vector;
         let models: [&dyn Odometry; ESTIMATORS.len()] =
-            [&naive, &rolling, &kinodynamic, &kinodynamic_euler];
+            [&naive, &rolling, &kinodynamic, &kinodynamic_euler, &fused];
         errors = models.map(|m| (m.pose().translation.vector - truth).norm());
         let t = (s.at_ns - samples[0].at_ns) as f64 * 1e-9;
         series.push((t, errors));

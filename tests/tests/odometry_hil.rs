@@ -4,7 +4,7 @@
 //! controller's stance sets, judged by the HIL's truth.
 
 use untether_core::kinematics::LITTLEDOG;
-use untether_core::odometry::{Kinodynamic, Naive, Odometry, Rolling, Scheme};
+use untether_core::odometry::{Fused, FusedParams, Kinodynamic, Naive, Odometry, Rolling, Scheme};
 use untether_hil::sim::Simulation;
 use untether_shell::config::Config;
 use untether_tests::controlled::{Controlled, crawl};
@@ -55,6 +55,15 @@ fn rolling_contact_beats_the_naive_model_over_forty_crawl_steps() {
     let euler = replay(
         ticks,
         &mut Kinodynamic::new(LITTLEDOG, start, Scheme::Euler),
+    );
+    let fused = replay(
+        ticks,
+        &mut Fused::new(LITTLEDOG, start, FusedParams::LITTLEDOG),
+    );
+    eprintln!(
+        "fused: {:.1} cm ({:.2} %)",
+        fused * 100.0,
+        fused / distance * 100.0
     );
     eprintln!(
         "kinodynamic: midpoint {:.1} cm ({:.2} %), Euler {:.1} cm ({:.2} %)",

@@ -19,6 +19,13 @@
 //! - [`Kinodynamic`] (thesis 4.3): the stance legs' closed-chain velocity
 //!   constraints under rolling contact, solved each tick for the body twist and
 //!   integrated, by the thesis's Euler [`Scheme`] or a better-conditioned one.
+//! - [`Fused`]: an error-state EKF, IMU propagation corrected by the legs'
+//!   rolling-contact velocity, with derived covariances, contact weighting by foot
+//!   force, a slip gate and gyro and accelerometer biases.
+
+mod fused;
+
+pub use fused::{Fused, FusedParams};
 
 use crate::kinematics::{Leg, RobotGeometry};
 use crate::protocol::{LEGS, State};
@@ -315,25 +322,16 @@ impl Kinodynamic {
         normal: Vector3,
         gyro: Vector3,
     ) -> Option<(Vector3, Vector3)> {
-        let r = self.geometry.foot_radius;
         let mut ata = nalgebra::Matrix6::<Real>::zeros();
         let mut atb = nalgebra::Vector6::<Real>::zeros();
         let mut rows = [(Vector3::zeros(), Vector3::zeros()); LEGS];
         let mut n = 0;
         for leg in Leg::ALL {
-            let i = leg.index();
-            if !stance[i] {
+            if !stance[leg.index()] {
                 continue;
             }
-            let g = self.geometry.leg(leg);
-            let ql = [q[3 * i], q[3 * i + 1], q[3 * i + 2]];
-            let dql = Vector3::new(dq[3 * i], dq[3 * i + 1], dq[3 * i + 2]);
-            let pose = g.pose(ql);
-            let linear = g.jacobian(ql) * dql;
-            let angular = Vector3::x() * dql[0] + pose.pitch_axis * (dql[1] + dql[2]);
-            let b = -linear + angular.cross(&normal) * r;
-            let lever = pose.foot_center - normal * r;
-            rows[n] = (lever, b);
+            let c = rolling_constraint(&self.geometry, leg, q, dq, normal);
+            rows[n] = (c.lever, c.b);
             n += 1;
         }
         if n == 0 {
@@ -423,6 +421,42 @@ impl Odometry for Kinodynamic {
 
     fn pose(&self) -> Isometry3 {
         self.pose
+    }
+}
+
+/// One stance foot's rolling-contact constraint on the body twist, body frame:
+/// `v + lever × ω = b` (see [`Kinodynamic`]), and the leg Jacobian it came from.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct RollingConstraint {
+    /// From the body origin to the contact point, `f − r n`.
+    pub lever: Vector3,
+    /// `−J q̇ + r (Jω q̇) × n`.
+    pub b: Vector3,
+    /// d(foot centre)/dq of the leg.
+    pub jacobian: Matrix3,
+}
+
+/// The constraint of `leg` at joint angles `q` and velocities `dq` (all twelve),
+/// with the ground normal `normal` in the body frame.
+pub(crate) fn rolling_constraint(
+    geometry: &RobotGeometry,
+    leg: Leg,
+    q: &[Real; 12],
+    dq: &[Real; 12],
+    normal: Vector3,
+) -> RollingConstraint {
+    let i = leg.index();
+    let g = geometry.leg(leg);
+    let ql = [q[3 * i], q[3 * i + 1], q[3 * i + 2]];
+    let dql = Vector3::new(dq[3 * i], dq[3 * i + 1], dq[3 * i + 2]);
+    let pose = g.pose(ql);
+    let jacobian = g.jacobian(ql);
+    let angular = Vector3::x() * dql[0] + pose.pitch_axis * (dql[1] + dql[2]);
+    let r = geometry.foot_radius;
+    RollingConstraint {
+        lever: pose.foot_center - normal * r,
+        b: -(jacobian * dql) + angular.cross(&normal) * r,
+        jacobian,
     }
 }
 
@@ -676,5 +710,27 @@ mod tests {
             error(&midpoint)
         );
         assert!(error(&euler) < 2e-4, "euler off by {}", error(&euler));
+    }
+
+    /// Standing still with a biased gyro and accelerometer: the fused filter learns
+    /// the gyro bias from the legs and the attitude filter, and holds its pose.
+    #[test]
+    fn the_fused_filter_learns_a_gyro_bias_standing_still() {
+        let (start, feet) = standing();
+        let mut model = Fused::new(LITTLEDOG, start, FusedParams::LITTLEDOG);
+        let bias = Vector3::new(0.008, -0.006, 0.004);
+        let mut state = state_for(&start, &feet);
+        state.angular_rate = [bias.x as f32, bias.y as f32, bias.z as f32];
+        state.linear_acceleration = [0.02, -0.01, 9.81];
+        for k in 0..3000 {
+            model.update(&state, [true; 4], Instant::from_micros(10_000 * k));
+        }
+        let error = (model.pose().translation.vector - start.translation.vector).norm();
+        let bias_error = (model.gyro_bias() - bias).norm();
+        std::eprintln!("fused standing 30 s: {error:.2e} m off, gyro bias off by {bias_error:.2e}");
+        assert!(error < 2e-3, "{error}");
+        assert!(bias_error < 1e-3, "{:?}", model.gyro_bias());
+        assert!(model.pose().rotation.angle_to(&start.rotation) < 2e-3);
+        assert!(model.covariance().is_some());
     }
 }

@@ -1,0 +1,317 @@
+//! The fused estimator: an error-state extended Kalman filter that propagates the
+//! body with the IMU and corrects it with the stance legs' kinematics.
+//!
+//! State: position `p` and velocity `v` in the world, orientation `R` (body →
+//! world), gyro bias `b_g` and accelerometer bias `b_a`. The error state is
+//! `[δp, δv, δθ, δb_g, δb_a]` (15), with `R = R̂ exp(δθ)` (the orientation error in the
+//! body frame), as in the error-state filters of Pronto and the MIT Cheetah.
+//!
+//! - **Propagation** (each state, dt from the robot's clock): `ω = gyro − b_g`,
+//!   `a = R (accel − b_a) + g`; `p += v dt + a dt²/2`, `v += a dt`, `R ← R exp(ω dt)`.
+//!   Process noise from the IMU's noise densities and bias random walks.
+//! - **Leg measurement**, per stance foot: the rolling-contact constraint of the
+//!   kinodynamic model, `v_b + lever × ω = b`, measures the body-frame velocity.
+//!   With `ω = gyro − b_g` it reads `y = b + lever × gyro = Rᵀ v + [lever]× b_g`:
+//!   the legs observe velocity, tilt (through `Rᵀ v` under gravity's pull on `v`)
+//!   and, from feet at different levers, all three gyro biases.
+//! - **Its covariance is derived, not tuned**: joint velocities are backward
+//!   differences of encoder angles with noise σ_q each, so `Σ_q̇ = 2σ_q²/dt² I`,
+//!   and `Σ_y = J Σ_q̇ Jᵀ + [lever]× Σ_gyro [lever]×ᵀ + σ_foot² I`, where the last
+//!   term is the foot's own motion in stance (rolling it does not model, settling).
+//! - **Attitude**: the robot's own attitude filter (aligned to the start pose)
+//!   measures the orientation error with its tilt noise, its slow yaw drift taken
+//!   as noise; without it the legs' apparent rotation (feet that roll unevenly)
+//!   walks the yaw gyro bias away.
+//! - **Contact**: the gait's stance set, weighed by the foot force: a planted foot
+//!   whose force reads below [`FusedParams::contact_force`] counts with probability
+//!   [`FusedParams::unloaded_probability`], and its covariance grows by 1/p.
+//! - **Slip**: a foot whose innovation's Mahalanobis distance exceeds the χ²(3)
+//!   gate is not used that tick (counted: [`Fused::rejected`]).
+
+use super::{Covariance, Odometry, rolling_constraint};
+use crate::kinematics::{Leg, RobotGeometry};
+use crate::protocol::{LEGS, State};
+use crate::time::Instant;
+use crate::{Isometry3, Matrix3, Real, UnitQuaternion, Vector3};
+
+type Matrix15 = nalgebra::SMatrix<Real, 15, 15>;
+type Matrix3x15 = nalgebra::SMatrix<Real, 3, 15>;
+type Matrix15x3 = nalgebra::SMatrix<Real, 15, 3>;
+type Vector15 = nalgebra::SVector<Real, 15>;
+
+/// Standard gravity, m/s².
+const GRAVITY: Real = 9.81;
+
+/// The noise model of [`Fused`]: the sensors' datasheet figures, from which the
+/// filter derives its covariances.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FusedParams {
+    /// Gyro white noise per sample, rad/s.
+    pub gyro_noise: Real,
+    /// Gyro bias random walk, rad/s/√s.
+    pub gyro_bias_walk: Real,
+    /// Accelerometer white noise per sample, m/s².
+    pub accel_noise: Real,
+    /// Accelerometer bias random walk, m/s²/√s.
+    pub accel_bias_walk: Real,
+    /// Encoder noise of one joint angle, rad (quantisation and backlash play).
+    pub encoder_noise: Real,
+    /// A planted foot's own speed, m/s (rolling the model does not hold, settling).
+    pub foot_speed_noise: Real,
+    /// Foot force below which a planted foot may not be loaded, N.
+    pub contact_force: Real,
+    /// The contact probability of a planted foot reading below that force.
+    pub unloaded_probability: Real,
+    /// Mahalanobis gate of a leg measurement (χ²(3) at 99.9 %: 16.27).
+    pub gate: Real,
+    /// Roll and pitch noise of the robot's attitude filter per sample, rad.
+    pub attitude_tilt_noise: Real,
+    /// Yaw noise of the robot's attitude filter per sample, rad: its slow drift
+    /// taken as noise.
+    pub attitude_yaw_noise: Real,
+}
+
+impl FusedParams {
+    /// LittleDog's sensors as the HIL models them (docs/scenarios.md defaults).
+    pub const LITTLEDOG: FusedParams = FusedParams {
+        gyro_noise: 0.005,
+        gyro_bias_walk: 1e-4,
+        accel_noise: 0.03,
+        accel_bias_walk: 1e-3,
+        // Resolution 0.01°; the play inside the backlash adds about 0.05° of
+        // jitter while a loaded joint sits at one end of it.
+        encoder_noise: 0.001,
+        foot_speed_noise: 0.01,
+        contact_force: 1.0,
+        unloaded_probability: 0.3,
+        gate: 16.27,
+        attitude_tilt_noise: 0.1 * core::f64::consts::PI as Real / 180.0,
+        attitude_yaw_noise: 0.005,
+    };
+}
+
+/// The fused error-state EKF.
+#[derive(Clone, Copy, Debug)]
+pub struct Fused {
+    geometry: RobotGeometry,
+    params: FusedParams,
+    p: Vector3,
+    v: Vector3,
+    r: UnitQuaternion,
+    bg: Vector3,
+    ba: Vector3,
+    cov: Matrix15,
+    last: Option<([Real; 12], Instant)>,
+    /// Turns the attitude filter's orientation into this filter's world frame.
+    imu_to_world: Option<UnitQuaternion>,
+    rejected: u64,
+}
+
+impl Fused {
+    /// A filter starting at rest at `start`, with its biases unknown within the
+    /// sensors' figures.
+    pub fn new(geometry: RobotGeometry, start: Isometry3, params: FusedParams) -> Self {
+        let mut cov = Matrix15::zeros();
+        let diag = [
+            1e-8, 1e-8, 1e-8, // position: the start is given
+            1e-4, 1e-4, 1e-4, // velocity: at rest, near enough
+            1e-6, 1e-6, 1e-6, // orientation: given
+            1e-4, 1e-4, 1e-4, // gyro bias: ±0.01 rad/s
+            4e-3, 4e-3, 4e-3, // accelerometer bias: ±0.05 m/s² and tilt
+        ];
+        for (i, d) in diag.into_iter().enumerate() {
+            cov[(i, i)] = d;
+        }
+        Fused {
+            geometry,
+            params,
+            p: start.translation.vector,
+            v: Vector3::zeros(),
+            r: start.rotation,
+            bg: Vector3::zeros(),
+            ba: Vector3::zeros(),
+            cov,
+            last: None,
+            imu_to_world: None,
+            rejected: 0,
+        }
+    }
+
+    /// Leg measurements the slip gate has refused so far.
+    pub fn rejected(&self) -> u64 {
+        self.rejected
+    }
+
+    /// The estimated velocity, world frame, m/s.
+    pub fn velocity(&self) -> Vector3 {
+        self.v
+    }
+
+    /// The estimated gyro bias, rad/s.
+    pub fn gyro_bias(&self) -> Vector3 {
+        self.bg
+    }
+
+    fn propagate(&mut self, gyro: Vector3, accel: Vector3, dt: Real) {
+        let w = gyro - self.bg;
+        let f = accel - self.ba;
+        let rot = self.r.to_rotation_matrix().into_inner();
+        let a = rot * f - Vector3::new(0.0, 0.0, GRAVITY);
+        self.p += self.v * dt + a * (0.5 * dt * dt);
+        self.v += a * dt;
+        self.r *= UnitQuaternion::from_scaled_axis(w * dt);
+
+        // F = I + A dt, with A's blocks: δṗ = δv; δv̇ = −R[f]×δθ − R δb_a;
+        // δθ̇ = −[ω]×δθ − δb_g.
+        let mut phi = Matrix15::identity();
+        phi.fixed_view_mut::<3, 3>(0, 3)
+            .copy_from(&(Matrix3::identity() * dt));
+        phi.fixed_view_mut::<3, 3>(3, 6)
+            .copy_from(&(-(rot * f.cross_matrix()) * dt));
+        phi.fixed_view_mut::<3, 3>(3, 12).copy_from(&(-rot * dt));
+        phi.fixed_view_mut::<3, 3>(6, 6)
+            .copy_from(&(Matrix3::identity() - w.cross_matrix() * dt));
+        phi.fixed_view_mut::<3, 3>(6, 9)
+            .copy_from(&(-Matrix3::identity() * dt));
+        let mut cov = phi * self.cov * phi.transpose();
+        // White noise σ on each sample integrates to (σ dt)² per step; bias
+        // random walks of density σ_w to σ_w² dt.
+        let pr = &self.params;
+        let q_acc = (pr.accel_noise * dt) * (pr.accel_noise * dt);
+        let q_gyro = (pr.gyro_noise * dt) * (pr.gyro_noise * dt);
+        let q_bg = pr.gyro_bias_walk * pr.gyro_bias_walk * dt;
+        let q_ba = pr.accel_bias_walk * pr.accel_bias_walk * dt;
+        for i in 0..3 {
+            cov[(3 + i, 3 + i)] += q_acc;
+            cov[(6 + i, 6 + i)] += q_gyro;
+            cov[(9 + i, 9 + i)] += q_bg;
+            cov[(12 + i, 12 + i)] += q_ba;
+        }
+        self.cov = cov;
+    }
+
+    /// The robot's attitude filter: its orientation, aligned to this filter's world
+    /// at the start, measures `δθ` directly.
+    fn correct_attitude(&mut self, measured: UnitQuaternion) {
+        let innovation = (self.r.inverse() * measured).scaled_axis();
+        let mut h = Matrix3x15::zeros();
+        h.fixed_view_mut::<3, 3>(0, 6)
+            .copy_from(&Matrix3::identity());
+        let pr = self.params;
+        let noise = Matrix3::from_diagonal(&Vector3::new(
+            pr.attitude_tilt_noise * pr.attitude_tilt_noise,
+            pr.attitude_tilt_noise * pr.attitude_tilt_noise,
+            pr.attitude_yaw_noise * pr.attitude_yaw_noise,
+        ));
+        self.apply(innovation, &h, noise, None);
+    }
+
+    /// The Kalman update with measurement Jacobian `h`; gated at `gate` (squared
+    /// Mahalanobis distance) if given. False if gated out or singular.
+    fn apply(
+        &mut self,
+        innovation: Vector3,
+        h: &Matrix3x15,
+        noise: Matrix3,
+        gate: Option<Real>,
+    ) -> bool {
+        let ph: Matrix15x3 = self.cov * h.transpose();
+        let s = h * ph + noise;
+        let Some(chol) = s.cholesky() else {
+            return false;
+        };
+        if gate.is_some_and(|g| innovation.dot(&chol.solve(&innovation)) > g) {
+            return false;
+        }
+        let k: Matrix15x3 = ph * chol.inverse();
+        let dx: Vector15 = k * innovation;
+        self.p += Vector3::new(dx[0], dx[1], dx[2]);
+        self.v += Vector3::new(dx[3], dx[4], dx[5]);
+        self.r *= UnitQuaternion::from_scaled_axis(Vector3::new(dx[6], dx[7], dx[8]));
+        self.bg += Vector3::new(dx[9], dx[10], dx[11]);
+        self.ba += Vector3::new(dx[12], dx[13], dx[14]);
+        // Joseph form: stays symmetric and positive.
+        let ikh = Matrix15::identity() - k * h;
+        self.cov = ikh * self.cov * ikh.transpose() + k * noise * k.transpose();
+        true
+    }
+
+    /// One foot's measurement `y = Rᵀ v + [lever]× b_g` with covariance `noise`.
+    fn correct(&mut self, y: Vector3, lever: Vector3, noise: Matrix3) -> bool {
+        let rt = self.r.to_rotation_matrix().into_inner().transpose();
+        let vb = rt * self.v;
+        let predicted = vb + lever.cross(&self.bg);
+        let mut h = Matrix3x15::zeros();
+        h.fixed_view_mut::<3, 3>(0, 3).copy_from(&rt);
+        h.fixed_view_mut::<3, 3>(0, 6).copy_from(&vb.cross_matrix());
+        h.fixed_view_mut::<3, 3>(0, 9)
+            .copy_from(&lever.cross_matrix());
+        let innovation = y - predicted;
+        let gate = self.params.gate;
+        self.apply(innovation, &h, noise, Some(gate))
+    }
+}
+
+impl Odometry for Fused {
+    fn update(&mut self, state: &State, stance: [bool; LEGS], now: Instant) {
+        let q: [Real; 12] = core::array::from_fn(|j| state.joint_angles[j] as Real);
+        let Some((before, then)) = self.last.replace((q, now)) else {
+            return;
+        };
+        let dt = match now.checked_since(then) {
+            Some(d) if d.secs() > 0.0 && d.secs() < 0.5 => d.secs(),
+            _ => return,
+        };
+        let gyro = Vector3::from(state.angular_rate.map(|v| v as Real));
+        let accel = Vector3::from(state.linear_acceleration.map(|v| v as Real));
+        self.propagate(gyro, accel, dt);
+        let attitude = super::imu_orientation(state);
+        let start = self.r;
+        let imu_to_world = *self
+            .imu_to_world
+            .get_or_insert_with(|| start * attitude.inverse());
+        self.correct_attitude(imu_to_world * attitude);
+
+        let dq: [Real; 12] = core::array::from_fn(|j| (q[j] - before[j]) / dt);
+        let normal = self.r.inverse() * Vector3::z();
+        let pr = self.params;
+        let sigma_qdot2 = 2.0 * pr.encoder_noise * pr.encoder_noise / (dt * dt);
+        let sigma_gyro2 = pr.gyro_noise * pr.gyro_noise;
+        for leg in Leg::ALL {
+            let i = leg.index();
+            if !stance[i] {
+                continue;
+            }
+            let c = rolling_constraint(&self.geometry, leg, &q, &dq, normal);
+            let y = c.b + c.lever.cross(&gyro);
+            let lx = c.lever.cross_matrix();
+            let mut noise = c.jacobian * c.jacobian.transpose() * sigma_qdot2
+                + lx * lx.transpose() * sigma_gyro2
+                + Matrix3::identity() * (pr.foot_speed_noise * pr.foot_speed_noise);
+            if (state.foot_forces[i] as Real) < pr.contact_force {
+                noise /= pr.unloaded_probability;
+            }
+            if !self.correct(y, c.lever, noise) {
+                self.rejected += 1;
+            }
+        }
+    }
+
+    fn pose(&self) -> Isometry3 {
+        Isometry3::from_parts(self.p.into(), self.r)
+    }
+
+    fn covariance(&self) -> Option<Covariance> {
+        // Rotation then position, as [`Covariance`] orders them.
+        let mut c = Covariance::zeros();
+        c.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&self.cov.fixed_view::<3, 3>(6, 6));
+        c.fixed_view_mut::<3, 3>(3, 3)
+            .copy_from(&self.cov.fixed_view::<3, 3>(0, 0));
+        c.fixed_view_mut::<3, 3>(0, 3)
+            .copy_from(&self.cov.fixed_view::<3, 3>(6, 0));
+        c.fixed_view_mut::<3, 3>(3, 0)
+            .copy_from(&self.cov.fixed_view::<3, 3>(0, 6));
+        Some(c)
+    }
+}
