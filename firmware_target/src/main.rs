@@ -43,6 +43,9 @@ enum Command {
         /// Ticks to run after the warm-up.
         #[arg(long, default_value_t = 1000)]
         ticks: u64,
+        /// Also update every odometry estimator each tick.
+        #[arg(long)]
+        odometry: bool,
     },
     /// Run the 100 Hz controller against a robot (or the HIL).
     Run(RunArgs),
@@ -107,6 +110,10 @@ struct EvalArgs {
     /// Print exactly one JSON object.
     #[arg(long)]
     json: bool,
+    /// Draw each estimator's error against time to this PNG (default: the
+    /// recording's path with `.png`).
+    #[arg(long, value_name = "PATH")]
+    plot: Option<PathBuf>,
     /// The robot's motion-capture body id.
     #[arg(long, default_value_t = 1)]
     mocap_body: u16,
@@ -133,8 +140,13 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Selftest => return selftest(),
-        Command::BenchTick { ticks } => {
-            println!("checksum {}", untether_shell::bench::control_ticks(ticks));
+        Command::BenchTick { ticks, odometry } => {
+            let checksum = if odometry {
+                untether_shell::bench::odometry_ticks(ticks)
+            } else {
+                untether_shell::bench::control_ticks(ticks)
+            };
+            println!("checksum {checksum}");
             return ExitCode::SUCCESS;
         }
         Command::Run(args) => run(&args),
@@ -336,14 +348,27 @@ fn odometry_eval(args: &EvalArgs) -> Result<ExitCode> {
     };
     let replay = odometry::Replay::read(&log, args.mocap_body)?;
     let evaluation = odometry::evaluate(&replay, untether_core::kinematics::LITTLEDOG, &log)?;
+    let plot = args
+        .plot
+        .clone()
+        .unwrap_or_else(|| log.with_extension("png"));
+    let title = format!(
+        "position error, {} crawl steps, {:.2} m: {}",
+        evaluation.steps,
+        evaluation.distance_m,
+        log.file_name()
+            .map_or(String::new(), |n| n.to_string_lossy().into_owned())
+    );
+    odometry::plot(&evaluation, &plot, &title)?;
     if args.json {
         println!("{}", evaluation.to_json());
     } else {
         println!(
-            "odometry eval {}: {} steps, {:.3} m travelled by the motion capture; final position error:",
+            "odometry eval {}: {} steps, {:.3} m travelled by the motion capture; final position error (plot {}):",
             log.display(),
             evaluation.steps,
-            evaluation.distance_m
+            evaluation.distance_m,
+            plot.display()
         );
         let drift = evaluation.drift_percent();
         for (i, name) in odometry::ESTIMATORS.iter().enumerate() {

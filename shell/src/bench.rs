@@ -1,6 +1,10 @@
 //! A fixed, I/O-free workload of control ticks, for counting the instructions one
-//! tick costs on the board (`cargo xtask bench-tick` runs it under callgrind).
+//! tick costs on the board (`cargo xtask bench-tick` runs it under callgrind), with
+//! or without every odometry estimator updated each tick.
 
+use untether_core::Isometry3;
+use untether_core::kinematics::LITTLEDOG;
+use untether_core::odometry::{Fused, FusedParams, Kinodynamic, Naive, Odometry, Rolling, Scheme};
 use untether_core::protocol::{Behaviour, Gait, Message, State, Walk, golden};
 use untether_core::time::Instant;
 
@@ -11,6 +15,17 @@ use crate::controller::Controller;
 /// (the golden `State`), from a fresh controller; returns a checksum of the commands
 /// so that nothing is optimised away.
 pub fn control_ticks(ticks: u64) -> f64 {
+    walking_ticks(ticks, false)
+}
+
+/// The same ticks, each also updating the naive, rolling, both kinodynamic and the
+/// fused estimators with the state and the gait's stance set (the difference from
+/// [`control_ticks`] is the odometry's cost).
+pub fn odometry_ticks(ticks: u64) -> f64 {
+    walking_ticks(ticks, true)
+}
+
+fn walking_ticks(ticks: u64, odometry: bool) -> f64 {
     let Message::State(mut state) = golden::EXAMPLES[2].message else {
         return f64::NAN;
     };
@@ -25,12 +40,20 @@ pub fn control_ticks(ticks: u64) -> f64 {
         }),
         Instant::ZERO,
     );
+    let start = Isometry3::translation(0.0, 0.0, 0.15);
+    let mut naive = Naive::new(LITTLEDOG, start);
+    let mut rolling = Rolling::new(LITTLEDOG, start);
+    let mut kinodynamic = Kinodynamic::new(LITTLEDOG, start, Scheme::Midpoint);
+    let mut euler = Kinodynamic::new(LITTLEDOG, start, Scheme::Euler);
+    let mut fused = Fused::new(LITTLEDOG, start, FusedParams::LITTLEDOG);
     let mut checksum = 0.0;
     // Past the blend into the gait: the steady walking tick is what is measured.
     let warm_up = 100;
     for k in 0..warm_up + ticks {
         state.sequence = state.sequence.wrapping_add(1);
-        if let Some(report) = controller.tick(Instant::from_millis(10 * k), &state as &State)
+        state.robot_time = 10_000 * k;
+        let now = Instant::from_millis(10 * k);
+        if let Some(report) = controller.tick(now, &state as &State)
             && k >= warm_up
         {
             checksum += report
@@ -39,6 +62,20 @@ pub fn control_ticks(ticks: u64) -> f64 {
                 .iter()
                 .map(|&t| f64::from(t))
                 .sum::<f64>();
+            if odometry {
+                let stance = report.gait.map_or([true; 4], |g| g.stance);
+                let models: [&mut dyn Odometry; 5] = [
+                    &mut naive,
+                    &mut rolling,
+                    &mut kinodynamic,
+                    &mut euler,
+                    &mut fused,
+                ];
+                for m in models {
+                    m.update(&state, stance, now);
+                    checksum += m.pose().translation.vector.x;
+                }
+            }
         }
     }
     checksum

@@ -61,6 +61,14 @@ pub enum EvalError {
         /// What is missing, and how to record it.
         what: String,
     },
+    /// The plot could not be drawn or written.
+    #[error("plot {path}: {why}")]
+    Plot {
+        /// The PNG file.
+        path: String,
+        /// What failed.
+        why: String,
+    },
 }
 
 /// The estimators, in the order they are reported: `kinodynamic` integrates by the
@@ -309,6 +317,67 @@ pub fn evaluate(
         final_error_m: errors,
         series,
     })
+}
+
+/// The font the plot's text is drawn in: DejaVu Sans (its licence beside it in
+/// shell/assets/), embedded so that a plot needs no system fonts.
+const FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+
+/// Draws each estimator's position error against time as a PNG (the thesis's
+/// figure 4.5), 1000 × 600 pixels.
+pub fn plot(evaluation: &Evaluation, path: &Path, title: &str) -> Result<(), EvalError> {
+    use plotters::prelude::*;
+    let fail = |why: String| EvalError::Plot {
+        path: path.display().to_string(),
+        why,
+    };
+    // Registering twice (a second plot in one process) is harmless.
+    let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
+    let root = BitMapBackend::new(path, (1000, 600)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
+    let t_end = evaluation.series.last().map_or(1.0, |(t, _)| *t).max(1e-3);
+    let e_max = evaluation
+        .series
+        .iter()
+        .flat_map(|(_, e)| e.iter().copied())
+        .fold(0.0f64, f64::max)
+        .max(1e-3)
+        * 1.05;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(16)
+        .x_label_area_size(44)
+        .y_label_area_size(64)
+        .build_cartesian_2d(0.0..t_end, 0.0..e_max)
+        .map_err(|e| fail(e.to_string()))?;
+    chart
+        .configure_mesh()
+        .x_desc("time since the gait started, s")
+        .y_desc("position error, m")
+        .label_style(("sans-serif", 15))
+        .draw()
+        .map_err(|e| fail(e.to_string()))?;
+    for (i, name) in ESTIMATORS.iter().enumerate() {
+        let colour = Palette99::pick(i).stroke_width(2);
+        let label = format!("{name} ({:.3} m)", evaluation.final_error_m[i]);
+        chart
+            .draw_series(LineSeries::new(
+                evaluation.series.iter().map(|(t, e)| (*t, e[i])),
+                colour,
+            ))
+            .map_err(|e| fail(e.to_string()))?
+            .label(label)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], colour));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .label_font(("sans-serif", 15))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| fail(e.to_string()))?;
+    root.present().map_err(|e| fail(e.to_string()))
 }
 
 #[cfg(test)]

@@ -31,9 +31,12 @@ fn forty_crawl_steps_of_8_cm_go_3_2_m_straight() {
 /// `untether odometry eval --json` on the walk's recording: one JSON object with
 /// every estimator, the thesis's ordering of naive and rolling.
 fn check_odometry_eval(trial: &Trial) {
+    let plot = trial.recording.with_extension("png");
     let out = std::process::Command::new(untether_tests::binary("untether"))
         .args(["odometry", "eval", "--json", "--log"])
         .arg(&trial.recording)
+        .arg("--plot")
+        .arg(&plot)
         .output()
         .expect("untether runs");
     assert!(
@@ -53,6 +56,11 @@ fn check_odometry_eval(trial: &Trial) {
     assert!(rolling < naive, "rolling {rolling}, naive {naive}");
     let drift = v["drift_percent"]["rolling"].as_f64().unwrap();
     assert!((drift - 100.0 * rolling / distance).abs() < 1e-9);
+    // The figure: a PNG of a plausible size (curves and text drawn).
+    let png = std::fs::read(&plot).expect("the plot was written");
+    let _ = std::fs::remove_file(&plot);
+    assert!(png.starts_with(b"\x89PNG\r\n\x1a\n"), "not a PNG");
+    assert!(png.len() > 20_000, "{} bytes", png.len());
 }
 
 /// The onboard computer's recording of a walk: every channel holds messages, each

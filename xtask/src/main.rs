@@ -303,9 +303,9 @@ fn mcu(ctx: &Ctx) -> Result<Vec<TargetRun>> {
 /// difference of 1000 walking ticks and none, both after the same warm-up, / 1000.
 fn bench_tick(ctx: &Ctx) -> Result<String> {
     let binary = build_board(ctx)?;
-    let count = |ticks: u64| -> Result<u64> {
+    let count = |ticks: u64, odometry: bool| -> Result<u64> {
         let out = std::env::temp_dir().join(format!(
-            "untether-callgrind-{}-{ticks}.out",
+            "untether-callgrind-{}-{ticks}-{odometry}.out",
             std::process::id()
         ));
         // The board's binary asks for /lib/ld-linux.so.2; Debian's cross loader stands in.
@@ -316,6 +316,9 @@ fn bench_tick(ctx: &Ctx) -> Result<String> {
             .args(["--library-path", "/usr/i686-linux-gnu/lib"])
             .arg(&binary)
             .args(["bench-tick", "--ticks", &ticks.to_string()]);
+        if odometry {
+            c.arg("--odometry");
+        }
         output(c)?;
         let text = std::fs::read_to_string(&out).context("callgrind wrote no profile")?;
         let _ = std::fs::remove_file(&out);
@@ -324,16 +327,19 @@ fn bench_tick(ctx: &Ctx) -> Result<String> {
             .and_then(|v| v.trim().parse().ok())
             .context("no summary line in the callgrind profile")
     };
-    let (none, thousand) = (count(0)?, count(1000)?);
+    let (none, thousand) = (count(0, false)?, count(1000, false)?);
+    let with_odometry = count(1000, true)?;
     ensure!(
-        thousand > none,
-        "1000 ticks cost no more than none ({thousand} vs {none})"
+        thousand > none && with_odometry > thousand,
+        "1000 ticks cost no more than none ({none}, {thousand}, {with_odometry})"
     );
     let per_tick = (thousand - none) as f64 / 1000.0;
+    let odometry = (with_odometry - thousand) as f64 / 1000.0;
     Ok(format!(
-        "bench-tick: one walking control tick of the i586 build costs {per_tick:.0} instructions (callgrind); at 300 MHz and one instruction per cycle that is {:.1} µs of the 10 ms period ({:.2} %)",
+        "bench-tick: one walking control tick of the i586 build costs {per_tick:.0} instructions (callgrind); at 300 MHz and one instruction per cycle that is {:.1} µs of the 10 ms period ({:.2} %)\nbench-tick: the five odometry estimators together add {odometry:.0} instructions a tick ({:.1} µs at 300 MHz)",
         per_tick / 300.0,
-        per_tick / 3e6 * 100.0
+        per_tick / 3e6 * 100.0,
+        odometry / 300.0
     ))
 }
 
