@@ -348,18 +348,22 @@ fn odometry_eval(args: &EvalArgs) -> Result<ExitCode> {
     };
     let replay = odometry::Replay::read(&log, args.mocap_body)?;
     let evaluation = odometry::evaluate(&replay, untether_core::kinematics::LITTLEDOG, &log)?;
-    let plot = args
-        .plot
-        .clone()
-        .unwrap_or_else(|| log.with_extension("png"));
-    let title = format!(
-        "position error, {} crawl steps, {:.2} m: {}",
-        evaluation.steps,
-        evaluation.distance_m,
-        log.file_name()
-            .map_or(String::new(), |n| n.to_string_lossy().into_owned())
-    );
-    odometry::plot(&evaluation, &plot, &title)?;
+    // A build without plotting (the board's) draws only when asked, and says why not.
+    let plot = match &args.plot {
+        Some(path) => Some(path.clone()),
+        None => odometry::PLOTTING.then(|| log.with_extension("png")),
+    };
+    if let Some(plot) = &plot {
+        let title = format!(
+            "position error, {} crawl steps, {:.2} m: {}",
+            evaluation.steps,
+            evaluation.distance_m,
+            log.file_name()
+                .map_or(String::new(), |n| n.to_string_lossy().into_owned())
+        );
+        odometry::plot(&evaluation, plot, &title)?;
+    }
+    let plotted = plot.map_or("none".to_string(), |p| p.display().to_string());
     if args.json {
         println!("{}", evaluation.to_json());
     } else {
@@ -368,7 +372,7 @@ fn odometry_eval(args: &EvalArgs) -> Result<ExitCode> {
             log.display(),
             evaluation.steps,
             evaluation.distance_m,
-            plot.display()
+            plotted
         );
         let drift = evaluation.drift_percent();
         for (i, name) in odometry::ESTIMATORS.iter().enumerate() {

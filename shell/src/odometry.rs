@@ -319,12 +319,26 @@ pub fn evaluate(
     })
 }
 
+/// Whether this build draws plots (the `plot` feature).
+pub const PLOTTING: bool = cfg!(feature = "plot");
+
 /// The font the plot's text is drawn in: DejaVu Sans (its licence beside it in
 /// shell/assets/), embedded so that a plot needs no system fonts.
+#[cfg(feature = "plot")]
 const FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+
+/// Without the `plot` feature there is nothing to draw with.
+#[cfg(not(feature = "plot"))]
+pub fn plot(_: &Evaluation, path: &Path, _: &str) -> Result<(), EvalError> {
+    Err(EvalError::Plot {
+        path: path.display().to_string(),
+        why: "this untether was built without plotting (the `plot` feature)".into(),
+    })
+}
 
 /// Draws each estimator's position error against time as a PNG (the thesis's
 /// figure 4.5), 1000 × 600 pixels.
+#[cfg(feature = "plot")]
 pub fn plot(evaluation: &Evaluation, path: &Path, title: &str) -> Result<(), EvalError> {
     use plotters::prelude::*;
     let fail = |why: String| EvalError::Plot {

@@ -230,6 +230,8 @@ fn build_board(ctx: &Ctx) -> Result<PathBuf> {
         "--release",
         "-p",
         "untether-firmware",
+        // No plotting on the board (its font rasteriser's AVX2 paths fail the gate).
+        "--no-default-features",
         "--target",
         BOARD_TARGET,
     ]))?;
