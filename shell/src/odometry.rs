@@ -110,6 +110,8 @@ pub struct Replay {
     /// Motion-capture frames of the robot body, in arrival order, with their log
     /// times.
     pub truth: Vec<(u64, MocapFrame)>,
+    /// The most gait cycles the controller reported completed.
+    pub cycles: u64,
 }
 
 impl Replay {
@@ -127,6 +129,7 @@ impl Replay {
         })?;
         let mut states = Vec::new();
         let mut ticks: BTreeMap<u64, ControllerTick> = BTreeMap::new();
+        let mut max_cycle: Option<u64> = None;
         let mut truth = Vec::new();
         for message in stream {
             let message = message.map_err(|e| EvalError::Mcap {
@@ -146,7 +149,11 @@ impl Replay {
             } else if topic == CONTROLLER.topic {
                 let tick: ControllerTick = serde_json::from_slice(&message.data)
                     .map_err(|e| decode_error(CONTROLLER.topic, e))?;
-                ticks.insert(tick.robot_time, tick);
+                // A tick that found no newer state answers the same one again (the
+                // loop reuses the newest state): the stance set is the first's, the
+                // one in force when the state arrived; cycles count from all.
+                max_cycle = max_cycle.max(tick.cycle);
+                ticks.entry(tick.robot_time).or_insert(tick);
             } else if topic == MOCAP.topic {
                 let frame: MocapFrame = serde_json::from_slice(&message.data)
                     .map_err(|e| decode_error(MOCAP.topic, e))?;
@@ -191,7 +198,11 @@ impl Replay {
                 }
             })
             .collect();
-        Ok(Replay { samples, truth })
+        Ok(Replay {
+            samples,
+            truth,
+            cycles: max_cycle.unwrap_or(0),
+        })
     }
 
     /// The motion-capture pose at log time `at_ns`, interpolated between the frames
@@ -312,7 +323,7 @@ pub fn evaluate(
     cycle_starts.push(end);
     let distance_m = cycle_starts.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
     Ok(Evaluation {
-        steps: samples.iter().filter_map(|s| s.cycle).max().unwrap_or(0),
+        steps: replay.cycles,
         distance_m,
         final_error_m: errors,
         series,
@@ -414,6 +425,7 @@ mod tests {
         let replay = Replay {
             samples: Vec::new(),
             truth: vec![(1_000, frame(0.0, 0.0)), (2_000, frame(0.1, 0.2))],
+            cycles: 0,
         };
         let mid = replay.truth_at(1_500);
         assert!((mid.translation.vector.x - 0.05).abs() < 1e-7);
