@@ -18,7 +18,7 @@ use untether_core::odometry::{
     self, Fused, FusedParams, Kinodynamic, Naive, Odometry, Rolling, Scheme,
 };
 use untether_core::protocol::{MocapFrame, State};
-use untether_core::recording::{MOCAP, STATE};
+use untether_core::recording::{COMMAND, MOCAP, STATE};
 use untether_core::time::Instant;
 use untether_core::{Isometry3, Real, Vector3};
 
@@ -93,6 +93,16 @@ pub struct Sample {
     pub cycle: Option<u64>,
     /// When it arrived, onboard clock, ns.
     pub at_ns: u64,
+    /// The joint targets of the command the robot was executing (the state's
+    /// `command_echo`), if it was recorded.
+    pub targets: Option<[f32; 12]>,
+}
+
+/// The command channel's fields the replay reads.
+#[derive(Deserialize)]
+struct SentCommand {
+    sequence: u32,
+    targets: [f32; 12],
 }
 
 /// The controller channel's fields the replay reads.
@@ -131,6 +141,7 @@ impl Replay {
         let mut ticks: BTreeMap<u64, ControllerTick> = BTreeMap::new();
         let mut max_cycle: Option<u64> = None;
         let mut truth = Vec::new();
+        let mut commands: BTreeMap<u32, [f32; 12]> = BTreeMap::new();
         for message in stream {
             let message = message.map_err(|e| EvalError::Mcap {
                 path: name.clone(),
@@ -154,6 +165,10 @@ impl Replay {
                 // one in force when the state arrived; cycles count from all.
                 max_cycle = max_cycle.max(tick.cycle);
                 ticks.entry(tick.robot_time).or_insert(tick);
+            } else if topic == COMMAND.topic {
+                let command: SentCommand = serde_json::from_slice(&message.data)
+                    .map_err(|e| decode_error(COMMAND.topic, e))?;
+                commands.insert(command.sequence, command.targets);
             } else if topic == MOCAP.topic {
                 let frame: MocapFrame = serde_json::from_slice(&message.data)
                     .map_err(|e| decode_error(MOCAP.topic, e))?;
@@ -195,6 +210,7 @@ impl Replay {
                     stance,
                     cycle,
                     at_ns,
+                    targets: commands.get(&state.command_echo).copied(),
                 }
             })
             .collect();
@@ -304,6 +320,9 @@ pub fn evaluate(
             &mut fused,
         ];
         for m in models {
+            if let Some(targets) = &s.targets {
+                m.command(targets);
+            }
             m.update(&s.state, s.stance, now);
         }
         let truth = replay.truth_at(s.at_ns).translation.vector;

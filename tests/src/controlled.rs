@@ -16,6 +16,9 @@ pub struct Controlled {
     pub state: State,
     /// The truth at that state (the end of the tick that produced it).
     pub truth: untether_hil::sim::Truth,
+    /// The joint targets of the command the robot executed when it sampled the
+    /// state (the previous tick's), none at the first.
+    pub executing: Option<[f32; 12]>,
     /// The stance set the controller's gait reported (all four unless walking).
     pub stance: [bool; 4],
     /// The controller's clock.
@@ -38,6 +41,7 @@ pub fn crawl(sim: &mut Simulation, config: &Config, stand_s: f64, steps: u64) ->
     let mut phase = 0; // 0 standing, 1 walking, 2 standing after
     let mut phase_started = 0u64;
     let mut sequence = 0;
+    let mut executing = None;
     loop {
         let now = Instant::from_micros(ticks * 10_000);
         let seconds = (ticks - phase_started) as f64 * 0.01;
@@ -55,6 +59,7 @@ pub fn crawl(sim: &mut Simulation, config: &Config, stand_s: f64, steps: u64) ->
         out.push(Controlled {
             state: tick.state,
             truth: tick.truth,
+            executing,
             stance: report.gait.map_or([true; 4], |g| g.stance),
             now,
             cycle: report.gait.map(|g| g.cycle),
@@ -69,6 +74,7 @@ pub fn crawl(sim: &mut Simulation, config: &Config, stand_s: f64, steps: u64) ->
         sequence += 1;
         let mut command = report.command;
         command.sequence = sequence;
+        executing = Some(command.targets);
         sim.receive(&Message::Command(command));
         tick = sim.tick();
         ticks += 1;

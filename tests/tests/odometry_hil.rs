@@ -30,6 +30,9 @@ fn distance(ticks: &[Controlled]) -> f64 {
 /// Final position error, m.
 fn replay(ticks: &[Controlled], model: &mut dyn Odometry) -> f64 {
     for t in ticks {
+        if let Some(targets) = &t.executing {
+            model.command(targets);
+        }
         model.update(&t.state, t.stance, t.now);
     }
     let last = ticks.last().unwrap();

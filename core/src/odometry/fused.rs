@@ -15,9 +15,15 @@
 //!   the legs observe velocity, tilt (through `Rᵀ v` under gravity's pull on `v`)
 //!   and, from feet at different levers, all three gyro biases.
 //! - **Its covariance is derived, not tuned**: joint velocities are backward
-//!   differences of encoder angles with noise σ_q each, so `Σ_q̇ = 2σ_q²/dt² I`,
-//!   and `Σ_y = J Σ_q̇ Jᵀ + [lever]× Σ_gyro [lever]×ᵀ + σ_foot² I`, where the last
-//!   term is the foot's own motion in stance (rolling it does not model, settling).
+//!   differences of encoder angles with noise σ_q each, so `Σ_q̇ = 2σ_q²/dt² I`
+//!   (per joint: see backlash below), and
+//!   `Σ_y = J Σ_q̇ Jᵀ + [lever]× Σ_gyro [lever]×ᵀ + σ_foot² I`, where the last term is the foot's own motion in stance (rolling it does not model, settling).
+//! - **Backlash**: the encoders are motor-side, behind the gears. Told the PD
+//!   targets ([`Odometry::command`]), the filter reads each joint's load direction
+//!   (the sign of target − encoder) and puts the joint half a band from its motor,
+//!   away from the target; a joint loaded the same way at both samples keeps the
+//!   same gear error, which the difference cancels, while one inside its band or
+//!   changing sides adds the band's uncertainty to its velocity's variance.
 //! - **Attitude**: the robot's own attitude filter (aligned to the start pose)
 //!   measures the orientation error with its tilt noise, its slow yaw drift taken
 //!   as noise; without it the legs' apparent rotation (feet that roll unevenly)
@@ -30,7 +36,7 @@
 
 use super::{Covariance, Odometry, rolling_constraint};
 use crate::kinematics::{Leg, RobotGeometry};
-use crate::protocol::{LEGS, State};
+use crate::protocol::{JOINTS, LEGS, State};
 use crate::time::Instant;
 use crate::{Isometry3, Matrix3, Real, UnitQuaternion, Vector3};
 
@@ -56,6 +62,12 @@ pub struct FusedParams {
     pub accel_bias_walk: Real,
     /// Encoder noise of one joint angle, rad (quantisation and backlash play).
     pub encoder_noise: Real,
+    /// Half the gear backlash of a joint, rad: a loaded joint sits that far from its
+    /// motor-side encoder, on the side away from its PD target.
+    pub backlash_half_band: Real,
+    /// How far a joint's half band may differ from [`FusedParams::backlash_half_band`]
+    /// (one standard deviation), rad.
+    pub backlash_uncertainty: Real,
     /// A planted foot's own speed, m/s (rolling the model does not hold, settling).
     pub foot_speed_noise: Real,
     /// Foot force below which a planted foot may not be loaded, N.
@@ -81,6 +93,9 @@ impl FusedParams {
         // Resolution 0.01°; the play inside the backlash adds about 0.05° of
         // jitter while a loaded joint sits at one end of it.
         encoder_noise: 0.001,
+        // Backlash 1–3° (uniform): half band 1° ± 0.5°, σ = 1°/√12.
+        backlash_half_band: core::f64::consts::PI as Real / 180.0,
+        backlash_uncertainty: 0.2887 * core::f64::consts::PI as Real / 180.0,
         foot_speed_noise: 0.01,
         contact_force: 1.0,
         unloaded_probability: 0.3,
@@ -101,7 +116,11 @@ pub struct Fused {
     bg: Vector3,
     ba: Vector3,
     cov: Matrix15,
-    last: Option<([Real; 12], Instant)>,
+    /// The last state's joint angles (backlash taken out where the load direction
+    /// is known), their load directions (−1, 0 inside the band, +1) and time.
+    last: Option<([Real; 12], [i8; 12], Instant)>,
+    /// The PD targets in force ([`Odometry::command`]).
+    targets: Option<[Real; 12]>,
     /// Turns the attitude filter's orientation into this filter's world frame.
     imu_to_world: Option<UnitQuaternion>,
     rejected: u64,
@@ -132,6 +151,7 @@ impl Fused {
             ba: Vector3::zeros(),
             cov,
             last: None,
+            targets: None,
             imu_to_world: None,
             rejected: 0,
         }
@@ -236,6 +256,28 @@ impl Fused {
         true
     }
 
+    /// The joint angles with each gear's backlash taken out where its load direction
+    /// is known, and those directions. A PD joint pressed beyond its dead band sits
+    /// half a band from its motor on the side away from the target; within the band
+    /// (the encoder reads the target) the joint is somewhere in it.
+    fn joint_angles(&self, state: &State) -> ([Real; 12], [i8; 12]) {
+        let m: [Real; 12] = core::array::from_fn(|j| state.joint_angles[j] as Real);
+        let Some(targets) = self.targets else {
+            return (m, [0; 12]);
+        };
+        let h = self.params.backlash_half_band;
+        let mut q = m;
+        let mut load = [0i8; 12];
+        for j in 0..12 {
+            let error = targets[j] - m[j];
+            if error.abs() > self.params.encoder_noise {
+                load[j] = if error > 0.0 { 1 } else { -1 };
+                q[j] = m[j] - h * Real::from(load[j]);
+            }
+        }
+        (q, load)
+    }
+
     /// One foot's measurement `y = Rᵀ v + [lever]× b_g` with covariance `noise`.
     fn correct(&mut self, y: Vector3, lever: Vector3, noise: Matrix3) -> bool {
         let rt = self.r.to_rotation_matrix().into_inner().transpose();
@@ -253,9 +295,14 @@ impl Fused {
 }
 
 impl Odometry for Fused {
+    fn command(&mut self, targets: &[f32; JOINTS]) {
+        self.targets = Some(targets.map(|t| t as Real));
+    }
+
     fn update(&mut self, state: &State, stance: [bool; LEGS], now: Instant) {
-        let q: [Real; 12] = core::array::from_fn(|j| state.joint_angles[j] as Real);
-        let Some((before, then)) = self.last.replace((q, now)) else {
+        let pr = self.params;
+        let (q, load) = self.joint_angles(state);
+        let Some((before, load_before, then)) = self.last.replace((q, load, now)) else {
             return;
         };
         let dt = match now.checked_since(then) {
@@ -269,13 +316,28 @@ impl Odometry for Fused {
         let start = self.r;
         let imu_to_world = *self
             .imu_to_world
-            .get_or_insert_with(|| start * attitude.inverse());
+            .get_or_insert_with(|| super::attitude_alignment(&start, &attitude));
         self.correct_attitude(imu_to_world * attitude);
 
         let dq: [Real; 12] = core::array::from_fn(|j| (q[j] - before[j]) / dt);
+        // Each joint velocity's variance: the two angles' errors, except that a joint
+        // loaded the same way at both keeps the same backlash error, which cancels.
+        let commanded = self.targets.is_some();
+        let variance = |j: usize| -> Real {
+            let enc = pr.encoder_noise * pr.encoder_noise;
+            let one = |l: i8| match (l, commanded) {
+                (_, false) => enc,
+                (0, true) => enc + pr.backlash_half_band * pr.backlash_half_band / 3.0,
+                _ => enc + pr.backlash_uncertainty * pr.backlash_uncertainty,
+            };
+            let both = if load[j] != 0 && load[j] == load_before[j] {
+                2.0 * enc
+            } else {
+                one(load[j]) + one(load_before[j])
+            };
+            both / (dt * dt)
+        };
         let normal = self.r.inverse() * Vector3::z();
-        let pr = self.params;
-        let sigma_qdot2 = 2.0 * pr.encoder_noise * pr.encoder_noise / (dt * dt);
         let sigma_gyro2 = pr.gyro_noise * pr.gyro_noise;
         for leg in Leg::ALL {
             let i = leg.index();
@@ -285,7 +347,12 @@ impl Odometry for Fused {
             let c = rolling_constraint(&self.geometry, leg, &q, &dq, normal);
             let y = c.b + c.lever.cross(&gyro);
             let lx = c.lever.cross_matrix();
-            let mut noise = c.jacobian * c.jacobian.transpose() * sigma_qdot2
+            let joints = Matrix3::from_diagonal(&Vector3::new(
+                variance(3 * i),
+                variance(3 * i + 1),
+                variance(3 * i + 2),
+            ));
+            let mut noise = c.jacobian * joints * c.jacobian.transpose()
                 + lx * lx.transpose() * sigma_gyro2
                 + Matrix3::identity() * (pr.foot_speed_noise * pr.foot_speed_noise);
             if (state.foot_forces[i] as Real) < pr.contact_force {

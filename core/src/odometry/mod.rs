@@ -28,7 +28,7 @@ mod fused;
 pub use fused::{Fused, FusedParams};
 
 use crate::kinematics::{Leg, RobotGeometry};
-use crate::protocol::{LEGS, State};
+use crate::protocol::{JOINTS, LEGS, State};
 use crate::rigid::fit_rigid;
 use crate::time::Instant;
 use crate::{Isometry3, Matrix3, Real, Rotation3, UnitQuaternion, Vector3};
@@ -40,6 +40,10 @@ pub type Covariance = nalgebra::Matrix6<Real>;
 pub trait Odometry {
     /// Takes one robot state, with the feet the gait holds planted and the time.
     fn update(&mut self, state: &State, stance: [bool; LEGS], now: Instant);
+    /// The joint targets the robot's PD loops hold while the next states are sampled
+    /// (the command [`State::command_echo`] names), for models that read each gear's
+    /// load direction from them. The others ignore it.
+    fn command(&mut self, _targets: &[f32; JOINTS]) {}
     /// The body pose estimate, body → world.
     fn pose(&self) -> Isometry3;
     /// The covariance of [`Odometry::pose`], if the model keeps one.
@@ -63,6 +67,21 @@ pub fn from_wxyz(q: [f32; 4]) -> UnitQuaternion {
 /// The attitude filter's orientation, body → world.
 pub fn imu_orientation(state: &State) -> UnitQuaternion {
     from_wxyz(state.orientation)
+}
+
+/// The heading of an orientation (body → world): the angle of the body's x axis
+/// about the world's z, rad.
+fn heading(q: &UnitQuaternion) -> Real {
+    let x = q * Vector3::x();
+    crate::math::atan2(x.y, x.x)
+}
+
+/// The rotation that turns the attitude filter's frame into the world's, given both
+/// orientations at one instant: about z only. The filter measures roll and pitch
+/// against gravity, as the world is; only its heading has an arbitrary zero (and
+/// one sample's tilt noise would otherwise stay in every later estimate).
+pub fn attitude_alignment(world: &UnitQuaternion, attitude: &UnitQuaternion) -> UnitQuaternion {
+    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), heading(world) - heading(attitude))
 }
 
 /// Foot centres in the body frame, by forward kinematics, in [`Leg`] order.
@@ -207,7 +226,7 @@ impl Odometry for Rolling {
         let imu = imu_orientation(state);
         let imu_to_world = *self
             .imu_to_world
-            .get_or_insert_with(|| self.start.rotation * imu.inverse());
+            .get_or_insert_with(|| attitude_alignment(&self.start.rotation, &imu));
         self.orientation = imu_to_world * imu;
         let rotation = self.orientation.to_rotation_matrix();
         let r = self.geometry.foot_radius;
@@ -732,5 +751,42 @@ mod tests {
         assert!(bias_error < 1e-3, "{:?}", model.gyro_bias());
         assert!(model.pose().rotation.angle_to(&start.rotation) < 2e-3);
         assert!(model.covariance().is_some());
+    }
+
+    /// A standing robot whose knees' PD targets sweep across the joints (the motors
+    /// cross their gears' dead bands while the joints stay put: the encoders move by
+    /// a whole band): told the targets, the fused filter takes the band out and
+    /// stays where it is; not told, it reads the sweep as motion.
+    #[test]
+    fn the_fused_filter_takes_a_gear_changing_sides_for_no_motion() {
+        let (start, feet) = standing();
+        let truth = state_for(&start, &feet);
+        let h = FusedParams::LITTLEDOG.backlash_half_band as f32;
+        let knees = [2, 5, 8, 11];
+        let drift = |told: bool| {
+            let mut model = Fused::new(LITTLEDOG, start, FusedParams::LITTLEDOG);
+            for k in 0..400u64 {
+                // The target from 3 half bands above the joint to 3 below, over
+                // 0.6 s from 1 s on; the motor follows it within the band
+                // (the HIL's backlash model).
+                let s = ((k as f32 - 100.0) / 60.0).clamp(0.0, 1.0);
+                let offset = 3.0 * h * (1.0 - 2.0 * s);
+                let mut state = truth;
+                let mut targets = truth.joint_angles;
+                for &j in &knees {
+                    targets[j] += offset;
+                    state.joint_angles[j] += offset.clamp(-h, h);
+                }
+                if told {
+                    model.command(&targets);
+                }
+                model.update(&state, [true; 4], Instant::from_micros(10_000 * k));
+            }
+            (model.pose().translation.vector - start.translation.vector).norm()
+        };
+        let (told, blind) = (drift(true), drift(false));
+        std::eprintln!("gears change sides: {told:.2e} m told the targets, {blind:.2e} m not");
+        assert!(told < 5e-4, "{told}");
+        assert!(blind > 4.0 * told, "{blind} vs {told}");
     }
 }
