@@ -43,9 +43,10 @@ enum Command {
         /// Ticks to run after the warm-up.
         #[arg(long, default_value_t = 1000)]
         ticks: u64,
-        /// Also update every odometry estimator each tick.
-        #[arg(long)]
-        odometry: bool,
+        /// Also update these odometry estimators each tick (comma-separated, or
+        /// `all`).
+        #[arg(long, value_delimiter = ',')]
+        odometry: Vec<String>,
     },
     /// Run the 100 Hz controller against a robot (or the HIL).
     Run(RunArgs),
@@ -141,13 +142,21 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Selftest => return selftest(),
         Command::BenchTick { ticks, odometry } => {
-            let checksum = if odometry {
-                untether_shell::bench::odometry_ticks(ticks)
+            let names: Vec<&str> = if odometry.iter().any(|n| n == "all") {
+                odometry::ESTIMATORS.to_vec()
             } else {
-                untether_shell::bench::control_ticks(ticks)
+                odometry.iter().map(String::as_str).collect()
             };
-            println!("checksum {checksum}");
-            return ExitCode::SUCCESS;
+            return match untether_shell::bench::odometry_ticks(ticks, &names) {
+                Ok(checksum) => {
+                    println!("checksum {checksum}");
+                    ExitCode::SUCCESS
+                }
+                Err(why) => {
+                    eprintln!("untether bench-tick: {why}");
+                    ExitCode::from(2)
+                }
+            };
         }
         Command::Run(args) => run(&args),
         Command::Odometry {

@@ -15,17 +15,26 @@ use crate::controller::Controller;
 /// (the golden `State`), from a fresh controller; returns a checksum of the commands
 /// so that nothing is optimised away.
 pub fn control_ticks(ticks: u64) -> f64 {
-    walking_ticks(ticks, false)
+    walking_ticks(ticks, &[])
 }
 
-/// The same ticks, each also updating the naive, rolling, both kinodynamic and the
-/// fused estimators with the state and the gait's stance set (the difference from
-/// [`control_ticks`] is the odometry's cost).
-pub fn odometry_ticks(ticks: u64) -> f64 {
-    walking_ticks(ticks, true)
+/// The same ticks, each also updating the estimators named (of
+/// [`crate::odometry::ESTIMATORS`]; unknown names are refused) with the state and the
+/// gait's stance set: the difference from [`control_ticks`] is their cost.
+pub fn odometry_ticks(ticks: u64, estimators: &[&str]) -> Result<f64, String> {
+    if let Some(unknown) = estimators
+        .iter()
+        .find(|e| !crate::odometry::ESTIMATORS.contains(e))
+    {
+        return Err(format!(
+            "no estimator {unknown:?}: one of {}",
+            crate::odometry::ESTIMATORS.join(", ")
+        ));
+    }
+    Ok(walking_ticks(ticks, estimators))
 }
 
-fn walking_ticks(ticks: u64, odometry: bool) -> f64 {
+fn walking_ticks(ticks: u64, estimators: &[&str]) -> f64 {
     let Message::State(mut state) = golden::EXAMPLES[2].message else {
         return f64::NAN;
     };
@@ -62,16 +71,17 @@ fn walking_ticks(ticks: u64, odometry: bool) -> f64 {
                 .iter()
                 .map(|&t| f64::from(t))
                 .sum::<f64>();
-            if odometry {
-                let stance = report.gait.map_or([true; 4], |g| g.stance);
-                let models: [&mut dyn Odometry; 5] = [
-                    &mut naive,
-                    &mut rolling,
-                    &mut kinodynamic,
-                    &mut euler,
-                    &mut fused,
-                ];
-                for m in models {
+            let stance = report.gait.map_or([true; 4], |g| g.stance);
+            let models: [&mut dyn Odometry; 5] = [
+                &mut naive,
+                &mut rolling,
+                &mut kinodynamic,
+                &mut euler,
+                &mut fused,
+            ];
+            for (m, name) in models.into_iter().zip(crate::odometry::ESTIMATORS) {
+                if estimators.contains(&name) {
+                    m.command(&report.command.targets);
                     m.update(&state, stance, now);
                     checksum += m.pose().translation.vector.x;
                 }

@@ -71,16 +71,7 @@ pub enum EvalError {
     },
 }
 
-/// The estimators, in the order they are reported: `kinodynamic` integrates by the
-/// better-conditioned scheme, `kinodynamic_euler` as the thesis did; `fused` is the
-/// error-state EKF.
-pub const ESTIMATORS: [&str; 5] = [
-    "naive",
-    "rolling",
-    "kinodynamic",
-    "kinodynamic_euler",
-    "fused",
-];
+pub use untether_core::odometry::ESTIMATORS;
 
 /// One state of the replay, with the controller's stance set and the truth.
 #[derive(Clone, Copy, Debug)]

@@ -305,7 +305,7 @@ fn mcu(ctx: &Ctx) -> Result<Vec<TargetRun>> {
 /// difference of 1000 walking ticks and none, both after the same warm-up, / 1000.
 fn bench_tick(ctx: &Ctx) -> Result<String> {
     let binary = build_board(ctx)?;
-    let count = |ticks: u64, odometry: bool| -> Result<u64> {
+    let count = |ticks: u64, odometry: &str| -> Result<u64> {
         let out = std::env::temp_dir().join(format!(
             "untether-callgrind-{}-{ticks}-{odometry}.out",
             std::process::id()
@@ -318,8 +318,8 @@ fn bench_tick(ctx: &Ctx) -> Result<String> {
             .args(["--library-path", "/usr/i686-linux-gnu/lib"])
             .arg(&binary)
             .args(["bench-tick", "--ticks", &ticks.to_string()]);
-        if odometry {
-            c.arg("--odometry");
+        if !odometry.is_empty() {
+            c.args(["--odometry", odometry]);
         }
         output(c)?;
         let text = std::fs::read_to_string(&out).context("callgrind wrote no profile")?;
@@ -329,20 +329,36 @@ fn bench_tick(ctx: &Ctx) -> Result<String> {
             .and_then(|v| v.trim().parse().ok())
             .context("no summary line in the callgrind profile")
     };
-    let (none, thousand) = (count(0, false)?, count(1000, false)?);
-    let with_odometry = count(1000, true)?;
+    let (none, thousand) = (count(0, "")?, count(1000, "")?);
     ensure!(
-        thousand > none && with_odometry > thousand,
-        "1000 ticks cost no more than none ({none}, {thousand}, {with_odometry})"
+        thousand > none,
+        "1000 ticks cost no more than none ({none}, {thousand})"
     );
     let per_tick = (thousand - none) as f64 / 1000.0;
-    let odometry = (with_odometry - thousand) as f64 / 1000.0;
-    Ok(format!(
-        "bench-tick: one walking control tick of the i586 build costs {per_tick:.0} instructions (callgrind); at 300 MHz and one instruction per cycle that is {:.1} µs of the 10 ms period ({:.2} %)\nbench-tick: the five odometry estimators together add {odometry:.0} instructions a tick ({:.1} µs at 300 MHz)",
+    let mut lines = vec![format!(
+        "bench-tick: one walking control tick of the i586 build costs {per_tick:.0} instructions (callgrind); at 300 MHz and one instruction per cycle that is {:.1} µs of the 10 ms period ({:.2} %)",
         per_tick / 300.0,
         per_tick / 3e6 * 100.0,
-        odometry / 300.0
-    ))
+    )];
+    let names = untether_core::odometry::ESTIMATORS;
+    for name in names.iter().copied().chain(["all"]) {
+        let with = count(1000, name)?;
+        ensure!(
+            with > thousand,
+            "{name} costs nothing ({with} vs {thousand})"
+        );
+        let cost = (with - thousand) as f64 / 1000.0;
+        let what = if name == "all" {
+            format!("all {} estimators together", names.len())
+        } else {
+            name.to_string()
+        };
+        lines.push(format!(
+            "bench-tick: odometry, {what}: {cost:.0} instructions a tick ({:.1} µs at 300 MHz)",
+            cost / 300.0
+        ));
+    }
+    Ok(lines.join("\n"))
 }
 
 /// The thesis's trial: `untether-hil` and `untether` as processes over UDP, 40 crawl

@@ -41,7 +41,6 @@ use crate::time::Instant;
 use crate::{Isometry3, Matrix3, Real, UnitQuaternion, Vector3};
 
 type Matrix15 = nalgebra::SMatrix<Real, 15, 15>;
-type Matrix3x15 = nalgebra::SMatrix<Real, 3, 15>;
 type Matrix15x3 = nalgebra::SMatrix<Real, 15, 3>;
 type Vector15 = nalgebra::SVector<Real, 15>;
 
@@ -181,19 +180,31 @@ impl Fused {
         self.v += a * dt;
         self.r *= UnitQuaternion::from_scaled_axis(w * dt);
 
-        // F = I + A dt, with A's blocks: δṗ = δv; δv̇ = −R[f]×δθ − R δb_a;
-        // δθ̇ = −[ω]×δθ − δb_g.
-        let mut phi = Matrix15::identity();
-        phi.fixed_view_mut::<3, 3>(0, 3)
-            .copy_from(&(Matrix3::identity() * dt));
-        phi.fixed_view_mut::<3, 3>(3, 6)
-            .copy_from(&(-(rot * f.cross_matrix()) * dt));
-        phi.fixed_view_mut::<3, 3>(3, 12).copy_from(&(-rot * dt));
-        phi.fixed_view_mut::<3, 3>(6, 6)
-            .copy_from(&(Matrix3::identity() - w.cross_matrix() * dt));
-        phi.fixed_view_mut::<3, 3>(6, 9)
-            .copy_from(&(-Matrix3::identity() * dt));
-        let mut cov = phi * self.cov * phi.transpose();
+        // Φ = I + A dt, with A's blocks: δṗ = δv; δv̇ = −R[f]×δθ − R δb_a;
+        // δθ̇ = −[ω]×δθ − δb_g. Φ P Φᵀ by its blocks (3 × 3, p v θ b_g b_a): Φ's
+        // few non-zero ones are all that is multiplied.
+        let b = -(rot * f.cross_matrix()) * dt;
+        let d = -rot * dt;
+        let c = Matrix3::identity() - w.cross_matrix() * dt;
+        let mut cov = self.cov;
+        // Rows: M = Φ P, each block row from the ones below it (not yet changed).
+        let row = |m: &Matrix15, k: usize| m.fixed_rows::<3>(3 * k).into_owned();
+        let (p1, p2, p3, p4) = (row(&cov, 1), row(&cov, 2), row(&cov, 3), row(&cov, 4));
+        let r0 = row(&cov, 0) + p1 * dt;
+        let r1 = p1 + b * p2 + d * p4;
+        let r2 = c * p2 - p3 * dt;
+        cov.fixed_rows_mut::<3>(0).copy_from(&r0);
+        cov.fixed_rows_mut::<3>(3).copy_from(&r1);
+        cov.fixed_rows_mut::<3>(6).copy_from(&r2);
+        // Columns: M Φᵀ likewise.
+        let col = |m: &Matrix15, k: usize| m.fixed_columns::<3>(3 * k).into_owned();
+        let (m1, m2, m3, m4) = (col(&cov, 1), col(&cov, 2), col(&cov, 3), col(&cov, 4));
+        let c0 = col(&cov, 0) + m1 * dt;
+        let c1 = m1 + m2 * b.transpose() + m4 * d.transpose();
+        let c2 = m2 * c.transpose() - m3 * dt;
+        cov.fixed_columns_mut::<3>(0).copy_from(&c0);
+        cov.fixed_columns_mut::<3>(3).copy_from(&c1);
+        cov.fixed_columns_mut::<3>(6).copy_from(&c2);
         // White noise σ on each sample integrates to (σ dt)² per step; bias
         // random walks of density σ_w to σ_w² dt.
         let pr = &self.params;
@@ -211,32 +222,30 @@ impl Fused {
     }
 
     /// The robot's attitude filter: its orientation, aligned to this filter's world
-    /// at the start, measures `δθ` directly.
+    /// at the start, measures `δθ` directly (`H` selects it).
     fn correct_attitude(&mut self, measured: UnitQuaternion) {
         let innovation = (self.r.inverse() * measured).scaled_axis();
-        let mut h = Matrix3x15::zeros();
-        h.fixed_view_mut::<3, 3>(0, 6)
-            .copy_from(&Matrix3::identity());
+        let ph: Matrix15x3 = self.cov.fixed_columns::<3>(6).into_owned();
+        let hph = ph.fixed_rows::<3>(6).into_owned();
         let pr = self.params;
         let noise = Matrix3::from_diagonal(&Vector3::new(
             pr.attitude_tilt_noise * pr.attitude_tilt_noise,
             pr.attitude_tilt_noise * pr.attitude_tilt_noise,
             pr.attitude_yaw_noise * pr.attitude_yaw_noise,
         ));
-        self.apply(innovation, &h, noise, None);
+        self.apply(innovation, &ph, hph + noise, None);
     }
 
-    /// The Kalman update with measurement Jacobian `h`; gated at `gate` (squared
-    /// Mahalanobis distance) if given. False if gated out or singular.
+    /// The Kalman update of a 3-D measurement, given `P Hᵀ` and its innovation
+    /// covariance `H P Hᵀ + N`; gated at `gate` (squared Mahalanobis distance) if
+    /// given. False if gated out or singular.
     fn apply(
         &mut self,
         innovation: Vector3,
-        h: &Matrix3x15,
-        noise: Matrix3,
+        ph: &Matrix15x3,
+        s: Matrix3,
         gate: Option<Real>,
     ) -> bool {
-        let ph: Matrix15x3 = self.cov * h.transpose();
-        let s = h * ph + noise;
         let Some(chol) = s.cholesky() else {
             return false;
         };
@@ -250,9 +259,16 @@ impl Fused {
         self.r *= UnitQuaternion::from_scaled_axis(Vector3::new(dx[6], dx[7], dx[8]));
         self.bg += Vector3::new(dx[9], dx[10], dx[11]);
         self.ba += Vector3::new(dx[12], dx[13], dx[14]);
-        // Joseph form: stays symmetric and positive.
-        let ikh = Matrix15::identity() - k * h;
-        self.cov = ikh * self.cov * ikh.transpose() + k * noise * k.transpose();
+        // P ← P − K (P Hᵀ)ᵀ = P − K S Kᵀ: symmetric, so the upper triangle is
+        // computed and mirrored (rounding cannot make it lopsided).
+        for i in 0..15 {
+            for j in i..15 {
+                let d = k[(i, 0)] * ph[(j, 0)] + k[(i, 1)] * ph[(j, 1)] + k[(i, 2)] * ph[(j, 2)];
+                let v = self.cov[(i, j)] - d;
+                self.cov[(i, j)] = v;
+                self.cov[(j, i)] = v;
+            }
+        }
         true
     }
 
@@ -278,19 +294,21 @@ impl Fused {
         (q, load)
     }
 
-    /// One foot's measurement `y = Rᵀ v + [lever]× b_g` with covariance `noise`.
+    /// One foot's measurement `y = Rᵀ v + [lever]× b_g` with covariance `noise`:
+    /// `H = [0, Rᵀ, [Rᵀv]×, [lever]×, 0]`, multiplied by its blocks.
     fn correct(&mut self, y: Vector3, lever: Vector3, noise: Matrix3) -> bool {
         let rt = self.r.to_rotation_matrix().into_inner().transpose();
         let vb = rt * self.v;
         let predicted = vb + lever.cross(&self.bg);
-        let mut h = Matrix3x15::zeros();
-        h.fixed_view_mut::<3, 3>(0, 3).copy_from(&rt);
-        h.fixed_view_mut::<3, 3>(0, 6).copy_from(&vb.cross_matrix());
-        h.fixed_view_mut::<3, 3>(0, 9)
-            .copy_from(&lever.cross_matrix());
+        let (hv, ht, hb) = (rt, vb.cross_matrix(), lever.cross_matrix());
+        let ph: Matrix15x3 = self.cov.fixed_columns::<3>(3) * hv.transpose()
+            + self.cov.fixed_columns::<3>(6) * ht.transpose()
+            + self.cov.fixed_columns::<3>(9) * hb.transpose();
+        let hph =
+            hv * ph.fixed_rows::<3>(3) + ht * ph.fixed_rows::<3>(6) + hb * ph.fixed_rows::<3>(9);
         let innovation = y - predicted;
         let gate = self.params.gate;
-        self.apply(innovation, &h, noise, Some(gate))
+        self.apply(innovation, &ph, hph + noise, Some(gate))
     }
 }
 

@@ -33,6 +33,17 @@ use crate::rigid::fit_rigid;
 use crate::time::Instant;
 use crate::{Isometry3, Matrix3, Real, Rotation3, UnitQuaternion, Vector3};
 
+/// The estimators by the names evaluations and benchmarks report them under, in
+/// that order: `kinodynamic` is [`Kinodynamic`] with [`Scheme::Midpoint`],
+/// `kinodynamic_euler` with the thesis's [`Scheme::Euler`]; `fused` is [`Fused`].
+pub const ESTIMATORS: [&str; 5] = [
+    "naive",
+    "rolling",
+    "kinodynamic",
+    "kinodynamic_euler",
+    "fused",
+];
+
 /// A 6×6 covariance: rotation (rad, as a rotation vector) then position (m).
 pub type Covariance = nalgebra::Matrix6<Real>;
 
