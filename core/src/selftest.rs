@@ -3,14 +3,16 @@
 //!
 //! Each check passes or fails and carries one well-conditioned number (a foot
 //! height, a residual, a byte count), so the outputs of different targets and
-//! scalar widths can be compared: they must agree to 1e-5 relative. [`run`] needs
-//! no `std`; the caller prints the results its own way ([`Check`] implements
-//! `Display` as the one line every target prints).
+//! scalar widths can be compared: they must agree to 1e-5 relative, and the
+//! `odometry.*` checks (positions the estimators reach on an embedded walk) to
+//! 1e-6 m. [`run`] needs no `std`; the caller prints the results its own way
+//! ([`Check`] implements `Display` as the one line every target prints).
 
 use core::fmt;
 
 use crate::history::{History, Orientation};
 use crate::kinematics::{LITTLEDOG, Leg};
+use crate::odometry::excerpt;
 use crate::protocol::cobs::{CobsAccumulator, Feed};
 use crate::protocol::{self, MAX_FRAME, MAX_STREAM_FRAME, Message, golden};
 use crate::rigid::fit_rigid;
@@ -69,7 +71,7 @@ impl fmt::Display for Summary {
 pub type CheckFn = fn() -> (bool, Real);
 
 /// The checks, in the order [`run`] reports them.
-pub const CHECKS: [(&str, CheckFn); 7] = [
+pub const CHECKS: [(&str, CheckFn); 22] = [
     ("kinematics.fk_ik_round_trip", fk_ik_round_trip),
     ("kinematics.jacobian", jacobian_against_differences),
     ("kinematics.contact_point", contact_point),
@@ -77,6 +79,21 @@ pub const CHECKS: [(&str, CheckFn); 7] = [
     ("protocol.golden", protocol_golden),
     ("protocol.cobs_stream", cobs_stream),
     ("history.interpolation", history_interpolation),
+    ("odometry.naive.x", odometry_naive_x),
+    ("odometry.naive.y", odometry_naive_y),
+    ("odometry.naive.z", odometry_naive_z),
+    ("odometry.rolling.x", odometry_rolling_x),
+    ("odometry.rolling.y", odometry_rolling_y),
+    ("odometry.rolling.z", odometry_rolling_z),
+    ("odometry.kinodynamic.x", odometry_kinodynamic_x),
+    ("odometry.kinodynamic.y", odometry_kinodynamic_y),
+    ("odometry.kinodynamic.z", odometry_kinodynamic_z),
+    ("odometry.kinodynamic_euler.x", odometry_kinodynamic_euler_x),
+    ("odometry.kinodynamic_euler.y", odometry_kinodynamic_euler_y),
+    ("odometry.kinodynamic_euler.z", odometry_kinodynamic_euler_z),
+    ("odometry.fused.x", odometry_fused_x),
+    ("odometry.fused.y", odometry_fused_y),
+    ("odometry.fused.z", odometry_fused_z),
 ];
 
 /// Runs every check, handing each result to `report`.
@@ -288,6 +305,47 @@ fn history_interpolation() -> (bool, Real) {
         }
         Err(_) => (false, 0.0),
     }
+}
+
+/// The embedded two-second walk ([`excerpt::WALK`]) through the estimator `name`;
+/// the value is one coordinate of where it ends, m (compared across targets to
+/// 1e-6 m). Passes if the estimate is finite and within 30 cm of the start.
+fn odometry_coordinate(name: &str, axis: usize) -> (bool, Real) {
+    let Ok(walk) = excerpt::Excerpt::parse(excerpt::WALK) else {
+        return (false, 0.0);
+    };
+    match excerpt::final_pose(&walk, LITTLEDOG, name) {
+        Some(end) => {
+            let at = end.translation.vector;
+            let moved = (at - walk.start().translation.vector).norm();
+            (at[axis].is_finite() && moved < 0.3, at[axis])
+        }
+        None => (false, 0.0),
+    }
+}
+
+macro_rules! odometry_checks {
+    ($($check:ident: $name:literal, $axis:literal;)*) => {
+        $(fn $check() -> (bool, Real) { odometry_coordinate($name, $axis) })*
+    };
+}
+
+odometry_checks! {
+    odometry_naive_x: "naive", 0;
+    odometry_naive_y: "naive", 1;
+    odometry_naive_z: "naive", 2;
+    odometry_rolling_x: "rolling", 0;
+    odometry_rolling_y: "rolling", 1;
+    odometry_rolling_z: "rolling", 2;
+    odometry_kinodynamic_x: "kinodynamic", 0;
+    odometry_kinodynamic_y: "kinodynamic", 1;
+    odometry_kinodynamic_z: "kinodynamic", 2;
+    odometry_kinodynamic_euler_x: "kinodynamic_euler", 0;
+    odometry_kinodynamic_euler_y: "kinodynamic_euler", 1;
+    odometry_kinodynamic_euler_z: "kinodynamic_euler", 2;
+    odometry_fused_x: "fused", 0;
+    odometry_fused_y: "fused", 1;
+    odometry_fused_z: "fused", 2;
 }
 
 #[cfg(test)]

@@ -86,6 +86,29 @@ enum OdometryAction {
     /// motion capture, and print each one's error: a recording of `untether run`
     /// (with --mocap), or a fresh lock-step run on the HIL.
     Eval(EvalArgs),
+    /// Cut a short excerpt of a recording, in the binary layout every target's
+    /// self-test replays (the core's embedded walk was made this way).
+    Excerpt(ExcerptArgs),
+}
+
+/// What `untether odometry excerpt` was asked.
+#[derive(clap::Args)]
+struct ExcerptArgs {
+    /// The recording (MCAP, of `untether run` with --mocap).
+    #[arg(long, value_name = "RUN.mcap")]
+    log: PathBuf,
+    /// Where the excerpt starts, seconds after the gait started.
+    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
+    from: f64,
+    /// States in it.
+    #[arg(long, default_value_t = 200)]
+    ticks: usize,
+    /// The motion-capture body of the robot.
+    #[arg(long, default_value_t = 1)]
+    mocap_body: u16,
+    /// The file to write.
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
 }
 
 /// What `untether odometry eval` was asked.
@@ -162,6 +185,9 @@ fn main() -> ExitCode {
         Command::Odometry {
             action: OdometryAction::Eval(args),
         } => odometry_eval(&args),
+        Command::Odometry {
+            action: OdometryAction::Excerpt(args),
+        } => odometry_excerpt(&args),
         Command::Ctl {
             to,
             action,
@@ -391,6 +417,27 @@ fn odometry_eval(args: &EvalArgs) -> Result<ExitCode> {
             );
         }
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn odometry_excerpt(args: &ExcerptArgs) -> Result<ExitCode> {
+    if !(args.from.is_finite() && args.from >= 0.0) {
+        bail!(
+            "--from {}: seconds after the gait started, 0 or more",
+            args.from
+        );
+    }
+    let replay = odometry::Replay::read(&args.log, args.mocap_body)?;
+    let bytes = odometry::excerpt(&replay, args.from, args.ticks, &args.log)?;
+    std::fs::write(&args.out, &bytes)
+        .with_context(|| format!("cannot write {}", args.out.display()))?;
+    println!(
+        "odometry excerpt {}: {} states from {} s after the gait started, {} bytes",
+        args.out.display(),
+        args.ticks,
+        args.from,
+        bytes.len()
+    );
     Ok(ExitCode::SUCCESS)
 }
 

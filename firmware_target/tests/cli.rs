@@ -32,7 +32,7 @@ fn selftest_passes_and_prints_every_check() {
     let checks = text.lines().filter(|l| l.starts_with("check ")).count();
     assert_eq!(checks, untether_core::selftest::CHECKS.len());
     assert!(text.lines().all(|l| !l.contains("FAIL")), "{text}");
-    assert!(text.ends_with("selftest: 7 passed, 0 failed\n"), "{text}");
+    assert!(text.ends_with("selftest: 22 passed, 0 failed\n"), "{text}");
 }
 
 #[test]
@@ -40,4 +40,32 @@ fn an_unknown_subcommand_is_refused_with_usage() {
     let out = untether(&["fly"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("unrecognized subcommand 'fly'"));
+}
+
+/// A bad excerpt request is refused naming what is wrong, before any file is read
+/// or written.
+#[test]
+fn odometry_excerpt_refuses_a_negative_start_and_a_missing_log() {
+    let out = untether(&[
+        "odometry",
+        "excerpt",
+        "--log",
+        "/nonexistent.mcap",
+        "--from",
+        "-1",
+        "--out",
+        "/tmp/x.uoe",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--from -1"));
+    let out = untether(&[
+        "odometry",
+        "excerpt",
+        "--log",
+        "/nonexistent.mcap",
+        "--out",
+        "/tmp/x.uoe",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent.mcap"));
 }

@@ -340,6 +340,55 @@ pub fn evaluate(
     })
 }
 
+/// Cuts `ticks` states from `replay`, starting `from_s` seconds after the gait
+/// started, as an odometry excerpt (`untether_core::odometry::excerpt`'s layout):
+/// the estimators start at the motion-capture pose there, moved to above the world
+/// origin (so that a single-precision target keeps its resolution).
+pub fn excerpt(
+    replay: &Replay,
+    from_s: f64,
+    ticks: usize,
+    path: &Path,
+) -> Result<Vec<u8>, EvalError> {
+    use untether_core::odometry::excerpt::{Record, encode, header};
+    let missing = |what: String| EvalError::Missing {
+        path: path.display().to_string(),
+        what,
+    };
+    let walk = replay
+        .samples
+        .iter()
+        .position(|s| s.cycle.is_some())
+        .ok_or_else(|| {
+            missing("the controller never walked (no gait cycle in /controller)".into())
+        })?;
+    let t0 = replay.samples[walk].at_ns;
+    let first = walk
+        + replay.samples[walk..]
+            .iter()
+            .position(|s| (s.at_ns - t0) as f64 * 1e-9 >= from_s)
+            .ok_or_else(|| missing(format!("the walk is shorter than {from_s} s")))?;
+    let samples = replay.samples.get(first..first + ticks).ok_or_else(|| {
+        missing(format!(
+            "only {} states from {from_s} s on, not {ticks}",
+            replay.samples.len() - first
+        ))
+    })?;
+    let truth = replay.truth_at(samples[0].at_ns);
+    let mut start = truth;
+    start.translation.vector.x = 0.0;
+    start.translation.vector.y = 0.0;
+    let mut bytes = header(&start).to_vec();
+    for s in samples {
+        bytes.extend_from_slice(&encode(&Record {
+            state: s.state,
+            stance: s.stance,
+            targets: s.targets,
+        }));
+    }
+    Ok(bytes)
+}
+
 /// Whether this build draws plots (the `plot` feature).
 pub const PLOTTING: bool = cfg!(feature = "plot");
 

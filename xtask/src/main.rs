@@ -146,8 +146,8 @@ impl TargetRun {
     fn row(&self) -> String {
         let c = &self.comparison;
         format!(
-            "{:<36} {:<6} {}/{} pass   max relative deviation from host {:.1e}",
-            self.name, self.scalar, c.passed, c.total, c.worst_relative
+            "{:<36} {:<6} {}/{} pass   max relative deviation from host {:.1e}, odometry positions within {:.1e} m",
+            self.name, self.scalar, c.passed, c.total, c.worst_relative, c.worst_position_m
         )
     }
 

@@ -47,23 +47,43 @@ pub struct Comparison {
     pub passed: usize,
     /// Checks in the host's report.
     pub total: usize,
-    /// The largest relative difference of a value from the host's.
+    /// The largest relative difference of a value from the host's (the checks
+    /// compared relatively).
     pub worst_relative: f64,
+    /// The largest difference of an `odometry.*` position from the host's, m.
+    pub worst_position_m: f64,
     /// What is wrong, one line each; empty if the target agrees.
     pub problems: Vec<String>,
 }
 
+/// How far an `odometry.*` check's position (m) may differ from the host's: the
+/// odometry issue's "the same log gives the same numbers, within 1e-6 m".
+pub const POSITION_TOLERANCE_M: f64 = 1e-6;
+
 /// Compares `target` with `host`: the same checks, all passed, each value within
-/// `tolerance` relative of the host's.
+/// `tolerance` relative of the host's; `odometry.*` positions within
+/// [`POSITION_TOLERANCE_M`].
 pub fn compare(host: &[CheckLine], target: &[CheckLine], tolerance: f64) -> Comparison {
     let mut problems = Vec::new();
     let mut worst: f64 = 0.0;
+    let mut worst_position: f64 = 0.0;
     for h in host {
         match target.iter().find(|t| t.name == h.name) {
             None => problems.push(format!("{}: missing", h.name)),
             Some(t) => {
                 if !t.passed {
                     problems.push(format!("{}: FAIL", t.name));
+                }
+                if h.name.starts_with("odometry.") {
+                    let off = (h.value - t.value).abs();
+                    worst_position = worst_position.max(off);
+                    if off > POSITION_TOLERANCE_M || off.is_nan() {
+                        problems.push(format!(
+                            "{}: {:e} m differs from the host's {:e} m by {off:.1e} m (> {POSITION_TOLERANCE_M:e})",
+                            t.name, t.value, h.value
+                        ));
+                    }
+                    continue;
                 }
                 let scale = h.value.abs().max(t.value.abs());
                 let relative = if scale == 0.0 {
@@ -90,6 +110,7 @@ pub fn compare(host: &[CheckLine], target: &[CheckLine], tolerance: f64) -> Comp
         passed: target.iter().filter(|t| t.passed).count(),
         total: host.len(),
         worst_relative: worst,
+        worst_position_m: worst_position,
         problems,
     }
 }
@@ -132,5 +153,30 @@ mod tests {
         assert_eq!(c.problems.len(), 3, "{:?}", c.problems);
         let missing = compare(&host, &host[..1], 1e-5);
         assert_eq!(missing.problems, vec!["b: missing".to_string()]);
+    }
+
+    /// Positions are compared absolutely: 0.5 µm apart passes, 2 µm does not, even
+    /// where that is far under 1e-5 relative.
+    #[test]
+    fn odometry_positions_agree_within_a_micrometre() {
+        let host = parse(
+            "check odometry.fused.x pass value=2.0e0
+",
+        )
+        .unwrap();
+        let near = parse(
+            "check odometry.fused.x pass value=2.0000005e0
+",
+        )
+        .unwrap();
+        let c = compare(&host, &near, 1e-5);
+        assert!(c.problems.is_empty(), "{:?}", c.problems);
+        assert!((c.worst_position_m - 5e-7).abs() < 1e-9);
+        let far = parse(
+            "check odometry.fused.x pass value=2.000002e0
+",
+        )
+        .unwrap();
+        assert_eq!(compare(&host, &far, 1e-5).problems.len(), 1);
     }
 }

@@ -23,6 +23,7 @@
 //!   rolling-contact velocity, with derived covariances, contact weighting by foot
 //!   force, a slip gate and gyro and accelerometer biases.
 
+pub mod excerpt;
 mod fused;
 
 pub use fused::{Fused, FusedParams};
