@@ -16,6 +16,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 use tracing_subscriber::layer::SubscriberExt;
 use tracing_subscriber::util::SubscriberInitExt;
+use untether_core::kinematics::LITTLEDOG;
 use untether_core::protocol::{BehaviourRequest, Gait, Message, Outcome, StatusQuery};
 use untether_shell::config::Config;
 use untether_shell::link::{MocapLink, RobotLink, UdpRobotLink};
@@ -250,6 +251,9 @@ struct RunArgs {
     /// Subscribe to a motion-capture stream, HOST:PORT, and record it.
     #[arg(long, value_name = "HOST:PORT")]
     mocap: Option<String>,
+    /// The robot's motion-capture body: the recorded odometry starts at its pose.
+    #[arg(long, default_value_t = 1)]
+    mocap_body: u16,
     /// Record the run to this MCAP file (default `runs/<start time>.mcap`;
     /// docs/recording.md).
     #[arg(long, value_name = "PATH", conflicts_with = "no_record")]
@@ -290,8 +294,12 @@ fn run(args: &RunArgs) -> Result<ExitCode> {
     let mut recorder = record
         .as_deref()
         .map(|path| {
-            Recorder::create(path, concat!("untether ", env!("CARGO_PKG_VERSION")))
-                .context("--record")
+            Recorder::create(
+                path,
+                concat!("untether ", env!("CARGO_PKG_VERSION")),
+                Some(odometry::Live::new(LITTLEDOG, args.mocap_body)),
+            )
+            .context("--record")
         })
         .transpose()?;
     tracing_subscriber::registry()
@@ -382,7 +390,7 @@ fn odometry_eval(args: &EvalArgs) -> Result<ExitCode> {
         (None, None) => bail!("--log or --scenario: which run to evaluate"),
     };
     let replay = odometry::Replay::read(&log, args.mocap_body)?;
-    let evaluation = odometry::evaluate(&replay, untether_core::kinematics::LITTLEDOG, &log)?;
+    let evaluation = odometry::evaluate(&replay, LITTLEDOG, &log)?;
     // A build without plotting (the board's) draws only when asked, and says why not.
     let plot = match &args.plot {
         Some(path) => Some(path.clone()),
@@ -504,8 +512,11 @@ fn walk_on_the_hil(scenario: &Path, args: &EvalArgs) -> Result<PathBuf> {
             .record
             .clone()
             .unwrap_or_else(|| record::default_path("odometry-"));
-        let mut recorder =
-            Recorder::create(&path, concat!("untether ", env!("CARGO_PKG_VERSION")))?;
+        let mut recorder = Recorder::create(
+            &path,
+            concat!("untether ", env!("CARGO_PKG_VERSION")),
+            Some(odometry::Live::new(LITTLEDOG, args.mocap_body)),
+        )?;
         let io = Io {
             pace: runner::Pace::Robot,
             link: &mut link,

@@ -32,7 +32,11 @@ fn selftest_passes_and_prints_every_check() {
     let checks = text.lines().filter(|l| l.starts_with("check ")).count();
     assert_eq!(checks, untether_core::selftest::CHECKS.len());
     assert!(text.lines().all(|l| !l.contains("FAIL")), "{text}");
-    assert!(text.ends_with("selftest: 22 passed, 0 failed\n"), "{text}");
+    let summary = format!(
+        "selftest: {} passed, 0 failed\n",
+        untether_core::selftest::CHECKS.len()
+    );
+    assert!(text.ends_with(&summary), "{text}");
 }
 
 #[test]

@@ -66,6 +66,7 @@ mod tests {
         let text = String::from_utf8(out).unwrap();
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(lines.len(), selftest::CHECKS.len() + 1);
-        assert_eq!(lines.last(), Some(&"selftest: 7 passed, 0 failed"));
+        let summary = format!("selftest: {} passed, 0 failed", selftest::CHECKS.len());
+        assert_eq!(lines.last(), Some(&summary.as_str()));
     }
 }

@@ -17,7 +17,7 @@ use untether_core::kinematics::RobotGeometry;
 use untether_core::odometry::{
     self, Fused, FusedParams, Kinodynamic, Naive, Odometry, Rolling, Scheme,
 };
-use untether_core::protocol::{MocapFrame, State};
+use untether_core::protocol::{Command, MocapFrame, State};
 use untether_core::recording::{COMMAND, MOCAP, STATE};
 use untether_core::time::Instant;
 use untether_core::{Isometry3, Real, Vector3};
@@ -237,6 +237,156 @@ fn mocap_pose(frame: &MocapFrame) -> Isometry3 {
     )
 }
 
+/// Every estimator of [`ESTIMATORS`], updated together.
+pub struct Estimators {
+    naive: Naive,
+    rolling: Rolling,
+    kinodynamic: Kinodynamic,
+    kinodynamic_euler: Kinodynamic,
+    fused: Fused,
+}
+
+impl Estimators {
+    /// All of them starting at `start`.
+    pub fn new(geometry: RobotGeometry, start: Isometry3) -> Self {
+        Estimators {
+            naive: Naive::new(geometry, start),
+            rolling: Rolling::new(geometry, start),
+            kinodynamic: Kinodynamic::new(geometry, start, Scheme::Midpoint),
+            kinodynamic_euler: Kinodynamic::new(geometry, start, Scheme::Euler),
+            fused: Fused::new(geometry, start, FusedParams::LITTLEDOG),
+        }
+    }
+
+    /// Each takes the PD targets the robot executes (if known) and the state.
+    pub fn update(&mut self, state: &State, stance: [bool; 4], targets: Option<&[f32; 12]>) {
+        let now = Instant::from_micros(state.robot_time);
+        let models: [&mut dyn Odometry; ESTIMATORS.len()] = [
+            &mut self.naive,
+            &mut self.rolling,
+            &mut self.kinodynamic,
+            &mut self.kinodynamic_euler,
+            &mut self.fused,
+        ];
+        for m in models {
+            if let Some(targets) = targets {
+                m.command(targets);
+            }
+            m.update(state, stance, now);
+        }
+    }
+
+    /// Their pose estimates, in [`ESTIMATORS`] order.
+    pub fn poses(&self) -> [Isometry3; ESTIMATORS.len()] {
+        [
+            self.naive.pose(),
+            self.rolling.pose(),
+            self.kinodynamic.pose(),
+            self.kinodynamic_euler.pose(),
+            self.fused.pose(),
+        ]
+    }
+}
+
+/// The estimators running beside a live run (`untether run` records their estimates):
+/// fed the recording's own stream of states, controller ticks, commands and motion
+/// capture in the order the loop handed them over, they see exactly what a replay of
+/// the recording sees: each state with the stance set of the first tick that
+/// answered it (a state no tick answered, with the set in force), and the PD targets
+/// of the command it echoes.
+pub struct Live {
+    geometry: RobotGeometry,
+    body_id: u16,
+    estimators: Option<Estimators>,
+    /// The newest state, until a tick answers it or a newer one arrives.
+    pending: Option<(u64, State)>,
+    stance: [bool; 4],
+    /// The last few commands sent: (sequence, targets).
+    commands: [(u32, [f32; 12]); 8],
+    /// The robot's newest motion-capture pose, if any.
+    mocap: Option<Isometry3>,
+}
+
+/// A state's estimates: the state's arrival time (ns), its robot time (µs), and each
+/// estimator's pose in [`ESTIMATORS`] order.
+pub type Estimates = (u64, u64, [Isometry3; ESTIMATORS.len()]);
+
+impl Live {
+    /// Estimators that start at the first state: at the motion capture's pose of
+    /// `body_id` if a frame has arrived by then, else level above the world origin,
+    /// heading along x, at the height the legs hold the body.
+    pub fn new(geometry: RobotGeometry, body_id: u16) -> Self {
+        Live {
+            geometry,
+            body_id,
+            estimators: None,
+            pending: None,
+            stance: [true; 4],
+            commands: [(u32::MAX, [0.0; 12]); 8],
+            mocap: None,
+        }
+    }
+
+    /// A motion-capture frame arrived.
+    pub fn mocap(&mut self, frame: &MocapFrame) {
+        if frame.body_id == self.body_id {
+            self.mocap = Some(mocap_pose(frame));
+        }
+    }
+
+    /// A command was sent.
+    pub fn command(&mut self, command: &Command) {
+        let slot = command.sequence as usize % self.commands.len();
+        self.commands[slot] = (command.sequence, command.targets);
+    }
+
+    /// A state arrived at `at_ns`: the one before it, if no tick answered it, is
+    /// estimated now with the stance set in force.
+    pub fn state(&mut self, at_ns: u64, state: &State) -> Option<Estimates> {
+        let unanswered = self.pending.replace((at_ns, *state));
+        unanswered.map(|(at, s)| self.estimate(at, &s))
+    }
+
+    /// A controller tick answered the state of `robot_time` with `stance`.
+    pub fn tick(&mut self, robot_time: u64, stance: [bool; 4]) -> Option<Estimates> {
+        let (at, state) = self.pending.filter(|(_, s)| s.robot_time == robot_time)?;
+        self.pending = None;
+        self.stance = stance;
+        Some(self.estimate(at, &state))
+    }
+
+    fn estimate(&mut self, at_ns: u64, state: &State) -> Estimates {
+        let (geometry, mocap) = (self.geometry, self.mocap);
+        let estimators = self.estimators.get_or_insert_with(|| {
+            Estimators::new(
+                geometry,
+                mocap.unwrap_or_else(|| level_start(&geometry, state)),
+            )
+        });
+        let slot = state.command_echo as usize % self.commands.len();
+        let targets = self.commands[slot].0 == state.command_echo;
+        let targets = targets.then_some(&self.commands[slot].1);
+        estimators.update(state, self.stance, targets);
+        (at_ns, state.robot_time, estimators.poses())
+    }
+}
+
+/// Level above the world origin, heading along x, the attitude filter's tilt, at the
+/// height the feet hold the body (the mean over the four, on flat ground).
+fn level_start(geometry: &RobotGeometry, state: &State) -> Isometry3 {
+    let attitude = odometry::imu_orientation(state);
+    let heading =
+        odometry::attitude_alignment(&untether_core::UnitQuaternion::identity(), &attitude);
+    let rotation = heading * attitude;
+    let feet = odometry::feet_in_body(geometry, state);
+    let height = feet
+        .iter()
+        .map(|f| geometry.foot_radius - (rotation * f).z)
+        .sum::<Real>()
+        / feet.len() as Real;
+    Isometry3::from_parts(Vector3::new(0.0, 0.0, height).into(), rotation)
+}
+
 /// What the evaluation found.
 #[derive(Clone, Debug)]
 pub struct Evaluation {
@@ -293,33 +443,16 @@ pub fn evaluate(
         })?;
     let samples = &replay.samples[start..];
     let origin = replay.truth_at(samples[0].at_ns);
-    let mut naive = Naive::new(geometry, origin);
-    let mut rolling = Rolling::new(geometry, origin);
-    let mut kinodynamic = Kinodynamic::new(geometry, origin, Scheme::Midpoint);
-    let mut kinodynamic_euler = Kinodynamic::new(geometry, origin, Scheme::Euler);
-    let mut fused = Fused::new(geometry, origin, FusedParams::LITTLEDOG);
+    let mut estimators = Estimators::new(geometry, origin);
     let mut series = Vec::with_capacity(samples.len());
     let mut cycle_starts = vec![origin.translation.vector];
     let mut errors = [0.0; ESTIMATORS.len()];
     for (k, s) in samples.iter().enumerate() {
-        let now = Instant::from_micros(s.state.robot_time);
-        let models: [&mut dyn Odometry; ESTIMATORS.len()] = [
-            &mut naive,
-            &mut rolling,
-            &mut kinodynamic,
-            &mut kinodynamic_euler,
-            &mut fused,
-        ];
-        for m in models {
-            if let Some(targets) = &s.targets {
-                m.command(targets);
-            }
-            m.update(&s.state, s.stance, now);
-        }
+        estimators.update(&s.state, s.stance, s.targets.as_ref());
         let truth = replay.truth_at(s.at_ns).translation.vector;
-        let models: [&dyn Odometry; ESTIMATORS.len()] =
-            [&naive, &rolling, &kinodynamic, &kinodynamic_euler, &fused];
-        errors = models.map(|m| (m.pose().translation.vector - truth).norm());
+        errors = estimators
+            .poses()
+            .map(|pose| (pose.translation.vector - truth).norm());
         let t = (s.at_ns - samples[0].at_ns) as f64 * 1e-9;
         series.push((t, errors));
         if k > 0 && s.cycle != samples[k - 1].cycle && s.cycle.is_some() {
@@ -491,5 +624,39 @@ mod tests {
         assert!((mid.rotation.angle() - 0.1).abs() < 1e-6);
         assert_eq!(replay.truth_at(0).translation.vector.x, 0.0);
         assert!((replay.truth_at(9_000).translation.vector.x - 0.1).abs() < 1e-7);
+    }
+
+    /// The live estimators see each state once, in order: answered ones when their
+    /// tick comes, an unanswered one when the next state arrives, a tick for an
+    /// older state not at all; they start at the robot's motion-capture pose.
+    #[test]
+    fn live_estimates_follow_the_recorded_stream() {
+        use untether_core::protocol::{Message, golden};
+        let Message::State(state) = golden::EXAMPLES[2].message else {
+            unreachable!()
+        };
+        let Message::Command(command) = golden::EXAMPLES[1].message else {
+            unreachable!()
+        };
+        let at = |t: u64| {
+            let mut s = state;
+            s.robot_time = t;
+            s.command_echo = command.sequence;
+            s
+        };
+        let mut live = Live::new(untether_core::kinematics::LITTLEDOG, 1);
+        live.mocap(&frame(1.5, 0.3));
+        live.command(&command);
+        let mut seen = Vec::new();
+        seen.extend(live.state(1, &at(10_000)));
+        seen.extend(live.tick(10_000, [true; 4]));
+        seen.extend(live.tick(10_000, [false; 4]));
+        seen.extend(live.state(2, &at(20_000)));
+        seen.extend(live.state(3, &at(30_000)));
+        seen.extend(live.tick(30_000, [true, true, false, true]));
+        let times: Vec<(u64, u64)> = seen.iter().map(|(a, t, _)| (*a, *t)).collect();
+        assert_eq!(times, [(1, 10_000), (2, 20_000), (3, 30_000)]);
+        let first = seen[0].2[1];
+        assert!((first.translation.vector.x - 1.5).abs() < 1e-6, "{first:?}");
     }
 }

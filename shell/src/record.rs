@@ -19,14 +19,17 @@ use std::time::{SystemTime, UNIX_EPOCH};
 
 use serde::Serialize;
 use untether_core::gait::GaitSample;
+use untether_core::odometry::ESTIMATORS;
 use untether_core::protocol::{
     Behaviour, BehaviourKind, Command, Message, MocapFrame, Refusal, State, Status,
 };
 use untether_core::recording::{
-    self, COMMAND, Channel, FrameTransform, LOG_SCHEMA, Log, MOCAP, MOCAP_TRANSFORM, STATE, Time,
+    self, COMMAND, Channel, FrameTransform, LOG_SCHEMA, Log, MOCAP, MOCAP_TRANSFORM,
+    POSE_IN_FRAME_SCHEMA, Pose, PoseInFrame, STATE, Time, WORLD_FRAME,
 };
 
 use crate::controller::TickReport;
+use crate::odometry::{Estimates, Live};
 
 /// The controller's view of each tick it sent a command in.
 pub const CONTROLLER: Channel = Channel {
@@ -49,8 +52,27 @@ pub const LOG: Channel = Channel {
     schema: LOG_SCHEMA,
 };
 
+/// Each odometry estimator's pose estimate, per state, in [`ESTIMATORS`] order
+/// (`foxglove.PoseInFrame` in the world frame, stamped with the robot's clock).
+pub const ODOMETRY: [Channel; ESTIMATORS.len()] = {
+    const fn pose(topic: &'static str) -> Channel {
+        Channel {
+            topic,
+            schema_name: "foxglove.PoseInFrame",
+            schema: POSE_IN_FRAME_SCHEMA,
+        }
+    }
+    [
+        pose("/odometry/naive"),
+        pose("/odometry/rolling"),
+        pose("/odometry/kinodynamic"),
+        pose("/odometry/kinodynamic_euler"),
+        pose("/odometry/fused"),
+    ]
+};
+
 /// Every channel `untether run` records, in the order they are registered.
-pub const CHANNELS: [Channel; 7] = [
+pub const CHANNELS: [Channel; 12] = [
     STATE,
     COMMAND,
     CONTROLLER,
@@ -58,6 +80,11 @@ pub const CHANNELS: [Channel; 7] = [
     MOCAP_TRANSFORM,
     OPERATOR,
     LOG,
+    ODOMETRY[0],
+    ODOMETRY[1],
+    ODOMETRY[2],
+    ODOMETRY[3],
+    ODOMETRY[4],
 ];
 
 /// Messages queued for the writer before new ones are dropped (about 3 s of a run).
@@ -152,8 +179,10 @@ pub struct Recorder {
 
 impl Recorder {
     /// Creates the file (and its folder) and starts the writer; `library` names the
-    /// program in the file's header.
-    pub fn create(path: &Path, library: &str) -> io::Result<Recorder> {
+    /// program in the file's header. With `odometry`, the writer also runs the
+    /// estimators on the recorded stream and records their estimates (`/odometry/*`),
+    /// off the control loop's thread.
+    pub fn create(path: &Path, library: &str, odometry: Option<Live>) -> io::Result<Recorder> {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(|e| {
                 io::Error::new(e.kind(), format!("cannot create {}: {e}", dir.display()))
@@ -166,7 +195,7 @@ impl Recorder {
         let (sender, receiver) = sync_channel(QUEUE);
         let writer = std::thread::Builder::new()
             .name("recorder".into())
-            .spawn(move || write_queue(&mut file, &receiver))?;
+            .spawn(move || write_queue(&mut file, &receiver, odometry))?;
         Ok(Recorder {
             path: path.to_path_buf(),
             sender,
@@ -245,7 +274,11 @@ fn queue(sender: &SyncSender<Queued>, entry: Entry) -> bool {
 /// second, where polling costs the writer 20 wake-ups and the loop none.
 const DRAIN_EVERY: std::time::Duration = std::time::Duration::from_millis(50);
 
-fn write_queue(file: &mut JsonMcap<BufWriter<File>>, queue: &Receiver<Queued>) -> io::Result<u64> {
+fn write_queue(
+    file: &mut JsonMcap<BufWriter<File>>,
+    queue: &Receiver<Queued>,
+    mut odometry: Option<Live>,
+) -> io::Result<u64> {
     let mut last_flush_ns = 0u64;
     loop {
         match queue.try_recv() {
@@ -254,6 +287,11 @@ fn write_queue(file: &mut JsonMcap<BufWriter<File>>, queue: &Receiver<Queued>) -
                 entry: Some(entry),
             }) => {
                 write_entry(file, at_ns, &entry)?;
+                if let Some(live) = &mut odometry
+                    && let Some(estimates) = estimate(live, at_ns, &entry)
+                {
+                    write_estimates(file, &estimates)?;
+                }
                 if at_ns.saturating_sub(last_flush_ns) >= 1_000_000_000 {
                     file.flush()?;
                     last_flush_ns = at_ns;
@@ -293,6 +331,47 @@ struct OperatorExchange<'a> {
 /// four otherwise (standing, the planted-feet exercises and the crouch).
 fn stance(gait: Option<&GaitSample>) -> [bool; 4] {
     gait.map_or([true; 4], |g| g.stance)
+}
+
+/// Feeds the live estimators what they read of an entry; the estimates of a state,
+/// once its stance set is known.
+fn estimate(live: &mut Live, at_ns: u64, entry: &Entry) -> Option<Estimates> {
+    match entry {
+        Entry::State(s) => live.state(at_ns, s),
+        Entry::Command(c) => {
+            live.command(c);
+            None
+        }
+        Entry::Controller {
+            robot_time, report, ..
+        } => live.tick(*robot_time, stance(report.gait.as_ref())),
+        Entry::Mocap(frame) => {
+            live.mocap(frame);
+            None
+        }
+        Entry::Operator { .. } | Entry::Log { .. } => None,
+    }
+}
+
+/// Each estimator's pose, logged at the state's arrival.
+fn write_estimates(
+    file: &mut JsonMcap<BufWriter<File>>,
+    (at_ns, robot_time, poses): &Estimates,
+) -> io::Result<()> {
+    for (channel, pose) in ODOMETRY.iter().zip(poses) {
+        let p = pose.translation.vector;
+        let q = pose.rotation.quaternion();
+        let message = PoseInFrame {
+            timestamp: Time::from_micros(*robot_time),
+            frame_id: WORLD_FRAME,
+            pose: Pose::from_wxyz(
+                [p.x, p.y, p.z].map(f64::from),
+                [q.w, q.i, q.j, q.k].map(f64::from),
+            ),
+        };
+        file.write(channel, *at_ns, &message)?;
+    }
+    Ok(())
 }
 
 fn write_entry(file: &mut JsonMcap<BufWriter<File>>, at: u64, entry: &Entry) -> io::Result<()> {
@@ -520,7 +599,12 @@ mod tests {
         use untether_core::protocol::golden;
         let dir = std::env::temp_dir().join(format!("untether-record-{}", std::process::id()));
         let path = dir.join("nested").join("run.mcap");
-        let mut recorder = Recorder::create(&path, "test").unwrap();
+        let mut recorder = Recorder::create(
+            &path,
+            "test",
+            Some(Live::new(untether_core::kinematics::LITTLEDOG, 1)),
+        )
+        .unwrap();
         let Message::State(state) = golden::EXAMPLES[2].message else {
             unreachable!()
         };
@@ -564,7 +648,7 @@ mod tests {
             line: 1,
         });
         let recorded = recorder.finish().unwrap();
-        assert_eq!(recorded.messages, 7, "{recorded:?}");
+        assert_eq!(recorded.messages, CHANNELS.len() as u64, "{recorded:?}");
         assert_eq!(recorded.dropped, 0);
 
         let bytes = std::fs::read(&path).unwrap();

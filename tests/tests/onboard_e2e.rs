@@ -115,6 +115,33 @@ fn check_recording(trial: &Trial, steps: u64) {
     );
     let cycles = walking.iter().filter_map(|c| c["cycle"].as_u64()).max();
     assert_eq!(cycles, Some(steps), "cycles completed while walking");
+    // The estimators ran beside the loop: one estimate each per state, started at
+    // the motion capture's pose, and the fused one ends near the truth.
+    for channel in untether_shell::record::ODOMETRY {
+        let n = counts[channel.topic];
+        assert!(
+            n + 2 >= states && n <= states,
+            "{n} on {} for {states} states",
+            channel.topic
+        );
+    }
+    let last_mocap = recording
+        .on("/mocap")
+        .filter(|f| f["body_id"] == 1)
+        .last()
+        .unwrap();
+    let truth_end: [f64; 3] = std::array::from_fn(|i| last_mocap["position"][i].as_f64().unwrap());
+    let fused = &recording.on("/odometry/fused").last().unwrap()["pose"]["position"];
+    let fused_end = ["x", "y", "z"].map(|k| fused[k].as_f64().unwrap());
+    let off = (0..3)
+        .map(|i| (fused_end[i] - truth_end[i]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    eprintln!("recorded fused estimate ends {off:.3} m from the motion capture");
+    assert!(
+        off < 0.25,
+        "fused estimate {fused_end:?}, truth {truth_end:?}"
+    );
     let exchange = recording.on("/operator").next().unwrap();
     assert_eq!(exchange["request_id"], 77);
     assert_eq!(exchange["reply"]["outcome"], "Accepted");
