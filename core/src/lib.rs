@@ -17,13 +17,15 @@
 //! - [`recording`]: the channels and JSON Schemas of recorded runs (MCAP);
 //! - [`gait`]: the crawl and the trot, with steering, as foot and joint targets;
 //! - [`history`]: a ring buffer of timestamped states with interpolation;
-//! - [`selftest`]: a fixed set of checks every target runs.
+//! - [`selftest`]: a fixed set of checks every target runs;
+//! - [`banner`]: reading the addresses the programs' start lines print.
 #![cfg_attr(not(test), no_std)]
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 // Casts between `Real` and the wire's `f32` are real with f64 and no-ops with f32.
 #![cfg_attr(feature = "f32", allow(clippy::unnecessary_cast))]
 
+pub mod banner;
 pub mod gait;
 pub mod history;
 pub mod kinematics;

@@ -449,89 +449,21 @@ fn odometry_excerpt(args: &ExcerptArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// Starts `untether-hil --lockstep` on `scenario`, walks the controller over it
-/// (stand 2 s, `steps` crawl cycles, stand 1 s) paced by the robot, recording with
-/// motion capture; returns the recording.
+/// Walks the controller over `scenario` on `untether-hil --lockstep` and records
+/// it (`untether_shell::lockstep`); returns the recording.
 fn walk_on_the_hil(scenario: &Path, args: &EvalArgs) -> Result<PathBuf> {
-    use std::io::BufRead;
-    // Beside this program (a build's target folder, an install's bin), else on PATH.
-    let hil = std::env::current_exe()
-        .ok()
-        .and_then(|exe| exe.parent().map(|d| d.join("untether-hil")))
-        .filter(|p| p.exists())
-        .unwrap_or_else(|| PathBuf::from("untether-hil"));
-    let mut child = std::process::Command::new(&hil)
-        .arg("--scenario")
-        .arg(scenario)
-        .args([
-            "--lockstep",
-            "--no-record",
-            "--robot-port",
-            "0",
-            "--mocap-port",
-            "0",
-        ])
-        .args(["--seed", &args.seed.to_string()])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .with_context(|| format!("cannot start {}", hil.display()))?;
-    let mut line = String::new();
-    std::io::BufReader::new(child.stdout.take().context("piped")?).read_line(&mut line)?;
-    let address = |key: &str| -> Result<SocketAddr> {
-        let at = line
-            .find(key)
-            .with_context(|| format!("untether-hil did not start: {line:?}"))?;
-        line[at + key.len()..]
-            .split_whitespace()
-            .next()
-            .unwrap_or_default()
-            .trim_end_matches(',')
-            .parse()
-            .with_context(|| format!("untether-hil printed {line:?}"))
-    };
-    let walked = (|| -> Result<PathBuf> {
-        let config = Config::default();
-        let plan = [
-            "stand,for=2",
-            &format!("walk,gait=crawl,steps={}", args.steps),
-            "stand,for=1",
-        ]
-        .iter()
-        .map(|item| parse_step(item, &config))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(anyhow::Error::msg)?;
-        let session = std::process::id();
-        let mut link = UdpRobotLink::connect(
-            address("robot link listens on udp ")?,
-            Duration::from_secs(5),
-            session,
-        )?;
-        let mut mocap = MocapLink::subscribe(address("mocap listens on udp ")?, session)?;
-        let path = args
-            .record
-            .clone()
-            .unwrap_or_else(|| record::default_path("odometry-"));
-        let mut recorder = Recorder::create(
-            &path,
-            concat!("untether ", env!("CARGO_PKG_VERSION")),
-            Some(odometry::Live::new(LITTLEDOG, args.mocap_body)),
-        )?;
-        let io = Io {
-            pace: runner::Pace::Robot,
-            link: &mut link,
-            operator: None,
-            mocap: Some(&mut mocap),
-            recorder: Some(&mut recorder),
-        };
-        let result = runner::run(&config, io, &plan, None, &Arc::new(AtomicBool::new(false)));
-        recorder.finish().context("recording")?;
-        result?;
-        Ok(path)
-    })();
-    let _ = child.kill();
-    let _ = child.wait();
-    walked
+    let path = args
+        .record
+        .clone()
+        .unwrap_or_else(|| record::default_path("odometry-"));
+    untether_shell::lockstep::walk(&untether_shell::lockstep::Walk {
+        hil: &untether_shell::lockstep::hil_beside_this_program(),
+        scenario,
+        steps: args.steps,
+        seed: args.seed,
+        record: &path,
+    })?;
+    Ok(path)
 }
 
 fn ctl(

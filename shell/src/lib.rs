@@ -28,6 +28,7 @@ pub mod bench;
 pub mod config;
 pub mod controller;
 pub mod link;
+pub mod lockstep;
 pub mod odometry;
 pub mod operator;
 pub mod plan;

@@ -27,6 +27,24 @@ pub fn shipped_scenario(file: &str) -> untether_hil::scenario::Scenario {
     untether_hil::scenario::Scenario::load(&path).unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// Runs `untether odometry eval --json` with `args` and returns its one JSON object
+/// (checking that it succeeded and printed exactly one line).
+pub fn odometry_eval(args: &[&std::ffi::OsStr]) -> serde_json::Value {
+    let out = std::process::Command::new(binary("untether"))
+        .args(["odometry", "eval", "--json"])
+        .args(args)
+        .output()
+        .expect("untether runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).expect("UTF-8");
+    assert_eq!(text.trim().lines().count(), 1, "exactly one line: {text}");
+    serde_json::from_str(&text).expect("JSON")
+}
+
 /// PD gains the scripts command (the HIL physics notes' stable pair).
 pub const GAINS: PdGains = PdGains { kp: 20.0, kd: 0.1 };
 
@@ -323,20 +341,14 @@ impl Process {
         lines.iter().find(|l| l.starts_with(prefix)).cloned()
     }
 
-    /// The address printed after `key` in the start line.
-    pub fn address_after(&self, key: &str) -> std::net::SocketAddr {
+    /// The address the start line says `what` listens on
+    /// (`untether_core::banner`: `ROBOT_LINK`, `MOCAP`, `OPERATOR`).
+    pub fn address_of(&self, what: &str) -> std::net::SocketAddr {
         let line = &self.first_line;
-        let at = line
-            .find(key)
-            .unwrap_or_else(|| panic!("no {key:?} in {line:?}"))
-            + key.len();
-        line[at..]
-            .split_whitespace()
-            .next()
-            .unwrap_or_default()
-            .trim_end_matches(',')
+        untether_core::banner::listens_on(line, what)
+            .unwrap_or_else(|| panic!("no {what:?} address in {line:?}"))
             .parse()
-            .unwrap_or_else(|e| panic!("{key:?} in {line:?}: {e}"))
+            .unwrap_or_else(|e| panic!("{what:?} in {line:?}: {e}"))
     }
 
     /// Waits up to `timeout` for the child to exit.

@@ -88,9 +88,12 @@ impl Trial {
     pub fn untether(&self, onboard: &Onboard, args: &[&str]) -> Process {
         let robot = self
             .hil
-            .address_after("robot link listens on udp ")
+            .address_of(untether_core::banner::ROBOT_LINK)
             .to_string();
-        let mocap = self.hil.address_after("mocap listens on udp ").to_string();
+        let mocap = self
+            .hil
+            .address_of(untether_core::banner::MOCAP)
+            .to_string();
         let recording = self.recording.to_str().unwrap();
         let mut all = vec![
             "run",
@@ -152,7 +155,7 @@ pub fn plan_run(
         args.extend_from_slice(&["--behaviour", item]);
     }
     let mut process = trial.untether(onboard, &args);
-    let to = process.address_after("operator listens on udp ");
+    let to = process.address_of(untether_core::banner::OPERATOR);
     let status = untether_shell::operator::request(
         to,
         &Message::StatusQuery(StatusQuery { request_id: 77 }),

@@ -94,22 +94,17 @@ fn rolling_contact_beats_the_naive_model_over_forty_crawl_steps() {
 #[test]
 fn odometry_eval_walks_a_scenario_in_lock_step() {
     let record = std::env::temp_dir().join(format!("untether-eval-{}.mcap", std::process::id()));
-    let out = std::process::Command::new(untether_tests::binary("untether"))
-        .args(["odometry", "eval", "--steps", "4", "--seed", "3", "--json"])
-        .arg("--scenario")
-        .arg(untether_tests::trial::scenario("flat.toml"))
-        .arg("--record")
-        .arg(&record)
-        .output()
-        .expect("untether runs");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let text = String::from_utf8(out.stdout).unwrap();
-    assert_eq!(text.trim().lines().count(), 1, "exactly one line: {text}");
-    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let scenario = untether_tests::trial::scenario("flat.toml");
+    let v = untether_tests::odometry_eval(&[
+        "--steps".as_ref(),
+        "4".as_ref(),
+        "--seed".as_ref(),
+        "3".as_ref(),
+        "--scenario".as_ref(),
+        scenario.as_ref(),
+        "--record".as_ref(),
+        record.as_ref(),
+    ]);
     assert_eq!(v["steps"], 4);
     let distance = v["distance_m"].as_f64().unwrap();
     assert!((distance - 0.32).abs() < 0.08, "{distance}");

@@ -32,21 +32,12 @@ fn forty_crawl_steps_of_8_cm_go_3_2_m_straight() {
 /// every estimator, the thesis's ordering of naive and rolling.
 fn check_odometry_eval(trial: &Trial) {
     let plot = trial.recording.with_extension("png");
-    let out = std::process::Command::new(untether_tests::binary("untether"))
-        .args(["odometry", "eval", "--json", "--log"])
-        .arg(&trial.recording)
-        .arg("--plot")
-        .arg(&plot)
-        .output()
-        .expect("untether runs");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let text = String::from_utf8(out.stdout).unwrap();
-    assert_eq!(text.trim().lines().count(), 1, "exactly one line: {text}");
-    let v: serde_json::Value = serde_json::from_str(&text).expect("JSON");
+    let v = untether_tests::odometry_eval(&[
+        "--log".as_ref(),
+        trial.recording.as_ref(),
+        "--plot".as_ref(),
+        plot.as_ref(),
+    ]);
     eprintln!("odometry eval: {v}");
     assert_eq!(v["steps"], 40);
     let distance = v["distance_m"].as_f64().unwrap();
@@ -235,7 +226,7 @@ fn ask(
 fn operators_switch_behaviours_at_once_and_stop_crouches_from_every_one() {
     let trial = Trial::start(&scenario("flat.toml"), "operator", 60);
     let onboard = trial.untether(&Onboard::Host, &[]);
-    let to = onboard.address_after("operator listens on udp ");
+    let to = onboard.address_of(untether_core::banner::OPERATOR);
     let walk = Behaviour::Walk(Walk {
         gait: Gait::Crawl,
         speed: 0.033,

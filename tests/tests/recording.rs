@@ -103,7 +103,7 @@ fn a_hil_run_records_every_channel_with_its_ground_truth() {
         "{}",
         hil.first_line
     );
-    let client = RobotLinkClient::new(hil.address_after("robot link listens on udp ")).unwrap();
+    let client = RobotLinkClient::new(hil.address_of(untether_core::banner::ROBOT_LINK)).unwrap();
     client.handshake().expect("the HIL answers");
     let targets = joint_targets(&stand_feet());
     let started = Instant::now();
@@ -193,7 +193,7 @@ fn an_interrupted_hil_closes_its_recording() {
     use untether_tests::RobotLinkClient;
     let path = std::env::temp_dir().join(format!("untether-hil-int-{}.mcap", std::process::id()));
     let mut hil = recording_hil("flat.toml", &path, &[]);
-    let client = RobotLinkClient::new(hil.address_after("robot link listens on udp ")).unwrap();
+    let client = RobotLinkClient::new(hil.address_of(untether_core::banner::ROBOT_LINK)).unwrap();
     client.handshake().expect("the HIL answers");
     std::thread::sleep(Duration::from_millis(500));
     let killed = std::process::Command::new("kill")

@@ -405,14 +405,13 @@ fn trial(ctx: &Ctx) -> Result<String> {
     let mut line = String::new();
     BufReader::new(hil.stdout.take().context("piped")?).read_line(&mut line)?;
     print!("{line}");
-    let address = |key: &str| {
-        line.find(key)
-            .and_then(|at| line[at + key.len()..].split_whitespace().next())
-            .map(|a| a.trim_end_matches(',').to_string())
-            .with_context(|| format!("untether-hil did not print {key:?}"))
+    let address = |what: &str| {
+        untether_core::banner::listens_on(&line, what)
+            .map(str::to_string)
+            .with_context(|| format!("untether-hil did not say where its {what} listens"))
     };
-    let robot = address("robot link listens on udp ")?;
-    let mocap = address("mocap listens on udp ")?;
+    let robot = address(untether_core::banner::ROBOT_LINK)?;
+    let mocap = address(untether_core::banner::MOCAP)?;
     let status = Command::new(bin.join("untether"))
         .args(["run", "--robot", &robot, "--operator-port", "0"])
         .args(["--mocap", &mocap])

@@ -1,0 +1,172 @@
+//! A walk on the HIL in lock-step, recorded: what `untether odometry eval
+//! --scenario` evaluates. It starts `untether-hil --lockstep` on a scenario, reads
+//! the addresses from its start line, walks the controller over it (stand 2 s, N
+//! crawl steps, stand 1 s) in a loop paced by the robot's states, recording the run
+//! with motion capture, and stops the HIL.
+
+use std::io::{self, BufRead};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::Duration;
+
+use untether_core::banner;
+use untether_core::kinematics::LITTLEDOG;
+
+use crate::config::Config;
+use crate::link::{LinkError, MocapLink, UdpRobotLink};
+use crate::odometry::Live;
+use crate::plan::parse_step;
+use crate::record::Recorder;
+use crate::runner::{self, Io, Pace};
+
+/// What to walk.
+#[derive(Clone, Debug)]
+pub struct Walk<'a> {
+    /// The HIL program.
+    pub hil: &'a Path,
+    /// The scenario file.
+    pub scenario: &'a Path,
+    /// Crawl cycles.
+    pub steps: u64,
+    /// The HIL's random seed.
+    pub seed: u64,
+    /// The recording to write.
+    pub record: &'a Path,
+}
+
+/// Why a walk failed.
+#[derive(Debug, thiserror::Error)]
+pub enum WalkError {
+    /// The HIL did not start.
+    #[error("cannot start {hil}: {source}")]
+    Start {
+        /// The program.
+        hil: PathBuf,
+        /// Why.
+        source: io::Error,
+    },
+    /// Its start line did not say where it listens.
+    #[error("untether-hil did not start: it printed {line:?}")]
+    Banner {
+        /// What it printed.
+        line: String,
+    },
+    /// The plan (built here) was refused: a bug, reported rather than hidden.
+    #[error("the walk's plan: {0}")]
+    Plan(String),
+    /// The robot link failed.
+    #[error("robot link: {0}")]
+    Link(#[from] LinkError),
+    /// The motion-capture subscription, the loop or the recording failed.
+    #[error("{what}: {source}")]
+    Io {
+        /// Which.
+        what: &'static str,
+        /// Why.
+        source: io::Error,
+    },
+}
+
+/// The program `untether-hil`: beside the running program (a build's target
+/// folder, an install's bin), else on `PATH`.
+pub fn hil_beside_this_program() -> PathBuf {
+    std::env::current_exe()
+        .ok()
+        .and_then(|exe| exe.parent().map(|d| d.join("untether-hil")))
+        .filter(|p| p.exists())
+        .unwrap_or_else(|| PathBuf::from("untether-hil"))
+}
+
+/// Kills the HIL however the walk ends.
+struct Hil(Child);
+
+impl Drop for Hil {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Walks `walk` and records it to `walk.record`.
+pub fn walk(walk: &Walk<'_>) -> Result<(), WalkError> {
+    let mut hil = Hil(Command::new(walk.hil)
+        .arg("--scenario")
+        .arg(walk.scenario)
+        .args([
+            "--lockstep",
+            "--no-record",
+            "--robot-port",
+            "0",
+            "--mocap-port",
+            "0",
+        ])
+        .args(["--seed", &walk.seed.to_string()])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .map_err(|source| WalkError::Start {
+            hil: walk.hil.to_path_buf(),
+            source,
+        })?);
+    let mut line = String::new();
+    if let Some(out) = hil.0.stdout.take() {
+        io::BufReader::new(out)
+            .read_line(&mut line)
+            .map_err(|source| WalkError::Io {
+                what: "reading untether-hil's start line",
+                source,
+            })?;
+    }
+    let address = |what: &str| {
+        banner::listens_on(&line, what)
+            .and_then(|a| a.parse().ok())
+            .ok_or_else(|| WalkError::Banner { line: line.clone() })
+    };
+    let (robot, mocap) = (address(banner::ROBOT_LINK)?, address(banner::MOCAP)?);
+
+    let config = Config::default();
+    let plan = [
+        "stand,for=2",
+        &format!("walk,gait=crawl,steps={}", walk.steps),
+        "stand,for=1",
+    ]
+    .iter()
+    .map(|item| parse_step(item, &config))
+    .collect::<Result<Vec<_>, _>>()
+    .map_err(WalkError::Plan)?;
+    let session = std::process::id();
+    let mut link = UdpRobotLink::connect(robot, Duration::from_secs(5), session)?;
+    let mut mocap = MocapLink::subscribe(mocap, session).map_err(|source| WalkError::Io {
+        what: "motion capture",
+        source,
+    })?;
+    let mut recorder = Recorder::create(
+        walk.record,
+        concat!("untether ", env!("CARGO_PKG_VERSION")),
+        Some(Live::new(LITTLEDOG, 1)),
+    )
+    .map_err(|source| WalkError::Io {
+        what: "recording",
+        source,
+    })?;
+    let io = Io {
+        pace: Pace::Robot,
+        link: &mut link,
+        operator: None,
+        mocap: Some(&mut mocap),
+        recorder: Some(&mut recorder),
+    };
+    let result = runner::run(&config, io, &plan, None, &Arc::new(AtomicBool::new(false)));
+    let finished = recorder.finish();
+    result.map_err(|source| WalkError::Io {
+        what: "the control loop",
+        source,
+    })?;
+    finished.map_err(|source| WalkError::Io {
+        what: "recording",
+        source,
+    })?;
+    Ok(())
+}
