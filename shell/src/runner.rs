@@ -193,12 +193,15 @@ pub fn run(
                 WallClock::now()
             }
         };
+        // The tick's CPU time is read twice (a system call each); where it went, by
+        // the wall clock (the vDSO's, no system call), only matters when it overran.
         let work = cpu_time::ThreadTime::now();
+        let wall = WallClock::now();
         if stop.load(Ordering::Relaxed) {
             break;
         }
 
-        let t_receive = work.elapsed();
+        let t_receive = wall.elapsed();
         while let Some(state) = link.try_receive()? {
             record(Entry::State(state));
             newest = Some(state);
@@ -232,7 +235,7 @@ pub fn run(
             }
         }
 
-        let t_operator = work.elapsed();
+        let t_operator = wall.elapsed();
         if let Some(server) = operator.as_deref_mut() {
             while let Some((from, request)) = server.poll()? {
                 let (request_id, outcome) = match &request {
@@ -275,7 +278,7 @@ pub fn run(
             }
         }
 
-        let t_control = work.elapsed();
+        let t_control = wall.elapsed();
         if let Some(state) = newest.as_ref()
             && let Some(report) = controller.tick(now, state)
         {
@@ -294,7 +297,7 @@ pub fn run(
             });
         }
 
-        let t_status = work.elapsed();
+        let t_status = wall.elapsed();
         summary.ticks += 1;
         window.ticks += 1;
         summary.behaviour = controller.behaviour();
@@ -330,19 +333,20 @@ pub fn run(
             };
         }
         let work = work.elapsed();
+        let t_end = wall.elapsed();
         summary.worst_work_us = summary.worst_work_us.max(micros(work));
         summary.total_work_us += micros(work);
         if work > PERIOD {
             summary.overruns += 1;
             tracing::warn!(
-                "overrun: tick {} took {} µs of CPU: {} before the robot link, {} receiving and planning, {} answering operators, {} controlling, sending and recording, {} on statistics",
+                "overrun: tick {} took {} µs of CPU; by the wall clock, µs: {} before the robot link, {} receiving and planning, {} answering operators, {} controlling, sending and recording, {} on statistics",
                 summary.ticks,
                 micros(work),
                 micros(t_receive),
-                micros(t_operator - t_receive),
-                micros(t_control - t_operator),
-                micros(t_status - t_control),
-                micros(work - t_status),
+                micros(t_operator.saturating_sub(t_receive)),
+                micros(t_control.saturating_sub(t_operator)),
+                micros(t_status.saturating_sub(t_control)),
+                micros(t_end.saturating_sub(t_status)),
             );
         } else if woke.elapsed() > PERIOD {
             summary.stalls += 1;
