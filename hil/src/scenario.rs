@@ -789,6 +789,9 @@ mod shipped {
             names.push(s.name);
         }
         names.sort();
-        assert_eq!(names, ["boxes", "flat", "low-friction", "patches"]);
+        assert_eq!(
+            names,
+            ["backlash-3deg", "boxes", "flat", "low-friction", "patches"]
+        );
     }
 }

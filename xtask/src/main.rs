@@ -31,7 +31,8 @@ usage: cargo xtask <command>
   board-trial  the board's build walks the thesis's trial under qemu-i386 in real time
   mcu     build and run the Cortex-M self-test firmware under qemu-system-arm
   gate F  check binary F for instructions the board's CPU lacks
-  bench-tick  instructions of one walking control tick of the board's build (callgrind)";
+  bench-tick  instructions of one walking control tick of the board's build (callgrind)
+  odometry  the odometry figures: 40 crawl steps on flat (seeds 1-5), low friction and 3° backlash";
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -41,6 +42,7 @@ fn main() -> ExitCode {
         ["demo"] => demo(&ctx),
         ["trial"] => trial(&ctx).map(|line| println!("{line}")),
         ["bench-tick"] => bench_tick(&ctx).map(|line| println!("{line}")),
+        ["odometry"] => odometry(&ctx).map(|table| println!("{table}")),
         ["board-trial"] => board_trial(&ctx),
         ["board"] => board(&ctx).map(|r| println!("{}", r.row())),
         ["mcu"] => mcu(&ctx).map(|rows| rows.iter().for_each(|r| println!("{}", r.row()))),
@@ -359,6 +361,122 @@ fn bench_tick(ctx: &Ctx) -> Result<String> {
         ));
     }
     Ok(lines.join("\n"))
+}
+
+/// The odometry issue's runs: `untether odometry eval --scenario` (lock-step) on
+/// flat seeds 1–5, low friction and 3° backlash, 40 crawl steps each, all at once
+/// (each is paced by its own robot); recordings and plots in `runs/`. Returns a
+/// Markdown table of every estimator's final error and, over the flat seeds, the
+/// mean and the worst.
+fn odometry(ctx: &Ctx) -> Result<String> {
+    run(ctx.cargo(&[
+        "build",
+        "--release",
+        "-p",
+        "untether-hil",
+        "-p",
+        "untether-firmware",
+    ]))?;
+    let untether = ctx.target_dir.join("release/untether");
+    let runs = ctx.root.join("runs");
+    std::fs::create_dir_all(&runs)?;
+    let mut cases: Vec<(&str, u64)> = (1..=5).map(|seed| ("flat", seed)).collect();
+    cases.extend([("low-friction", 1), ("backlash-3deg", 1)]);
+    let children = cases
+        .iter()
+        .map(|(scenario, seed)| {
+            let record = runs.join(format!("odometry-{scenario}-seed{seed}.mcap"));
+            let mut c = Command::new(&untether);
+            c.args(["odometry", "eval", "--json", "--steps", "40"])
+                .args(["--seed", &seed.to_string()])
+                .arg("--scenario")
+                .arg(ctx.root.join(format!("hil/scenarios/{scenario}.toml")))
+                .arg("--record")
+                .arg(&record)
+                .stdout(std::process::Stdio::piped());
+            c.spawn()
+                .with_context(|| format!("cannot start {}", untether.display()))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let names = untether_core::odometry::ESTIMATORS;
+    let mut table = format!(
+        "| run | steps | distance | {} |\n|---|---|---|{}\n",
+        names.join(" | "),
+        "---|".repeat(names.len())
+    );
+    let mut flat: Vec<Vec<f64>> = Vec::new();
+    for ((scenario, seed), child) in cases.iter().zip(children) {
+        let out = child.wait_with_output()?;
+        ensure!(
+            out.status.success(),
+            "{scenario} seed {seed}: untether odometry eval failed"
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout)
+            .with_context(|| format!("{scenario} seed {seed}: not one JSON object"))?;
+        let errors: Vec<f64> = names
+            .iter()
+            .map(|n| v["final_error_m"][n].as_f64().unwrap_or(f64::NAN))
+            .collect();
+        let cells: Vec<String> = names
+            .iter()
+            .zip(&errors)
+            .map(|(n, e)| {
+                format!(
+                    "{:.1} cm ({:.2} %)",
+                    e * 100.0,
+                    v["drift_percent"][n].as_f64().unwrap_or(f64::NAN)
+                )
+            })
+            .collect();
+        table += &format!(
+            "| {scenario}, seed {seed} | {} | {:.3} m | {} |\n",
+            v["steps"],
+            v["distance_m"].as_f64().unwrap_or(f64::NAN),
+            cells.join(" | ")
+        );
+        if *scenario == "flat" {
+            flat.push(errors);
+        }
+    }
+    let column = |i: usize| flat.iter().map(move |e| e[i]);
+    let mean: Vec<String> = (0..names.len())
+        .map(|i| {
+            format!(
+                "{:.1} cm",
+                100.0 * column(i).sum::<f64>() / flat.len() as f64
+            )
+        })
+        .collect();
+    let worst: Vec<String> = (0..names.len())
+        .map(|i| format!("{:.1} cm", 100.0 * column(i).fold(0.0, f64::max)))
+        .collect();
+    table += &format!(
+        "| flat, mean of {} seeds | | | {} |\n",
+        flat.len(),
+        mean.join(" | ")
+    );
+    table += &format!("| flat, worst | | | {} |\n", worst.join(" | "));
+    // Fused against the best single model, seed by seed.
+    let fused = names
+        .iter()
+        .position(|n| *n == "fused")
+        .context("no fused")?;
+    let ratios: Vec<String> = flat
+        .iter()
+        .map(|e| {
+            let best = (0..names.len())
+                .filter(|&i| i != fused)
+                .map(|i| e[i])
+                .fold(f64::INFINITY, f64::min);
+            format!("{:.2}", best / e[fused])
+        })
+        .collect();
+    table += &format!(
+        "\nbest single model's error / fused's, flat seeds 1–{}: {}\n",
+        flat.len(),
+        ratios.join(", ")
+    );
+    Ok(table)
 }
 
 /// The thesis's trial: `untether-hil` and `untether` as processes over UDP, 40 crawl
