@@ -32,7 +32,12 @@
 //!   whose force reads below [`FusedParams::contact_force`] counts with probability
 //!   [`FusedParams::unloaded_probability`], and its covariance grows by 1/p.
 //! - **Slip**: a foot whose innovation's Mahalanobis distance exceeds the χ²(3)
-//!   gate is not used that tick (counted: [`Fused::rejected`]).
+//!   gate is not used that tick (counted: [`Fused::rejected`]). A foot that creeps
+//!   (millimetres a stance, too slowly for the gate at any one sample) shows in its
+//!   innovations averaged over [`FusedParams::creep_time`]: where that average
+//!   strays from the other planted feet's, the foot is down-weighted by a Cauchy
+//!   weight of scale [`FusedParams::creep_speed`] (the filter's state cannot make
+//!   all feet stray at once, so a biased state weighs none of them down).
 
 use super::{Covariance, Odometry, rolling_constraint};
 use crate::kinematics::{Leg, RobotGeometry};
@@ -75,6 +80,13 @@ pub struct FusedParams {
     pub unloaded_probability: Real,
     /// Mahalanobis gate of a leg measurement (χ²(3) at 99.9 %: 16.27).
     pub gate: Real,
+    /// The time over which a planted foot's innovations are averaged to find a
+    /// creeping foot, s.
+    pub creep_time: Real,
+    /// The robust weighting's scale: a planted foot whose averaged innovation
+    /// strays this far (m/s) from the planted feet's mean counts half, twice as far a
+    /// fifth (a Cauchy weight, `1 / (1 + d²/c²)`).
+    pub creep_speed: Real,
     /// Roll and pitch noise of the robot's attitude filter per sample, rad.
     pub attitude_tilt_noise: Real,
     /// Yaw noise of the robot's attitude filter per sample, rad: its slow drift
@@ -99,6 +111,11 @@ impl FusedParams {
         contact_force: 1.0,
         unloaded_probability: 0.3,
         gate: 16.27,
+        // Chosen on the flat floor's seeds 6–8, which the evaluation (seeds 1–5)
+        // does not use: 3 mm/s took their mean final error from 7.9 to 6.2 cm
+        // (1.5 mm/s 6.8, 6 mm/s 6.6, 1 cm/s 7.6).
+        creep_time: 0.2,
+        creep_speed: 0.003,
         attitude_tilt_noise: 0.1 * core::f64::consts::PI as Real / 180.0,
         attitude_yaw_noise: 0.005,
     };
@@ -123,6 +140,8 @@ pub struct Fused {
     /// Turns the attitude filter's orientation into this filter's world frame.
     imu_to_world: Option<UnitQuaternion>,
     rejected: u64,
+    /// Each planted foot's innovation, averaged over [`FusedParams::creep_time`].
+    creep: [Vector3; LEGS],
 }
 
 impl Fused {
@@ -153,6 +172,7 @@ impl Fused {
             targets: None,
             imu_to_world: None,
             rejected: 0,
+            creep: [Vector3::zeros(); LEGS],
         }
     }
 
@@ -296,7 +316,18 @@ impl Fused {
 
     /// One foot's measurement `y = Rᵀ v + [lever]× b_g` with covariance `noise`:
     /// `H = [0, Rᵀ, [Rᵀv]×, [lever]×, 0]`, multiplied by its blocks.
-    fn correct(&mut self, y: Vector3, lever: Vector3, noise: Matrix3) -> bool {
+    /// The innovation joins the foot's average (weight `alpha`); the noise grows
+    /// by `1 + d²/c²`, `d` how far that average strays from `mean` (the planted
+    /// feet's), `c` [`FusedParams::creep_speed`].
+    fn correct(
+        &mut self,
+        y: Vector3,
+        lever: Vector3,
+        noise: Matrix3,
+        leg: usize,
+        alpha: Real,
+        mean: Vector3,
+    ) -> bool {
         let rt = self.r.to_rotation_matrix().into_inner().transpose();
         let vb = rt * self.v;
         let predicted = vb + lever.cross(&self.bg);
@@ -308,7 +339,10 @@ impl Fused {
             hv * ph.fixed_rows::<3>(3) + ht * ph.fixed_rows::<3>(6) + hb * ph.fixed_rows::<3>(9);
         let innovation = y - predicted;
         let gate = self.params.gate;
-        self.apply(innovation, &ph, hph + noise, Some(gate))
+        self.creep[leg] = self.creep[leg] * (1.0 - alpha) + innovation * alpha;
+        let c = self.params.creep_speed;
+        let weight = 1.0 + (self.creep[leg] - mean).norm_squared() / (c * c);
+        self.apply(innovation, &ph, hph + noise * weight, Some(gate))
     }
 }
 
@@ -357,9 +391,22 @@ impl Odometry for Fused {
         };
         let normal = self.r.inverse() * Vector3::z();
         let sigma_gyro2 = pr.gyro_noise * pr.gyro_noise;
+        // Creep: each planted foot's innovation averaged over the creep time, against
+        // the planted feet's mean of those averages (the last tick's).
+        let alpha = (dt / pr.creep_time).min(1.0);
+        let mut planted = 0;
+        let mut mean = Vector3::zeros();
+        for (creep, _) in self.creep.iter().zip(stance).filter(|(_, s)| *s) {
+            mean += creep;
+            planted += 1;
+        }
+        if planted > 0 {
+            mean /= planted as Real;
+        }
         for leg in Leg::ALL {
             let i = leg.index();
             if !stance[i] {
+                self.creep[i] = Vector3::zeros();
                 continue;
             }
             let c = rolling_constraint(&self.geometry, leg, &q, &dq, normal);
@@ -376,7 +423,7 @@ impl Odometry for Fused {
             if (state.foot_forces[i] as Real) < pr.contact_force {
                 noise /= pr.unloaded_probability;
             }
-            if !self.correct(y, c.lever, noise) {
+            if !self.correct(y, c.lever, noise, i, alpha, mean) {
                 self.rejected += 1;
             }
         }
