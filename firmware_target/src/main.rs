@@ -17,6 +17,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 use tracing_subscriber::layer::SubscriberExt;
 use tracing_subscriber::util::SubscriberInitExt;
 use untether_core::kinematics::LITTLEDOG;
+use untether_core::odometry::FusedParams;
 use untether_core::protocol::{BehaviourRequest, Gait, Message, Outcome, StatusQuery};
 use untether_shell::config::Config;
 use untether_shell::link::{MocapLink, RobotLink, UdpRobotLink};
@@ -142,6 +143,10 @@ struct EvalArgs {
     /// The robot's motion-capture body id.
     #[arg(long, default_value_t = 1)]
     mocap_body: u16,
+    /// The gears' backlash the fused filter assumes, degrees (the whole dead band;
+    /// default LittleDog's 2°, the middle of its 1–3°).
+    #[arg(long, value_name = "DEGREES", allow_negative_numbers = true)]
+    backlash_deg: Option<f64>,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -384,13 +389,20 @@ fn run(args: &RunArgs) -> Result<ExitCode> {
 }
 
 fn odometry_eval(args: &EvalArgs) -> Result<ExitCode> {
+    let mut fused = FusedParams::LITTLEDOG;
+    if let Some(deg) = args.backlash_deg {
+        if !(deg.is_finite() && (0.0..=10.0).contains(&deg)) {
+            bail!("--backlash-deg {deg}: the gears' dead band in degrees, 0 to 10");
+        }
+        fused.backlash_half_band = (deg / 2.0).to_radians();
+    }
     let log = match (&args.log, &args.scenario) {
         (Some(log), _) => log.clone(),
         (None, Some(scenario)) => walk_on_the_hil(scenario, args)?,
         (None, None) => bail!("--log or --scenario: which run to evaluate"),
     };
     let replay = odometry::Replay::read(&log, args.mocap_body)?;
-    let evaluation = odometry::evaluate(&replay, LITTLEDOG, &log)?;
+    let evaluation = odometry::evaluate(&replay, LITTLEDOG, fused, &log)?;
     // A build without plotting (the board's) draws only when asked, and says why not.
     let plot = match &args.plot {
         Some(path) => Some(path.clone()),

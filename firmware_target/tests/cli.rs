@@ -73,3 +73,22 @@ fn odometry_excerpt_refuses_a_negative_start_and_a_missing_log() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent.mcap"));
 }
+
+/// The filter's assumed backlash must be a dead band in degrees: refused, named,
+/// before the recording is read.
+#[test]
+fn odometry_eval_refuses_an_impossible_backlash() {
+    for bad in ["30", "-1", "NaN"] {
+        let out = untether(&[
+            "odometry",
+            "eval",
+            "--log",
+            "/nonexistent.mcap",
+            "--backlash-deg",
+            bad,
+        ]);
+        assert_eq!(out.status.code(), Some(2), "{bad}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(&format!("--backlash-deg {bad}")), "{err}");
+    }
+}

@@ -247,14 +247,15 @@ pub struct Estimators {
 }
 
 impl Estimators {
-    /// All of them starting at `start`.
-    pub fn new(geometry: RobotGeometry, start: Isometry3) -> Self {
+    /// All of them starting at `start`; the fused filter with the sensor figures
+    /// `fused`.
+    pub fn new(geometry: RobotGeometry, start: Isometry3, fused: FusedParams) -> Self {
         Estimators {
             naive: Naive::new(geometry, start),
             rolling: Rolling::new(geometry, start),
             kinodynamic: Kinodynamic::new(geometry, start, Scheme::Midpoint),
             kinodynamic_euler: Kinodynamic::new(geometry, start, Scheme::Euler),
-            fused: Fused::new(geometry, start, FusedParams::LITTLEDOG),
+            fused: Fused::new(geometry, start, fused),
         }
     }
 
@@ -361,6 +362,7 @@ impl Live {
             Estimators::new(
                 geometry,
                 mocap.unwrap_or_else(|| level_start(&geometry, state)),
+                FusedParams::LITTLEDOG,
             )
         });
         let slot = state.command_echo as usize % self.commands.len();
@@ -427,10 +429,12 @@ impl Evaluation {
     }
 }
 
-/// Replays `replay` through every estimator from the gait's start.
+/// Replays `replay` through every estimator from the gait's start, the fused
+/// filter with the sensor figures `fused`.
 pub fn evaluate(
     replay: &Replay,
     geometry: RobotGeometry,
+    fused: FusedParams,
     path: &Path,
 ) -> Result<Evaluation, EvalError> {
     let start = replay
@@ -443,7 +447,7 @@ pub fn evaluate(
         })?;
     let samples = &replay.samples[start..];
     let origin = replay.truth_at(samples[0].at_ns);
-    let mut estimators = Estimators::new(geometry, origin);
+    let mut estimators = Estimators::new(geometry, origin, fused);
     let mut series = Vec::with_capacity(samples.len());
     let mut cycle_starts = vec![origin.translation.vector];
     let mut errors = [0.0; ESTIMATORS.len()];

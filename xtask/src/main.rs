@@ -405,14 +405,30 @@ fn odometry(ctx: &Ctx) -> Result<String> {
         "---|".repeat(names.len())
     );
     let mut flat: Vec<Vec<f64>> = Vec::new();
+    let mut outputs = Vec::new();
     for ((scenario, seed), child) in cases.iter().zip(children) {
         let out = child.wait_with_output()?;
         ensure!(
             out.status.success(),
             "{scenario} seed {seed}: untether odometry eval failed"
         );
-        let v: serde_json::Value = serde_json::from_slice(&out.stdout)
-            .with_context(|| format!("{scenario} seed {seed}: not one JSON object"))?;
+        outputs.push((format!("{scenario}, seed {seed}"), *scenario, out.stdout));
+    }
+    // The backlash run again, the fused filter told the robot's backlash.
+    let told = output({
+        let mut c = Command::new(&untether);
+        c.args(["odometry", "eval", "--json", "--backlash-deg", "3", "--log"])
+            .arg(runs.join("odometry-backlash-3deg-seed1.mcap"));
+        c
+    })?;
+    outputs.push((
+        "backlash-3deg, seed 1, the filter told 3°".into(),
+        "backlash-3deg",
+        told.into_bytes(),
+    ));
+    for (label, scenario, stdout) in outputs {
+        let v: serde_json::Value = serde_json::from_slice(&stdout)
+            .with_context(|| format!("{label}: not one JSON object"))?;
         let errors: Vec<f64> = names
             .iter()
             .map(|n| v["final_error_m"][n].as_f64().unwrap_or(f64::NAN))
@@ -429,12 +445,12 @@ fn odometry(ctx: &Ctx) -> Result<String> {
             })
             .collect();
         table += &format!(
-            "| {scenario}, seed {seed} | {} | {:.3} m | {} |\n",
+            "| {label} | {} | {:.3} m | {} |\n",
             v["steps"],
             v["distance_m"].as_f64().unwrap_or(f64::NAN),
             cells.join(" | ")
         );
-        if *scenario == "flat" {
+        if scenario == "flat" {
             flat.push(errors);
         }
     }
