@@ -363,12 +363,9 @@ fn bench_tick(ctx: &Ctx) -> Result<String> {
     Ok(lines.join("\n"))
 }
 
-/// The odometry issue's runs: `untether odometry eval --scenario` (lock-step) on
-/// flat seeds 1–5, low friction and 3° backlash, 40 crawl steps each, all at once
-/// (each is paced by its own robot); recordings and plots in `runs/`. Returns a
-/// Markdown table of every estimator's final error and, over the flat seeds, the
-/// mean and the worst.
-fn odometry(ctx: &Ctx) -> Result<String> {
+/// Builds the release `untether-hil` and `untether`; returns their folder and
+/// `runs/` (made if need be), where the trials record.
+fn release_programs(ctx: &Ctx) -> Result<(PathBuf, PathBuf)> {
     run(ctx.cargo(&[
         "build",
         "--release",
@@ -377,9 +374,19 @@ fn odometry(ctx: &Ctx) -> Result<String> {
         "-p",
         "untether-firmware",
     ]))?;
-    let untether = ctx.target_dir.join("release/untether");
     let runs = ctx.root.join("runs");
     std::fs::create_dir_all(&runs)?;
+    Ok((ctx.target_dir.join("release"), runs))
+}
+
+/// The odometry issue's runs: `untether odometry eval --scenario` (lock-step) on
+/// flat seeds 1–5, low friction and 3° backlash, 40 crawl steps each, all at once
+/// (each is paced by its own robot); recordings and plots in `runs/`. Returns a
+/// Markdown table of every estimator's final error and, over the flat seeds, the
+/// mean and the worst.
+fn odometry(ctx: &Ctx) -> Result<String> {
+    let (bin, runs) = release_programs(ctx)?;
+    let untether = bin.join("untether");
     let mut cases: Vec<(&str, u64)> = (1..=5).map(|seed| ("flat", seed)).collect();
     cases.extend([("low-friction", 1), ("backlash-3deg", 1)]);
     let children = cases
@@ -499,17 +506,7 @@ fn odometry(ctx: &Ctx) -> Result<String> {
 /// steps of 8 cm; returns where the robot ended by the HIL's truth.
 fn trial(ctx: &Ctx) -> Result<String> {
     use std::io::{BufRead, BufReader};
-    run(ctx.cargo(&[
-        "build",
-        "--release",
-        "-p",
-        "untether-hil",
-        "-p",
-        "untether-firmware",
-    ]))?;
-    let bin = ctx.target_dir.join("release");
-    let runs = ctx.root.join("runs");
-    std::fs::create_dir_all(&runs)?;
+    let (bin, runs) = release_programs(ctx)?;
     let stamp = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_secs());
