@@ -38,6 +38,9 @@
 //!   strays from the other planted feet's, the foot is down-weighted by a Cauchy
 //!   weight of scale [`FusedParams::creep_speed`] (the filter's state cannot make
 //!   all feet stray at once, so a biased state weighs none of them down).
+//! - **Lock-out**: should every planted foot be gated out for 10 ticks in a row, it is the state that is wrong (an IMU shock, a robot carried):
+//!   the filter lets its velocity go and takes the next feet ungated
+//!   ([`Fused::recoveries`] counts it), rather than run away on the IMU for good.
 
 use super::{Covariance, Odometry, rolling_constraint};
 use crate::kinematics::{Leg, RobotGeometry};
@@ -51,6 +54,12 @@ type Vector15 = nalgebra::SVector<Real, 15>;
 
 /// Standard gravity, m/s².
 const GRAVITY: Real = 9.81;
+/// Ticks in a row with every planted foot gated out before the filter lets its
+/// velocity go (0.1 s at 100 Hz).
+const LOCKOUT_TICKS: u32 = 10;
+/// The velocity's standard deviation after a lock-out, m/s: a walking robot's speed
+/// and more.
+const LOST_SPEED: Real = 0.5;
 
 /// The noise model of [`Fused`]: the sensors' datasheet figures, from which the
 /// filter derives its covariances.
@@ -140,6 +149,10 @@ pub struct Fused {
     /// Turns the attitude filter's orientation into this filter's world frame.
     imu_to_world: Option<UnitQuaternion>,
     rejected: u64,
+    /// Ticks in a row with feet planted and every one of them gated out.
+    locked_out: u32,
+    /// Times the velocity was let go after a lock-out.
+    recoveries: u64,
     /// Each planted foot's innovation, averaged over [`FusedParams::creep_time`].
     creep: [Vector3; LEGS],
 }
@@ -172,8 +185,18 @@ impl Fused {
             targets: None,
             imu_to_world: None,
             rejected: 0,
+            locked_out: 0,
+            recoveries: 0,
             creep: [Vector3::zeros(); LEGS],
         }
+    }
+
+    /// Times the filter found every planted foot gated out for 0.1 s (10 ticks) in
+    /// a row (its velocity had run away from the legs: an
+    /// IMU fault, a robot carried) and let its velocity go, so that the legs take
+    /// it back.
+    pub fn recoveries(&self) -> u64 {
+        self.recoveries
     }
 
     /// Leg measurements the slip gate has refused so far.
@@ -314,20 +337,10 @@ impl Fused {
         (q, load)
     }
 
-    /// One foot's measurement `y = Rᵀ v + [lever]× b_g` with covariance `noise`:
-    /// `H = [0, Rᵀ, [Rᵀv]×, [lever]×, 0]`, multiplied by its blocks.
-    /// The innovation joins the foot's average (weight `alpha`); the noise grows
-    /// by `1 + d²/c²`, `d` how far that average strays from `mean` (the planted
-    /// feet's), `c` [`FusedParams::creep_speed`].
-    fn correct(
-        &mut self,
-        y: Vector3,
-        lever: Vector3,
-        noise: Matrix3,
-        leg: usize,
-        alpha: Real,
-        mean: Vector3,
-    ) -> bool {
+    /// One foot's measurement `y = Rᵀ v + [lever]× b_g`: its innovation, `P Hᵀ`
+    /// and `H P Hᵀ`, with `H = [0, Rᵀ, [Rᵀv]×, [lever]×, 0]` multiplied by its
+    /// blocks.
+    fn leg_innovation(&self, y: Vector3, lever: Vector3) -> (Vector3, Matrix15x3, Matrix3) {
         let rt = self.r.to_rotation_matrix().into_inner().transpose();
         let vb = rt * self.v;
         let predicted = vb + lever.cross(&self.bg);
@@ -337,12 +350,7 @@ impl Fused {
             + self.cov.fixed_columns::<3>(9) * hb.transpose();
         let hph =
             hv * ph.fixed_rows::<3>(3) + ht * ph.fixed_rows::<3>(6) + hb * ph.fixed_rows::<3>(9);
-        let innovation = y - predicted;
-        let gate = self.params.gate;
-        self.creep[leg] = self.creep[leg] * (1.0 - alpha) + innovation * alpha;
-        let c = self.params.creep_speed;
-        let weight = 1.0 + (self.creep[leg] - mean).norm_squared() / (c * c);
-        self.apply(innovation, &ph, hph + noise * weight, Some(gate))
+        (y - predicted, ph, hph)
     }
 }
 
@@ -403,6 +411,24 @@ impl Odometry for Fused {
         if planted > 0 {
             mean /= planted as Real;
         }
+        // Every planted foot refused, tick after tick: the state, not the feet, is
+        // wrong. Its velocity is let go (its covariance reset to LOST_SPEED², its
+        // correlations dropped) and this tick's feet are taken ungated.
+        let ungated = self.locked_out >= LOCKOUT_TICKS;
+        if ungated {
+            for i in 0..15 {
+                for j in 3..6 {
+                    self.cov[(i, j)] = 0.0;
+                    self.cov[(j, i)] = 0.0;
+                }
+            }
+            for j in 3..6 {
+                self.cov[(j, j)] = LOST_SPEED * LOST_SPEED;
+            }
+            self.locked_out = 0;
+            self.recoveries += 1;
+        }
+        let mut used = 0;
         for leg in Leg::ALL {
             let i = leg.index();
             if !stance[i] {
@@ -423,10 +449,24 @@ impl Odometry for Fused {
             if (state.foot_forces[i] as Real) < pr.contact_force {
                 noise /= pr.unloaded_probability;
             }
-            if !self.correct(y, c.lever, noise, i, alpha, mean) {
+            // The innovation joins the foot's average; the noise grows by
+            // 1 + d²/c², d how far that average strays from the planted feet's.
+            let (innovation, ph, hph) = self.leg_innovation(y, c.lever);
+            self.creep[i] = self.creep[i] * (1.0 - alpha) + innovation * alpha;
+            let weight =
+                1.0 + (self.creep[i] - mean).norm_squared() / (pr.creep_speed * pr.creep_speed);
+            let gate = (!ungated).then_some(pr.gate);
+            if self.apply(innovation, &ph, hph + noise * weight, gate) {
+                used += 1;
+            } else {
                 self.rejected += 1;
             }
         }
+        self.locked_out = if planted > 0 && used == 0 {
+            self.locked_out + 1
+        } else {
+            0
+        };
     }
 
     fn pose(&self) -> Isometry3 {

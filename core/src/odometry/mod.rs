@@ -830,4 +830,37 @@ mod tests {
         assert!(plain > 2e-3, "{plain}");
         assert!(weighted < plain / 2.5, "{weighted} vs {plain}");
     }
+
+    /// One accelerometer sample of a 30 g shock throws the fused filter's velocity
+    /// 3 m/s off: every planted foot is then gated out, and after 10 ticks of that
+    /// the filter lets its velocity go and the legs take it back, instead of the
+    /// estimate running away for good.
+    #[test]
+    fn the_fused_filter_recovers_from_a_shock_that_gates_out_every_foot() {
+        let (start, feet) = standing();
+        let state = state_for(&start, &feet);
+        let mut model = Fused::new(LITTLEDOG, start, FusedParams::LITTLEDOG);
+        let mut at_half_second = None;
+        for k in 0..400u64 {
+            let mut s = state;
+            if k == 100 {
+                s.linear_acceleration[0] = 300.0;
+            }
+            model.update(&s, [true; 4], Instant::from_micros(10_000 * k));
+            if k == 150 {
+                at_half_second = Some(model.pose().translation.vector);
+            }
+        }
+        let settled = at_half_second.unwrap();
+        let end = model.pose().translation.vector;
+        std::eprintln!(
+            "shock: {} recoveries, velocity {:.2e} m/s after 3 s, moved {:.2e} m in the last 2.5 s",
+            model.recoveries(),
+            model.velocity().norm(),
+            (end - settled).norm()
+        );
+        assert_eq!(model.recoveries(), 1);
+        assert!(model.velocity().norm() < 0.01, "{:?}", model.velocity());
+        assert!((end - settled).norm() < 0.01, "{settled:?} -> {end:?}");
+    }
 }
