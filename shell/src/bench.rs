@@ -4,7 +4,7 @@
 
 use untether_core::Isometry3;
 use untether_core::kinematics::LITTLEDOG;
-use untether_core::odometry::{Fused, FusedParams, Kinodynamic, Naive, Odometry, Rolling, Scheme};
+use untether_core::odometry::{ESTIMATORS, Estimators, FusedParams, feed};
 use untether_core::protocol::{Behaviour, Gait, Message, State, Walk, golden};
 use untether_core::time::Instant;
 
@@ -19,16 +19,13 @@ pub fn control_ticks(ticks: u64) -> f64 {
 }
 
 /// The same ticks, each also updating the estimators named (of
-/// [`crate::odometry::ESTIMATORS`]; unknown names are refused) with the state and the
+/// [`ESTIMATORS`]; unknown names are refused) with the state and the
 /// gait's stance set: the difference from [`control_ticks`] is their cost.
 pub fn odometry_ticks(ticks: u64, estimators: &[&str]) -> Result<f64, String> {
-    if let Some(unknown) = estimators
-        .iter()
-        .find(|e| !crate::odometry::ESTIMATORS.contains(e))
-    {
+    if let Some(unknown) = estimators.iter().find(|e| !ESTIMATORS.contains(e)) {
         return Err(format!(
             "no estimator {unknown:?}: one of {}",
-            crate::odometry::ESTIMATORS.join(", ")
+            ESTIMATORS.join(", ")
         ));
     }
     Ok(walking_ticks(ticks, estimators))
@@ -50,11 +47,7 @@ fn walking_ticks(ticks: u64, estimators: &[&str]) -> f64 {
         Instant::ZERO,
     );
     let start = Isometry3::translation(0.0, 0.0, 0.15);
-    let mut naive = Naive::new(LITTLEDOG, start);
-    let mut rolling = Rolling::new(LITTLEDOG, start);
-    let mut kinodynamic = Kinodynamic::new(LITTLEDOG, start, Scheme::Midpoint);
-    let mut euler = Kinodynamic::new(LITTLEDOG, start, Scheme::Euler);
-    let mut fused = Fused::new(LITTLEDOG, start, FusedParams::LITTLEDOG);
+    let mut models = Estimators::new(LITTLEDOG, start, FusedParams::LITTLEDOG);
     let mut checksum = 0.0;
     // Past the blend into the gait: the steady walking tick is what is measured.
     let warm_up = 100;
@@ -72,17 +65,9 @@ fn walking_ticks(ticks: u64, estimators: &[&str]) -> f64 {
                 .map(|&t| f64::from(t))
                 .sum::<f64>();
             let stance = report.gait.map_or([true; 4], |g| g.stance);
-            let models: [&mut dyn Odometry; 5] = [
-                &mut naive,
-                &mut rolling,
-                &mut kinodynamic,
-                &mut euler,
-                &mut fused,
-            ];
-            for (m, name) in models.into_iter().zip(crate::odometry::ESTIMATORS) {
+            for (m, name) in models.each().into_iter().zip(ESTIMATORS) {
                 if estimators.contains(&name) {
-                    m.command(&report.command.targets);
-                    m.update(&state, stance, now);
+                    feed(m, &state, stance, Some(&report.command.targets));
                     checksum += m.pose().translation.vector.x;
                 }
             }

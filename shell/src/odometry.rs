@@ -14,12 +14,9 @@ use std::path::Path;
 
 use serde::Deserialize;
 use untether_core::kinematics::RobotGeometry;
-use untether_core::odometry::{
-    self, Fused, FusedParams, Kinodynamic, Naive, Odometry, Rolling, Scheme,
-};
+use untether_core::odometry::{self, Estimators, FusedParams};
 use untether_core::protocol::{Command, MocapFrame, State};
 use untether_core::recording::{COMMAND, MOCAP, STATE};
-use untether_core::time::Instant;
 use untether_core::{Isometry3, Real, Vector3};
 
 use crate::record::CONTROLLER;
@@ -235,58 +232,6 @@ fn mocap_pose(frame: &MocapFrame) -> Isometry3 {
         Vector3::new(p[0], p[1], p[2]).into(),
         odometry::from_wxyz(frame.orientation),
     )
-}
-
-/// Every estimator of [`ESTIMATORS`], updated together.
-pub struct Estimators {
-    naive: Naive,
-    rolling: Rolling,
-    kinodynamic: Kinodynamic,
-    kinodynamic_euler: Kinodynamic,
-    fused: Fused,
-}
-
-impl Estimators {
-    /// All of them starting at `start`; the fused filter with the sensor figures
-    /// `fused`.
-    pub fn new(geometry: RobotGeometry, start: Isometry3, fused: FusedParams) -> Self {
-        Estimators {
-            naive: Naive::new(geometry, start),
-            rolling: Rolling::new(geometry, start),
-            kinodynamic: Kinodynamic::new(geometry, start, Scheme::Midpoint),
-            kinodynamic_euler: Kinodynamic::new(geometry, start, Scheme::Euler),
-            fused: Fused::new(geometry, start, fused),
-        }
-    }
-
-    /// Each takes the PD targets the robot executes (if known) and the state.
-    pub fn update(&mut self, state: &State, stance: [bool; 4], targets: Option<&[f32; 12]>) {
-        let now = Instant::from_micros(state.robot_time);
-        let models: [&mut dyn Odometry; ESTIMATORS.len()] = [
-            &mut self.naive,
-            &mut self.rolling,
-            &mut self.kinodynamic,
-            &mut self.kinodynamic_euler,
-            &mut self.fused,
-        ];
-        for m in models {
-            if let Some(targets) = targets {
-                m.command(targets);
-            }
-            m.update(state, stance, now);
-        }
-    }
-
-    /// Their pose estimates, in [`ESTIMATORS`] order.
-    pub fn poses(&self) -> [Isometry3; ESTIMATORS.len()] {
-        [
-            self.naive.pose(),
-            self.rolling.pose(),
-            self.kinodynamic.pose(),
-            self.kinodynamic_euler.pose(),
-            self.fused.pose(),
-        ]
-    }
 }
 
 /// The estimators running beside a live run (`untether run` records their estimates):

@@ -194,14 +194,14 @@ pub fn run(
             }
         };
         // The tick's CPU time is read twice (a system call each); where it went, by
-        // the wall clock (the vDSO's, no system call), only matters when it overran.
+        // the wall clock from `woke` (the vDSO's, no system call), only matters when
+        // it overran.
         let work = cpu_time::ThreadTime::now();
-        let wall = WallClock::now();
         if stop.load(Ordering::Relaxed) {
             break;
         }
 
-        let t_receive = wall.elapsed();
+        let t_receive = woke.elapsed();
         while let Some(state) = link.try_receive()? {
             record(Entry::State(state));
             newest = Some(state);
@@ -235,7 +235,7 @@ pub fn run(
             }
         }
 
-        let t_operator = wall.elapsed();
+        let t_operator = woke.elapsed();
         if let Some(server) = operator.as_deref_mut() {
             while let Some((from, request)) = server.poll()? {
                 let (request_id, outcome) = match &request {
@@ -278,7 +278,7 @@ pub fn run(
             }
         }
 
-        let t_control = wall.elapsed();
+        let t_control = woke.elapsed();
         if let Some(state) = newest.as_ref()
             && let Some(report) = controller.tick(now, state)
         {
@@ -297,7 +297,7 @@ pub fn run(
             });
         }
 
-        let t_status = wall.elapsed();
+        let t_status = woke.elapsed();
         summary.ticks += 1;
         window.ticks += 1;
         summary.behaviour = controller.behaviour();
@@ -333,7 +333,7 @@ pub fn run(
             };
         }
         let work = work.elapsed();
-        let t_end = wall.elapsed();
+        let t_end = woke.elapsed();
         summary.worst_work_us = summary.worst_work_us.max(micros(work));
         summary.total_work_us += micros(work);
         if work > PERIOD {

@@ -24,12 +24,9 @@
 //! | u8 | 1 if PD targets follow (0: none recorded; the 48 bytes are zero) |
 //! | 12 × f32 | the PD targets of the command the robot executed |
 
-use super::{
-    ESTIMATORS, Fused, FusedParams, Kinodynamic, Naive, Odometry, Rolling, Scheme, from_wxyz,
-};
+use super::{ESTIMATORS, Estimators, FusedParams, feed, from_wxyz};
 use crate::kinematics::RobotGeometry;
 use crate::protocol::{Faults, JOINTS, LEGS, State};
-use crate::time::Instant;
 use crate::{Isometry3, Real, Vector3};
 
 /// The excerpt's first four bytes.
@@ -195,40 +192,16 @@ fn decode(bytes: &[u8]) -> Record {
     }
 }
 
-fn replay(excerpt: &Excerpt<'_>, model: &mut dyn Odometry) -> Isometry3 {
-    for record in excerpt.records() {
-        if let Some(targets) = &record.targets {
-            model.command(targets);
-        }
-        let now = Instant::from_micros(record.state.robot_time);
-        model.update(&record.state, record.stance, now);
-    }
-    model.pose()
-}
-
 /// The pose the estimator named `name` (of [`ESTIMATORS`]) ends at after the
 /// excerpt, starting at its start; `None` for an unknown name.
 pub fn final_pose(excerpt: &Excerpt<'_>, geometry: RobotGeometry, name: &str) -> Option<Isometry3> {
-    let start = excerpt.start();
-    let pose = match name {
-        "naive" => replay(excerpt, &mut Naive::new(geometry, start)),
-        "rolling" => replay(excerpt, &mut Rolling::new(geometry, start)),
-        "kinodynamic" => replay(
-            excerpt,
-            &mut Kinodynamic::new(geometry, start, Scheme::Midpoint),
-        ),
-        "kinodynamic_euler" => replay(
-            excerpt,
-            &mut Kinodynamic::new(geometry, start, Scheme::Euler),
-        ),
-        "fused" => replay(
-            excerpt,
-            &mut Fused::new(geometry, start, FusedParams::LITTLEDOG),
-        ),
-        _ => return None,
-    };
-    debug_assert!(ESTIMATORS.contains(&name));
-    Some(pose)
+    let which = ESTIMATORS.iter().position(|n| *n == name)?;
+    let mut estimators = Estimators::new(geometry, excerpt.start(), FusedParams::LITTLEDOG);
+    let model = estimators.each().into_iter().nth(which)?;
+    for record in excerpt.records() {
+        feed(model, &record.state, record.stance, record.targets.as_ref());
+    }
+    Some(model.pose())
 }
 
 #[cfg(test)]

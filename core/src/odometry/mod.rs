@@ -45,6 +45,74 @@ pub const ESTIMATORS: [&str; 5] = [
     "fused",
 ];
 
+/// Every estimator of [`ESTIMATORS`], in that order, to be run side by side.
+#[derive(Clone, Copy, Debug)]
+pub struct Estimators {
+    naive: Naive,
+    rolling: Rolling,
+    kinodynamic: Kinodynamic,
+    kinodynamic_euler: Kinodynamic,
+    fused: Fused,
+}
+
+impl Estimators {
+    /// All of them starting at `start`, the fused filter with the sensor figures
+    /// `fused`.
+    pub fn new(geometry: RobotGeometry, start: Isometry3, fused: FusedParams) -> Self {
+        Estimators {
+            naive: Naive::new(geometry, start),
+            rolling: Rolling::new(geometry, start),
+            kinodynamic: Kinodynamic::new(geometry, start, Scheme::Midpoint),
+            kinodynamic_euler: Kinodynamic::new(geometry, start, Scheme::Euler),
+            fused: Fused::new(geometry, start, fused),
+        }
+    }
+
+    /// Each of them, in [`ESTIMATORS`] order.
+    pub fn each(&mut self) -> [&mut dyn Odometry; ESTIMATORS.len()] {
+        [
+            &mut self.naive,
+            &mut self.rolling,
+            &mut self.kinodynamic,
+            &mut self.kinodynamic_euler,
+            &mut self.fused,
+        ]
+    }
+
+    /// Every one takes a state ([`feed`]).
+    pub fn update(&mut self, state: &State, stance: [bool; LEGS], targets: Option<&[f32; JOINTS]>) {
+        for model in self.each() {
+            feed(model, state, stance, targets);
+        }
+    }
+
+    /// Their pose estimates, in [`ESTIMATORS`] order.
+    pub fn poses(&self) -> [Isometry3; ESTIMATORS.len()] {
+        [
+            self.naive.pose(),
+            self.rolling.pose(),
+            self.kinodynamic.pose(),
+            self.kinodynamic_euler.pose(),
+            self.fused.pose(),
+        ]
+    }
+}
+
+/// Hands `model` a state as recordings and the loop have it: the PD targets of the
+/// command it echoes, if known, then the state with its stance set, stamped with
+/// the robot's clock.
+pub fn feed(
+    model: &mut dyn Odometry,
+    state: &State,
+    stance: [bool; LEGS],
+    targets: Option<&[f32; JOINTS]>,
+) {
+    if let Some(targets) = targets {
+        model.command(targets);
+    }
+    model.update(state, stance, Instant::from_micros(state.robot_time));
+}
+
 /// A 6×6 covariance: rotation (rad, as a rotation vector) then position (m).
 pub type Covariance = nalgebra::Matrix6<Real>;
 
