@@ -84,7 +84,7 @@ enum Command {
 
 #[derive(Subcommand)]
 enum OdometryAction {
-    /// Replay a run through every estimator from the gait's start, judged by its
+    /// Replay a run through every estimator from its first state, judged by its
     /// motion capture, and print each one's error: a recording of `untether run`
     /// (with --mocap), or a fresh lock-step run on the HIL.
     Eval(EvalArgs),

@@ -6,8 +6,10 @@
 //! (`/controller`, matched by the state's `robot_time`), and the motion-capture
 //! frames (`/mocap`) that serve as the truth, as they did for the thesis. Both are
 //! stamped with the onboard computer's clock (log time), which lines the truth up
-//! with the states. The evaluation starts where the gait starts, each estimator at
-//! the motion-capture pose there, and runs to the end of the recording.
+//! with the states. The estimators start at the recording's first state, at the
+//! motion-capture pose then, and run to its end, as the live ones of `untether run`
+//! do: the stand before the walk is part of the run (the fused filter measures its
+//! attitude filter's drift there). The distance counts from the gait's start.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -345,7 +347,7 @@ pub struct Evaluation {
     pub distance_m: f64,
     /// Each estimator's position error at the end, m, in [`ESTIMATORS`] order.
     pub final_error_m: [f64; ESTIMATORS.len()],
-    /// Seconds since the gait started, and each estimator's position error then.
+    /// Seconds since the first state, and each estimator's position error then.
     pub series: Vec<(f64, [f64; ESTIMATORS.len()])>,
 }
 
@@ -374,15 +376,15 @@ impl Evaluation {
     }
 }
 
-/// Replays `replay` through every estimator from the gait's start, the fused
-/// filter with the sensor figures `fused`.
+/// Replays `replay` through every estimator from its first state, the fused filter
+/// with the sensor figures `fused`.
 pub fn evaluate(
     replay: &Replay,
     geometry: RobotGeometry,
     fused: FusedParams,
     path: &Path,
 ) -> Result<Evaluation, EvalError> {
-    let start = replay
+    let walked = replay
         .samples
         .iter()
         .position(|s| s.cycle.is_some())
@@ -390,11 +392,11 @@ pub fn evaluate(
             path: path.display().to_string(),
             what: "the controller never walked (no gait cycle in /controller)".into(),
         })?;
-    let samples = &replay.samples[start..];
+    let samples = &replay.samples;
     let origin = replay.truth_at(samples[0].at_ns);
     let mut estimators = Estimators::new(geometry, origin, fused);
     let mut series = Vec::with_capacity(samples.len());
-    let mut cycle_starts = vec![origin.translation.vector];
+    let mut cycle_starts = Vec::new();
     let mut errors = [0.0; ESTIMATORS.len()];
     for (k, s) in samples.iter().enumerate() {
         estimators.update(&s.state, s.stance, s.targets.as_ref());
@@ -404,7 +406,7 @@ pub fn evaluate(
             .map(|pose| (pose.translation.vector - truth).norm());
         let t = (s.at_ns - samples[0].at_ns) as f64 * 1e-9;
         series.push((t, errors));
-        if k > 0 && s.cycle != samples[k - 1].cycle && s.cycle.is_some() {
+        if k == walked || (k > walked && s.cycle != samples[k - 1].cycle && s.cycle.is_some()) {
             cycle_starts.push(truth);
         }
     }
@@ -518,7 +520,7 @@ pub fn plot(evaluation: &Evaluation, path: &Path, title: &str) -> Result<(), Eva
         .map_err(|e| fail(e.to_string()))?;
     chart
         .configure_mesh()
-        .x_desc("time since the gait started, s")
+        .x_desc("time since the run started, s")
         .y_desc("position error, m")
         .label_style(("sans-serif", 15))
         .draw()

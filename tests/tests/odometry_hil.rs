@@ -44,11 +44,13 @@ fn rolling_contact_beats_the_naive_model_over_forty_crawl_steps() {
     let mut sim = Simulation::new(&shipped_scenario("flat.toml"), 1);
     let ticks = crawl(&mut sim, &Config::default(), 2.0, 40);
     assert!(ticks.iter().all(|t| t.truth.upright()), "fell");
-    // From the gait's start (the stand before it settles the feet), at the truth.
+    // From the first tick, at the truth, as `untether odometry eval` replays a run
+    // (the stand before the walk is where the fused filter measures its attitude
+    // filter's drift); the distance from the gait's start.
     let walk = ticks.iter().position(|t| t.cycle.is_some()).unwrap();
-    let ticks = &ticks[walk..];
+    let distance = distance(&ticks[walk..]);
+    let ticks = &ticks[..];
     let start = ticks[0].truth.body;
-    let distance = distance(ticks);
     let naive = replay(ticks, &mut Naive::new(LITTLEDOG, start));
     let rolling = replay(ticks, &mut Rolling::new(LITTLEDOG, start));
     let kino = replay(

@@ -25,9 +25,10 @@
 //!   same gear error, which the difference cancels, while one inside its band or
 //!   changing sides adds the band's uncertainty to its velocity's variance.
 //! - **Attitude**: the robot's own attitude filter (aligned to the start pose)
-//!   measures the orientation error with its tilt noise, its slow yaw drift taken
-//!   as noise; without it the legs' apparent rotation (feet that roll unevenly)
-//!   walks the yaw gyro bias away.
+//!   measures the orientation error with its tilt noise; its slow yaw drift is
+//!   measured whenever the robot stands still ([`YawDrift`]) and taken out, and what
+//!   is left counts as noise. Without it the legs' apparent rotation (feet that roll
+//!   unevenly) walks the yaw gyro bias away.
 //! - **Contact**: the gait's stance set, weighed by the foot force: a planted foot
 //!   whose force reads below [`FusedParams::contact_force`] counts with probability
 //!   [`FusedParams::unloaded_probability`], and its covariance grows by 1/p.
@@ -42,7 +43,7 @@
 //!   the filter lets its velocity go and takes the next feet ungated
 //!   ([`Fused::recoveries`] counts it), rather than run away on the IMU for good.
 
-use super::{Covariance, Odometry, rolling_constraint};
+use super::{Covariance, Odometry, YawDrift, rolling_constraint};
 use crate::kinematics::{Leg, RobotGeometry};
 use crate::protocol::{JOINTS, LEGS, State};
 use crate::time::Instant;
@@ -98,9 +99,15 @@ pub struct FusedParams {
     pub creep_speed: Real,
     /// Roll and pitch noise of the robot's attitude filter per sample, rad.
     pub attitude_tilt_noise: Real,
-    /// Yaw noise of the robot's attitude filter per sample, rad: its slow drift
-    /// taken as noise.
+    /// Yaw noise of the robot's attitude filter per sample, rad: what is left of its
+    /// slow drift once the drift rate measured standing still is taken out.
     pub attitude_yaw_noise: Real,
+    /// The robot stands still while every joint stays this close to where it was
+    /// when the four feet were planted, rad ([`YawDrift`]).
+    pub still_tolerance: Real,
+    /// A still spell measures the attitude filter's drift once it has lasted this
+    /// long, s.
+    pub still_time: Real,
 }
 
 impl FusedParams {
@@ -127,6 +134,10 @@ impl FusedParams {
         creep_speed: 0.003,
         attitude_tilt_noise: 0.1 * core::f64::consts::PI as Real / 180.0,
         attitude_yaw_noise: 0.005,
+        // 0.11°: a standing robot's encoders stay within a count or two of 0.01°; a
+        // landing or a weight shift moves them by degrees.
+        still_tolerance: 0.002,
+        still_time: 0.5,
     };
 }
 
@@ -146,8 +157,11 @@ pub struct Fused {
     last: Option<([Real; 12], [i8; 12], Instant)>,
     /// The PD targets in force ([`Odometry::command`]).
     targets: Option<[Real; 12]>,
-    /// Turns the attitude filter's orientation into this filter's world frame.
-    imu_to_world: Option<UnitQuaternion>,
+    /// Turns the attitude filter's orientation into this filter's world frame, as
+    /// of when it was aligned.
+    imu_to_world: Option<(UnitQuaternion, Instant)>,
+    /// The attitude filter's yaw drift, measured while standing still.
+    drift: YawDrift,
     rejected: u64,
     /// Ticks in a row with feet planted and every one of them gated out.
     locked_out: u32,
@@ -184,6 +198,7 @@ impl Fused {
             last: None,
             targets: None,
             imu_to_world: None,
+            drift: YawDrift::new(params.still_tolerance, params.still_time),
             rejected: 0,
             locked_out: 0,
             recoveries: 0,
@@ -207,6 +222,12 @@ impl Fused {
     /// The estimated velocity, world frame, m/s.
     pub fn velocity(&self) -> Vector3 {
         self.v
+    }
+
+    /// The attitude filter's yaw drift rate measured so far while standing still,
+    /// rad/s ([`YawDrift`]).
+    pub fn attitude_drift(&self) -> Real {
+        self.last.map_or(0.0, |(_, _, now)| self.drift.rate(now))
     }
 
     /// The estimated gyro bias, rad/s.
@@ -361,6 +382,8 @@ impl Odometry for Fused {
 
     fn update(&mut self, state: &State, stance: [bool; LEGS], now: Instant) {
         let pr = self.params;
+        let attitude = super::imu_orientation(state);
+        self.drift.update(state, stance, &attitude, now);
         let (q, load) = self.joint_angles(state);
         let Some((before, load_before, then)) = self.last.replace((q, load, now)) else {
             return;
@@ -372,12 +395,15 @@ impl Odometry for Fused {
         let gyro = Vector3::from(state.angular_rate.map(|v| v as Real));
         let accel = Vector3::from(state.linear_acceleration.map(|v| v as Real));
         self.propagate(gyro, accel, dt);
-        let attitude = super::imu_orientation(state);
         let start = self.r;
-        let imu_to_world = *self
+        let (imu_to_world, aligned) = *self
             .imu_to_world
-            .get_or_insert_with(|| super::attitude_alignment(&start, &attitude));
-        self.correct_attitude(imu_to_world * attitude);
+            .get_or_insert_with(|| (super::attitude_alignment(&start, &attitude), now));
+        // The drift since the alignment, about the vertical, taken back out.
+        let since = now.checked_since(aligned).map_or(0.0, |d| d.secs());
+        let undrift =
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -self.drift.rate(now) * since);
+        self.correct_attitude(undrift * imu_to_world * attitude);
 
         let dq: [Real; 12] = core::array::from_fn(|j| (q[j] - before[j]) / dt);
         // Each joint velocity's variance: the two angles' errors, except that a joint

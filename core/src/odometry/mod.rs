@@ -23,9 +23,11 @@
 //!   rolling-contact velocity, with derived covariances, contact weighting by foot
 //!   force, a slip gate and gyro and accelerometer biases.
 
+mod drift;
 pub mod excerpt;
 mod fused;
 
+pub use drift::YawDrift;
 pub use fused::{Fused, FusedParams};
 
 use crate::kinematics::{Leg, RobotGeometry};
@@ -589,7 +591,7 @@ mod tests {
 
     /// A state whose encoders read the joint angles that put each foot centre at
     /// `feet` (world) with the body at `body`, and whose IMU reads `body`'s rotation.
-    fn state_for(body: &Isometry3, feet: &[Vector3; LEGS]) -> State {
+    pub(super) fn state_for(body: &Isometry3, feet: &[Vector3; LEGS]) -> State {
         let mut joint_angles = [0.0f32; JOINTS];
         for leg in Leg::ALL {
             let local = body
@@ -617,7 +619,7 @@ mod tests {
     }
 
     /// The stance feet's centres under a body at the origin, 15 cm up.
-    fn standing() -> (Isometry3, [Vector3; LEGS]) {
+    pub(super) fn standing() -> (Isometry3, [Vector3; LEGS]) {
         let body = Isometry3::translation(0.0, 0.0, 0.15);
         let feet = Leg::ALL.map(|leg| {
             let hip = LITTLEDOG.leg(leg).hip_roll_origin;
@@ -831,6 +833,38 @@ mod tests {
         assert!(bias_error < 1e-3, "{:?}", model.gyro_bias());
         assert!(model.pose().rotation.angle_to(&start.rotation) < 2e-3);
         assert!(model.covariance().is_some());
+    }
+
+    /// Standing a minute while the robot's attitude filter turns away at 1°/min:
+    /// the fused filter measures that drift (the legs say the body is still) and
+    /// keeps the body's heading; a filter that never counts a still spell follows the
+    /// attitude filter away.
+    #[test]
+    fn the_fused_filter_takes_the_attitude_filters_yaw_drift_out() {
+        let (start, feet) = standing();
+        let rate = (1.0 as Real).to_radians() / 60.0;
+        let heading_after_a_minute = |params: FusedParams| {
+            let mut model = Fused::new(LITTLEDOG, start, params);
+            let mut state = state_for(&start, &feet);
+            for k in 0..6000 {
+                let drift =
+                    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rate * k as Real * 0.01);
+                let q = (drift * start.rotation).quaternion().coords;
+                state.orientation = [q.w as f32, q.x as f32, q.y as f32, q.z as f32];
+                model.update(&state, [true; 4], Instant::from_micros(10_000 * k));
+            }
+            model.pose().rotation.angle_to(&start.rotation).to_degrees()
+        };
+        let measured = heading_after_a_minute(FusedParams::LITTLEDOG);
+        let never_still = heading_after_a_minute(FusedParams {
+            still_time: Real::INFINITY,
+            ..FusedParams::LITTLEDOG
+        });
+        std::eprintln!(
+            "heading off after a minute: {measured:.3}° measured, {never_still:.3}° not"
+        );
+        assert!(measured < 0.05, "{measured}");
+        assert!(never_still > 0.7, "{never_still}");
     }
 
     /// A standing robot whose knees' PD targets sweep across the joints (the motors
