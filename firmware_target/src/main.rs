@@ -432,10 +432,14 @@ fn odometry_eval(args: &EvalArgs) -> Result<ExitCode> {
         let drift = evaluation.drift_percent();
         for (i, name) in odometry::ESTIMATORS.iter().enumerate() {
             println!(
-                "  {name:<18} {:.3} m ({:.2} % of the distance)",
-                evaluation.final_error_m[i], drift[i]
+                "  {name:<18} {:.3} m ({:.2} % of the distance), heading {:+.2}°",
+                evaluation.final_error_m[i], drift[i], evaluation.final_heading_deg[i]
             );
         }
+        println!(
+            "  the attitude filter's yaw drift, measured standing still: {:+.3}°/min",
+            evaluation.attitude_drift.to_degrees() * 60.0
+        );
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -19,7 +19,7 @@ use untether_core::kinematics::RobotGeometry;
 use untether_core::odometry::{self, Estimators, FusedParams};
 use untether_core::protocol::{Command, MocapFrame, State};
 use untether_core::recording::{COMMAND, MOCAP, STATE};
-use untether_core::{Isometry3, Real, Vector3};
+use untether_core::{Isometry3, Real, UnitQuaternion, Vector3};
 
 use crate::record::CONTROLLER;
 
@@ -347,6 +347,12 @@ pub struct Evaluation {
     pub distance_m: f64,
     /// Each estimator's position error at the end, m, in [`ESTIMATORS`] order.
     pub final_error_m: [f64; ESTIMATORS.len()],
+    /// Each estimator's heading error at the end (its yaw less the truth's, wrapped),
+    /// degrees, in [`ESTIMATORS`] order.
+    pub final_heading_deg: [f64; ESTIMATORS.len()],
+    /// The attitude filter's yaw drift the fused filter measured standing still,
+    /// rad/s.
+    pub attitude_drift: f64,
     /// Seconds since the first state, and each estimator's position error then.
     pub series: Vec<(f64, [f64; ESTIMATORS.len()])>,
 }
@@ -416,12 +422,26 @@ pub fn evaluate(
         .vector;
     cycle_starts.push(end);
     let distance_m = cycle_starts.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
+    let truth = replay.truth_at(samples[samples.len() - 1].at_ns).rotation;
+    let final_heading_deg = estimators
+        .poses()
+        .map(|pose| heading_error_deg(&truth, &pose.rotation));
     Ok(Evaluation {
         steps: replay.cycles,
         distance_m,
         final_error_m: errors,
+        final_heading_deg,
+        attitude_drift: estimators.fused().attitude_drift(),
         series,
     })
+}
+
+/// How far `estimate` is turned from `truth` about the world's vertical, degrees
+/// (positive: to the left).
+fn heading_error_deg(truth: &UnitQuaternion, estimate: &UnitQuaternion) -> f64 {
+    // The difference as a rotation vector in the world frame; its vertical part.
+    let turn = truth * (truth.inverse() * estimate).scaled_axis();
+    turn.z.to_degrees()
 }
 
 /// Cuts `ticks` states from `replay`, starting `from_s` seconds after the gait
@@ -561,6 +581,15 @@ mod tests {
             position: [x, 0.0, 0.15],
             orientation: [c, 0.0, 0.0, s],
         }
+    }
+
+    #[test]
+    fn the_heading_error_is_the_turn_about_the_vertical() {
+        let truth = UnitQuaternion::from_euler_angles(0.1, -0.05, 1.0);
+        let left = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 2f64.to_radians()) * truth;
+        assert!((heading_error_deg(&truth, &left) - 2.0).abs() < 1e-9);
+        let tilted = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.05) * truth;
+        assert!(heading_error_deg(&truth, &tilted).abs() < 1e-9);
     }
 
     #[test]

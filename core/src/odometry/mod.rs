@@ -88,6 +88,11 @@ impl Estimators {
         }
     }
 
+    /// The fused filter, for what only it keeps (biases, the attitude filter's drift).
+    pub fn fused(&self) -> &Fused {
+        &self.fused
+    }
+
     /// Their pose estimates, in [`ESTIMATORS`] order.
     pub fn poses(&self) -> [Isometry3; ESTIMATORS.len()] {
         [
