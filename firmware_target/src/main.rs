@@ -19,7 +19,7 @@ use tracing_subscriber::util::SubscriberInitExt;
 use untether_core::kinematics::LITTLEDOG;
 use untether_core::odometry::FusedParams;
 use untether_core::protocol::{BehaviourRequest, Gait, Message, Outcome, StatusQuery};
-use untether_shell::config::Config;
+use untether_shell::config::{self, Config};
 use untether_shell::link::{MocapLink, RobotLink, UdpRobotLink};
 use untether_shell::odometry;
 use untether_shell::operator::{self, OperatorServer};
@@ -302,7 +302,11 @@ fn run(args: &RunArgs) -> Result<ExitCode> {
             Recorder::create(
                 path,
                 concat!("untether ", env!("CARGO_PKG_VERSION")),
-                Some(odometry::Live::new(LITTLEDOG, args.mocap_body)),
+                Some(odometry::Live::new(
+                    LITTLEDOG,
+                    config.odometry.fused(),
+                    args.mocap_body,
+                )),
             )
             .context("--record")
         })
@@ -389,13 +393,13 @@ fn run(args: &RunArgs) -> Result<ExitCode> {
 }
 
 fn odometry_eval(args: &EvalArgs) -> Result<ExitCode> {
-    let mut fused = FusedParams::LITTLEDOG;
-    if let Some(deg) = args.backlash_deg {
-        if !(deg.is_finite() && (0.0..=10.0).contains(&deg)) {
-            bail!("--backlash-deg {deg}: the gears' dead band in degrees, 0 to 10");
+    let fused = match args.backlash_deg {
+        Some(deg) if !(deg.is_finite() && (0.0..=10.0).contains(&deg)) => {
+            bail!("--backlash-deg {deg}: the gears' dead band in degrees, 0 to 10")
         }
-        fused.backlash_half_band = (deg / 2.0).to_radians();
-    }
+        Some(deg) => config::Odometry { backlash_deg: deg }.fused(),
+        None => FusedParams::LITTLEDOG,
+    };
     let log = match (&args.log, &args.scenario) {
         (Some(log), _) => log.clone(),
         (None, Some(scenario)) => walk_on_the_hil(scenario, args)?,

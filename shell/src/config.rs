@@ -6,6 +6,7 @@ use std::path::Path;
 
 use serde::Deserialize;
 use untether_core::gait::{GaitField, GaitParams};
+use untether_core::odometry::FusedParams;
 use untether_core::protocol::PdGains;
 use untether_core::safety::SafetyLimits;
 
@@ -163,6 +164,7 @@ struct ConfigFile {
     safety: Safety,
     link: Link,
     operator: Operator,
+    odometry: Odometry,
 }
 
 impl Gait {
@@ -255,6 +257,30 @@ impl Default for Operator {
     }
 }
 
+/// `[odometry]`: the live estimators' figures for this robot.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Odometry {
+    /// The gears' backlash, the whole dead band, degrees (LittleDog's are 1–3°).
+    pub backlash_deg: f64,
+}
+
+impl Default for Odometry {
+    fn default() -> Self {
+        Odometry { backlash_deg: 2.0 }
+    }
+}
+
+impl Odometry {
+    /// The fused filter's noise model with this robot's backlash.
+    pub fn fused(&self) -> FusedParams {
+        FusedParams {
+            backlash_half_band: (self.backlash_deg / 2.0).to_radians(),
+            ..FusedParams::LITTLEDOG
+        }
+    }
+}
+
 /// The whole configuration.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Config {
@@ -274,6 +300,8 @@ pub struct Config {
     pub link: Link,
     /// Operator messages.
     pub operator: Operator,
+    /// The live odometry.
+    pub odometry: Odometry,
 }
 
 impl Default for Config {
@@ -293,6 +321,7 @@ impl Default for Config {
             safety: Safety::default(),
             link: Link::default(),
             operator: Operator::default(),
+            odometry: Odometry::default(),
         }
     }
 }
@@ -323,6 +352,7 @@ impl Config {
             safety: file.safety,
             link: file.link,
             operator: file.operator,
+            odometry: file.odometry,
         };
         config.validate(origin)?;
         Ok(config)
@@ -391,6 +421,12 @@ impl Config {
             0.1,
             600.0,
         )?;
+        range(
+            "odometry.backlash_deg",
+            self.odometry.backlash_deg,
+            0.0,
+            10.0,
+        )?;
         Ok(())
     }
 
@@ -432,5 +468,23 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("fal_tilt"), "{e}");
+    }
+
+    #[test]
+    fn the_robots_backlash_reaches_the_live_fused_filter() {
+        let config = Config::parse("[odometry]\nbacklash_deg = 3\n", "t.toml").unwrap();
+        let half_band = config.odometry.fused().backlash_half_band;
+        assert!(
+            (half_band - 1.5f64.to_radians()).abs() < 1e-12,
+            "{half_band}"
+        );
+        assert_eq!(Config::default().odometry.fused(), FusedParams::LITTLEDOG);
+        let e = Config::parse("[odometry]\nbacklash_deg = 12\n", "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("odometry.backlash_deg: must be in [0, 10], got 12"),
+            "{e}"
+        );
     }
 }

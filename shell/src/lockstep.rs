@@ -145,7 +145,7 @@ pub fn walk(walk: &Walk<'_>) -> Result<(), WalkError> {
     let mut recorder = Recorder::create(
         walk.record,
         concat!("untether ", env!("CARGO_PKG_VERSION")),
-        Some(Live::new(LITTLEDOG, 1)),
+        Some(Live::new(LITTLEDOG, config.odometry.fused(), 1)),
     )
     .map_err(|source| WalkError::Io {
         what: "recording",

@@ -244,6 +244,7 @@ fn mocap_pose(frame: &MocapFrame) -> Isometry3 {
 /// of the command it echoes.
 pub struct Live {
     geometry: RobotGeometry,
+    fused: FusedParams,
     body_id: u16,
     estimators: Option<Estimators>,
     /// The newest state, until a tick answers it or a newer one arrives.
@@ -262,10 +263,12 @@ pub type Estimates = (u64, u64, [Isometry3; ESTIMATORS.len()]);
 impl Live {
     /// Estimators that start at the first state: at the motion capture's pose of
     /// `body_id` if a frame has arrived by then, else level above the world origin,
-    /// heading along x, at the height the legs hold the body.
-    pub fn new(geometry: RobotGeometry, body_id: u16) -> Self {
+    /// heading along x, at the height the legs hold the body; the fused filter with
+    /// the noise model `fused` (the configuration's, [`crate::config::Odometry::fused`]).
+    pub fn new(geometry: RobotGeometry, fused: FusedParams, body_id: u16) -> Self {
         Live {
             geometry,
+            fused,
             body_id,
             estimators: None,
             pending: None,
@@ -304,12 +307,12 @@ impl Live {
     }
 
     fn estimate(&mut self, at_ns: u64, state: &State) -> Estimates {
-        let (geometry, mocap) = (self.geometry, self.mocap);
+        let (geometry, fused, mocap) = (self.geometry, self.fused, self.mocap);
         let estimators = self.estimators.get_or_insert_with(|| {
             Estimators::new(
                 geometry,
                 mocap.unwrap_or_else(|| level_start(&geometry, state)),
-                FusedParams::LITTLEDOG,
+                fused,
             )
         });
         let slot = state.command_echo as usize % self.commands.len();
@@ -624,7 +627,11 @@ mod tests {
             s.command_echo = command.sequence;
             s
         };
-        let mut live = Live::new(untether_core::kinematics::LITTLEDOG, 1);
+        let mut live = Live::new(
+            untether_core::kinematics::LITTLEDOG,
+            FusedParams::LITTLEDOG,
+            1,
+        );
         live.mocap(&frame(1.5, 0.3));
         live.command(&command);
         let mut seen = Vec::new();

@@ -602,7 +602,11 @@ mod tests {
         let mut recorder = Recorder::create(
             &path,
             "test",
-            Some(Live::new(untether_core::kinematics::LITTLEDOG, 1)),
+            Some(Live::new(
+                untether_core::kinematics::LITTLEDOG,
+                untether_core::odometry::FusedParams::LITTLEDOG,
+                1,
+            )),
         )
         .unwrap();
         let Message::State(state) = golden::EXAMPLES[2].message else {
