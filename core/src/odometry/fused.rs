@@ -31,7 +31,10 @@
 //!   unevenly) walks the yaw gyro bias away.
 //! - **Contact**: the gait's stance set, weighed by the foot force: a planted foot
 //!   whose force reads below [`FusedParams::contact_force`] counts with probability
-//!   [`FusedParams::unloaded_probability`], and its covariance grows by 1/p.
+//!   [`FusedParams::unloaded_probability`], and its covariance grows by 1/p. The
+//!   force sensors drift (LittleDog's by newtons a minute, as much as a foot's
+//!   load): each one's offset is what it reads in the air, averaged over its swings
+//!   ([`FusedParams::force_zero_time`]), and is taken off before the comparison.
 //! - **Slip**: a foot whose innovation's Mahalanobis distance exceeds the χ²(3)
 //!   gate is not used that tick (counted: [`Fused::rejected`]). A foot that creeps
 //!   (millimetres a stance, too slowly for the gate at any one sample) shows in its
@@ -88,6 +91,9 @@ pub struct FusedParams {
     pub contact_force: Real,
     /// The contact probability of a planted foot reading below that force.
     pub unloaded_probability: Real,
+    /// The time constant over which a foot force sensor's offset is averaged from
+    /// what it reads while its foot swings, s.
+    pub force_zero_time: Real,
     /// Mahalanobis gate of a leg measurement (χ²(3) at 99.9 %: 16.27).
     pub gate: Real,
     /// The time over which a planted foot's innovations are averaged to find a
@@ -126,6 +132,8 @@ impl FusedParams {
         foot_speed_noise: 0.01,
         contact_force: 1.0,
         unloaded_probability: 0.3,
+        // A swing lasts 0.36 s (the crawl's); the sensors drift up to 7.5 N/min.
+        force_zero_time: 0.3,
         gate: 16.27,
         // Chosen on the flat floor's seeds 6–8, which the evaluation (seeds 1–5)
         // does not use: 3 mm/s took their mean final error from 7.9 to 6.2 cm
@@ -169,6 +177,8 @@ pub struct Fused {
     recoveries: u64,
     /// Each planted foot's innovation, averaged over [`FusedParams::creep_time`].
     creep: [Vector3; LEGS],
+    /// Each foot force sensor's offset, N: its reading in the air, averaged.
+    force_offset: [Real; LEGS],
 }
 
 impl Fused {
@@ -203,6 +213,7 @@ impl Fused {
             locked_out: 0,
             recoveries: 0,
             creep: [Vector3::zeros(); LEGS],
+            force_offset: [0.0; LEGS],
         }
     }
 
@@ -228,6 +239,11 @@ impl Fused {
     /// rad/s ([`YawDrift`]).
     pub fn attitude_drift(&self) -> Real {
         self.last.map_or(0.0, |(_, _, now)| self.drift.rate(now))
+    }
+
+    /// Each foot force sensor's offset as its swings have shown it, N.
+    pub fn force_offsets(&self) -> [Real; LEGS] {
+        self.force_offset
     }
 
     /// The estimated gyro bias, rad/s.
@@ -459,6 +475,10 @@ impl Odometry for Fused {
             let i = leg.index();
             if !stance[i] {
                 self.creep[i] = Vector3::zeros();
+                // In the air the foot carries nothing: the reading is the offset.
+                let zero = (dt / pr.force_zero_time).min(1.0);
+                let offset = &mut self.force_offset[i];
+                *offset += (state.foot_forces[i] as Real - *offset) * zero;
                 continue;
             }
             let c = rolling_constraint(&self.geometry, leg, &q, &dq, normal);
@@ -472,7 +492,7 @@ impl Odometry for Fused {
             let mut noise = c.jacobian * joints * c.jacobian.transpose()
                 + lx * lx.transpose() * sigma_gyro2
                 + Matrix3::identity() * (pr.foot_speed_noise * pr.foot_speed_noise);
-            if (state.foot_forces[i] as Real) < pr.contact_force {
+            if (state.foot_forces[i] as Real) - self.force_offset[i] < pr.contact_force {
                 noise /= pr.unloaded_probability;
             }
             // The innovation joins the foot's average; the noise grows by

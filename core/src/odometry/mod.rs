@@ -840,6 +840,29 @@ mod tests {
         assert!(model.covariance().is_some());
     }
 
+    /// A foot force sensor that has drifted by −10 N reads that in the air: after a
+    /// few swings the fused filter holds that offset (and takes it off the foot's
+    /// readings in stance), the sensors that did not drift stay at zero.
+    #[test]
+    fn the_fused_filter_zeroes_a_drifting_foot_force_sensor_in_swing() {
+        let (start, feet) = standing();
+        let mut model = Fused::new(LITTLEDOG, start, FusedParams::LITTLEDOG);
+        let mut state = state_for(&start, &feet);
+        for k in 0..400 {
+            // FR swings for 0.4 s of every second, reading its −10 N offset.
+            let swinging = k % 100 < 40;
+            state.foot_forces = [7.0, if swinging { -10.0 } else { -3.0 }, 7.0, 7.0];
+            model.update(
+                &state,
+                [true, !swinging, true, true],
+                Instant::from_micros(10_000 * k),
+            );
+        }
+        let offsets = model.force_offsets();
+        assert!((offsets[1] + 10.0).abs() < 0.5, "{offsets:?}");
+        assert_eq!([offsets[0], offsets[2], offsets[3]], [0.0; 3]);
+    }
+
     /// Standing a minute while the robot's attitude filter turns away at 1°/min:
     /// the fused filter measures that drift (the legs say the body is still) and
     /// keeps the body's heading; a filter that never counts a still spell follows the
