@@ -393,9 +393,10 @@ fn run(args: &RunArgs) -> Result<ExitCode> {
 }
 
 fn odometry_eval(args: &EvalArgs) -> Result<ExitCode> {
+    let [low, high] = config::Odometry::BACKLASH_DEG;
     let fused = match args.backlash_deg {
-        Some(deg) if !(deg.is_finite() && (0.0..=10.0).contains(&deg)) => {
-            bail!("--backlash-deg {deg}: the gears' dead band in degrees, 0 to 10")
+        Some(deg) if !(deg.is_finite() && (low..=high).contains(&deg)) => {
+            bail!("--backlash-deg {deg}: the gears' dead band in degrees, {low} to {high}")
         }
         Some(deg) => config::Odometry { backlash_deg: deg }.fused(),
         None => FusedParams::LITTLEDOG,

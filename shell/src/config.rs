@@ -272,6 +272,10 @@ impl Default for Odometry {
 }
 
 impl Odometry {
+    /// The range `backlash_deg` must lie in, degrees (the configuration's and
+    /// `untether odometry eval --backlash-deg`'s).
+    pub const BACKLASH_DEG: [f64; 2] = [0.0, 10.0];
+
     /// The fused filter's noise model with this robot's backlash.
     pub fn fused(&self) -> FusedParams {
         FusedParams {
@@ -421,11 +425,12 @@ impl Config {
             0.1,
             600.0,
         )?;
+        let [low, high] = Odometry::BACKLASH_DEG;
         range(
             "odometry.backlash_deg",
             self.odometry.backlash_deg,
-            0.0,
-            10.0,
+            low,
+            high,
         )?;
         Ok(())
     }

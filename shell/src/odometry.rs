@@ -419,16 +419,12 @@ pub fn evaluate(
             cycle_starts.push(truth);
         }
     }
-    let end = replay
-        .truth_at(samples[samples.len() - 1].at_ns)
-        .translation
-        .vector;
-    cycle_starts.push(end);
+    let end = replay.truth_at(samples[samples.len() - 1].at_ns);
+    cycle_starts.push(end.translation.vector);
     let distance_m = cycle_starts.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
-    let truth = replay.truth_at(samples[samples.len() - 1].at_ns).rotation;
     let final_heading_deg = estimators
         .poses()
-        .map(|pose| heading_error_deg(&truth, &pose.rotation));
+        .map(|pose| heading_error_deg(&end.rotation, &pose.rotation));
     Ok(Evaluation {
         steps: replay.cycles,
         distance_m,

@@ -49,20 +49,19 @@ fn rolling_contact_beats_the_naive_model_over_forty_crawl_steps() {
     // filter's drift); the distance from the gait's start.
     let walk = ticks.iter().position(|t| t.cycle.is_some()).unwrap();
     let distance = distance(&ticks[walk..]);
-    let ticks = &ticks[..];
     let start = ticks[0].truth.body;
-    let naive = replay(ticks, &mut Naive::new(LITTLEDOG, start));
-    let rolling = replay(ticks, &mut Rolling::new(LITTLEDOG, start));
+    let naive = replay(&ticks, &mut Naive::new(LITTLEDOG, start));
+    let rolling = replay(&ticks, &mut Rolling::new(LITTLEDOG, start));
     let kino = replay(
-        ticks,
+        &ticks,
         &mut Kinodynamic::new(LITTLEDOG, start, Scheme::Midpoint),
     );
     let euler = replay(
-        ticks,
+        &ticks,
         &mut Kinodynamic::new(LITTLEDOG, start, Scheme::Euler),
     );
     let fused = replay(
-        ticks,
+        &ticks,
         &mut Fused::new(LITTLEDOG, start, FusedParams::LITTLEDOG),
     );
     eprintln!(
