@@ -70,9 +70,13 @@ fn serves_the_robot_link_and_the_mocap_stream_at_the_addresses_it_prints() {
     });
     let hello = protocol::encode(&hello, &mut buffer).unwrap().to_vec();
     let (mut answered, mut states, mut frames) = (false, 0, std::collections::BTreeSet::new());
-    let deadline = Instant::now() + Duration::from_secs(2);
+    // Listen for as long as the HIL runs: its two simulated seconds take longer than
+    // two on the wall when the machine is loaded (a fixed two-second window once
+    // caught only 5 states). The generous deadline only bounds a HIL that hangs.
+    let deadline = Instant::now() + Duration::from_secs(60);
     let mut recv = [0u8; 1024];
-    while Instant::now() < deadline {
+    let mut status = None;
+    while status.is_none() && Instant::now() < deadline {
         onboard.send_to(&hello, robot).unwrap();
         viewer.send_to(&hello, mocap).unwrap();
         while let Ok((n, _)) = onboard.recv_from(&mut recv) {
@@ -87,8 +91,15 @@ fn serves_the_robot_link_and_the_mocap_stream_at_the_addresses_it_prints() {
                 frames.insert(f.body_id);
             }
         }
+        status = child.try_wait().unwrap();
     }
-    let status = child.wait().unwrap();
+    let status = match status {
+        Some(status) => status,
+        None => {
+            let _ = child.kill();
+            panic!("untether-hil --duration 2 still running after 60 s");
+        }
+    };
     assert!(status.success());
     assert!(
         answered && states > 50,
