@@ -75,8 +75,8 @@ fn serves_the_robot_link_and_the_mocap_stream_at_the_addresses_it_prints() {
     // caught only 5 states). The generous deadline only bounds a HIL that hangs.
     let deadline = Instant::now() + Duration::from_secs(60);
     let mut recv = [0u8; 1024];
-    let mut status = None;
-    while status.is_none() && Instant::now() < deadline {
+    let mut exited = false;
+    while !exited && Instant::now() < deadline {
         onboard.send_to(&hello, robot).unwrap();
         viewer.send_to(&hello, mocap).unwrap();
         while let Ok((n, _)) = onboard.recv_from(&mut recv) {
@@ -91,15 +91,13 @@ fn serves_the_robot_link_and_the_mocap_stream_at_the_addresses_it_prints() {
                 frames.insert(f.body_id);
             }
         }
-        status = child.try_wait().unwrap();
+        exited = child.try_wait().unwrap().is_some();
     }
-    let status = match status {
-        Some(status) => status,
-        None => {
-            let _ = child.kill();
-            panic!("untether-hil --duration 2 still running after 60 s");
-        }
-    };
+    if !exited {
+        let _ = child.kill();
+    }
+    let status = child.wait().unwrap();
+    assert!(exited, "untether-hil --duration 2 still running after 60 s");
     assert!(status.success());
     assert!(
         answered && states > 50,
