@@ -15,6 +15,17 @@
 //! **Swing.** A foot lifts, moves to where its next stance begins, and lands,
 //! following a smooth profile `step_height` high.
 //!
+//! **Rolling feet.** The plan above is for the feet's contact points. LittleDog's
+//! feet are spheres of radius `r` fixed to the shins (thesis 4.2): as a planted
+//! shin pitches by `Δφ` the foot rolls, and its centre moves `r Δφ` along the ground
+//! relative to where it touches (and `−r Δψ` sideways as the hip rolls by `Δψ`).
+//! The targets are therefore the centres of feet rolled that far from their home
+//! posture ([`Gait::sample`] solves it by a few fixed-point steps of the inverse
+//! kinematics). Planning the centres instead would drag each planted foot by what it
+//! rolls: the crawl's shins turn 0.43 rad a stance, so the robot walked 7 % further
+//! than its step length, and the planted shins, turning at different rates, pushed
+//! their feet against each other by up to 9 mm/s.
+//!
 //! **Crawl.** One foot in flight at a time, in the order HR, FR, HL, FL, each in the
 //! middle of its quarter of the cycle, so that all four stand between swings. At the
 //! middle of each swing the body centre is over the support triangle of the other
@@ -185,6 +196,11 @@ pub enum GaitError {
     },
 }
 
+/// Fixed-point steps of the rolling-foot correction: each shrinks its error about
+/// 15× (a centre moved by `δ` turns the shin by about `δ / 0.15 m`), so three leave
+/// micrometres.
+const ROLLING_STEPS: usize = 3;
+
 /// The gait at one instant.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GaitSample {
@@ -212,6 +228,8 @@ pub struct Gait {
     params: GaitParams,
     pending: Option<GaitParams>,
     geometry: RobotGeometry,
+    /// Each leg's joint angles at its home (for the rolling feet), if reachable.
+    home_angles: [Option<[Real; 3]>; 4],
     cycle_start: Instant,
     cycle: u64,
 }
@@ -337,14 +355,22 @@ impl Gait {
         now: Instant,
     ) -> Result<Gait, GaitError> {
         params.validate()?;
-        Ok(Gait {
+        let mut gait = Gait {
             kind,
             params,
             pending: None,
             geometry,
+            home_angles: [None; 4],
             cycle_start: now,
             cycle: 0,
-        })
+        };
+        gait.home_angles = gait.solve_homes();
+        Ok(gait)
+    }
+
+    /// Each leg's joint angles at its home under the parameters in force.
+    fn solve_homes(&self) -> [Option<[Real; 3]>; 4] {
+        Leg::ALL.map(|leg| self.geometry.leg(leg).inverse(self.home(leg)).ok())
     }
 
     /// When the current cycle began (the gait's start, before its first cycle ends).
@@ -383,6 +409,32 @@ impl Gait {
             side * self.params.stance_half_width,
             -self.params.body_height,
         )
+    }
+
+    /// The centre target of `leg`'s foot whose contact point the plan puts at
+    /// `planned` less the foot radius: the foot rolled from its home posture by the
+    /// shin's pitch and the hip's roll there (first order in the roll angle). Left as
+    /// planned where the inverse kinematics has no solution, which
+    /// [`Gait::joint_targets`] then reports.
+    fn rolled(&self, leg: Leg, planned: Vector3) -> Vector3 {
+        let g = self.geometry.leg(leg);
+        let r = self.geometry.foot_radius;
+        let Some(home) = self.home_angles[leg.index()] else {
+            return planned;
+        };
+        let mut target = planned;
+        for _ in 0..ROLLING_STEPS {
+            let Ok(q) = g.inverse(target) else {
+                return planned;
+            };
+            target = planned
+                + Vector3::new(
+                    r * (q[1] + q[2] - home[1] - home[2]),
+                    -r * (q[0] - home[0]),
+                    0.0,
+                );
+        }
+        target
     }
 
     /// Where a planted foot is, `tau` cycles after mid-stance (body frame, before
@@ -454,6 +506,7 @@ impl Gait {
             self.cycle += 1;
             if let Some(p) = self.pending.take() {
                 self.params = p;
+                self.home_angles = self.solve_homes();
             }
         }
         let period_us = (self.params.period * 1e6) as u64;
@@ -464,7 +517,7 @@ impl Gait {
         let mut stance = [false; 4];
         for leg in Leg::ALL {
             let (p, planted) = self.nominal(leg, phase);
-            feet[leg.index()] = p - shift;
+            feet[leg.index()] = self.rolled(leg, p - shift);
             stance[leg.index()] = planted;
         }
         GaitSample {
@@ -635,6 +688,62 @@ mod tests {
         // A foot moves at most ~10 cm in a swing of 0.36 s: under 1 mm per ms.
         assert!(largest_jump < 1e-3, "{largest_jump}");
         assert_eq!(gait.sample(Instant::from_millis(2400)).cycle, 1);
+    }
+
+    #[test]
+    fn planted_feet_roll_so_their_contact_points_keep_their_distances() {
+        // Each planted foot's point of contact is its centre less what the foot has
+        // rolled from home (r times the shin's pitch forward, the hip's roll sideways).
+        // Rigid ground under a rigid body: while two feet stay planted, their contact
+        // points keep their distance, for either gait walking straight (steering
+        // turns each planted foot by its own stance phase, which is not rigid). The
+        // centres do not: the shins turn at different rates.
+        let r = LITTLEDOG.foot_radius;
+        let home = |gait: &Gait, leg: Leg| LITTLEDOG.leg(leg).inverse(gait.home(leg)).unwrap();
+        let contact = |leg: Leg, h: [Real; 3], centre: Vector3| {
+            let q = LITTLEDOG.leg(leg).inverse(centre).unwrap();
+            centre - Vector3::new(r * (q[1] + q[2] - h[1] - h[2]), -r * (q[0] - h[0]), 0.0)
+        };
+        let (mut contacts_moved, mut centres_moved): (Real, Real) = (0.0, 0.0);
+        for (kind, params) in [
+            (GaitKind::Crawl, GaitParams::CRAWL),
+            (GaitKind::Trot, GaitParams::TROT),
+        ] {
+            let mut gait = Gait::new(kind, params, LITTLEDOG, Instant::ZERO).unwrap();
+            let h = Leg::ALL.map(|leg| home(&gait, leg));
+            // For each pair planted together: their distances when it began.
+            let mut since: [[Option<(Real, Real)>; 4]; 4] = [[None; 4]; 4];
+            for tick in 0..(params.period * 300.0) as u64 {
+                let s = gait.sample(Instant::from_millis(10 * tick));
+                for a in Leg::ALL {
+                    for b in Leg::ALL {
+                        let (i, j) = (a.index(), b.index());
+                        if !(s.stance[i] && s.stance[j]) || i >= j {
+                            since[i][j] = None;
+                            continue;
+                        }
+                        let c = (contact(a, h[i], s.feet[i]) - contact(b, h[j], s.feet[j])).norm();
+                        let f = (s.feet[i] - s.feet[j]).norm();
+                        let (c0, f0) = *since[i][j].get_or_insert((c, f));
+                        contacts_moved = contacts_moved.max((c - c0).abs());
+                        centres_moved = centres_moved.max((f - f0).abs());
+                    }
+                }
+            }
+        }
+        eprintln!(
+            "planted pairs: contact points {:.1} µm, centres {:.2} mm",
+            contacts_moved * 1e6,
+            centres_moved * 1e3
+        );
+        assert!(
+            contacts_moved < 2e-5,
+            "contact points moved {contacts_moved} m"
+        );
+        assert!(
+            centres_moved > 1e-3,
+            "the feet do not roll: {centres_moved} m"
+        );
     }
 
     #[test]

@@ -253,7 +253,7 @@ impl Controller {
             from,
             blend: 0.0,
         };
-        let Some(first) = self.posture(&mut active, now, true) else {
+        let Some((first, _)) = self.posture(&mut active, now, true) else {
             return Outcome::Refused(Refusal::OutOfRange);
         };
         let largest = from
@@ -277,15 +277,21 @@ impl Controller {
         Outcome::Accepted
     }
 
-    /// The behaviour's posture at `now` (past the blend), or its first posture.
-    fn posture(&self, active: &mut Active, now: Instant, first: bool) -> Option<[Real; 12]> {
+    /// The behaviour's posture at `now` (past the blend), or its first posture; a
+    /// walk's with the gait's sample it comes from.
+    fn posture(
+        &self,
+        active: &mut Active,
+        now: Instant,
+        first: bool,
+    ) -> Option<([Real; 12], Option<GaitSample>)> {
         let t = if first {
             0.0
         } else {
             ((now - active.since).secs() - active.blend).max(0.0)
         };
         let stand = self.stand;
-        match &mut active.running {
+        let q = match &mut active.running {
             Running::Stand => self.ik(&stand),
             Running::Crouch | Running::Stop => Some(CROUCH),
             Running::Sway(e) => self.ik(&exercise::sway(
@@ -302,9 +308,10 @@ impl Controller {
             )),
             Running::Walk { gait, .. } => {
                 let at = if first { gait.start() } else { now };
-                gait.joint_targets(at).ok().map(|(q, _)| q)
+                return gait.joint_targets(at).ok().map(|(q, s)| (q, Some(s)));
             }
-        }
+        };
+        q.map(|q| (q, None))
     }
 
     fn gains(&self, kind: BehaviourKind) -> PdGains {
@@ -336,7 +343,7 @@ impl Controller {
         let mut sample = None;
         let targets = if elapsed < active.blend {
             let first = self.posture(&mut active, now, true);
-            first.map(|to| {
+            first.map(|(to, _)| {
                 let s = smooth(elapsed / active.blend);
                 std::array::from_fn(|i| active.from[i] + (to[i] - active.from[i]) * s)
             })
@@ -348,9 +355,15 @@ impl Controller {
             } = &mut active.running
             {
                 hold_heading(gait, request, heading, state, dt.unwrap_or(0.0));
-                sample = Some(gait.sample(now));
             }
-            self.posture(&mut active, now, false)
+            let posture = self.posture(&mut active, now, false);
+            sample = match (&posture, &mut active.running) {
+                (Some((_, walked)), _) => *walked,
+                // No joint targets: the stance set is still the gait's.
+                (None, Running::Walk { gait, .. }) => Some(gait.sample(now)),
+                (None, _) => None,
+            };
+            posture.map(|(q, _)| q)
         };
         let kind = active.kind;
         self.active = Some(active);

@@ -33,8 +33,10 @@ fn forty_crawl_steps_of_8_cm_go_3_2_m_straight() {
         end.y - start.y
     );
     assert!(walked.iter().all(|t| t.truth.upright()), "fell");
+    // The feet roll rather than being dragged, so the steps are the plan's: within
+    // 3 % (planning the foot centres, the crawl went 3.43 m).
     assert!(
-        (end.x - start.x - 3.2).abs() < 0.32,
+        (end.x - start.x - 3.2).abs() < 0.1,
         "went {:.3} m",
         end.x - start.x
     );
