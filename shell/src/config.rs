@@ -449,29 +449,28 @@ impl Config {
 mod tests {
     use super::*;
 
+    /// Why `text` is refused, as the error prints.
+    fn refusal(text: &str) -> String {
+        Config::parse(text, "t.toml").unwrap_err().to_string()
+    }
+
     #[test]
     fn empty_is_default_and_bad_values_name_key_and_range() {
         assert_eq!(Config::parse("", "empty").unwrap(), Config::default());
         let trot = Config::parse("[trot]\nperiod = 0.6\n", "t.toml").unwrap();
         assert_eq!(trot.trot.step_length, GaitParams::TROT.step_length);
         assert_eq!(trot.trot.period, 0.6);
-        let e = Config::parse("[crawl]\nstep_length = 0.2\n", "t.toml")
-            .unwrap_err()
-            .to_string();
+        let e = refusal("[crawl]\nstep_length = 0.2\n");
         assert_eq!(
             e,
             "configuration t.toml: crawl.step_length: must be in [0, 0.12], got 0.2"
         );
-        let e = Config::parse("[gains.walk]\nkp = -1\nkd = 0.1\n", "t.toml")
-            .unwrap_err()
-            .to_string();
+        let e = refusal("[gains.walk]\nkp = -1\nkd = 0.1\n");
         assert!(
             e.contains("gains.walk.kp: must be in [0, 200], got -1"),
             "{e}"
         );
-        let e = Config::parse("[safety]\nfal_tilt = 1\n", "t.toml")
-            .unwrap_err()
-            .to_string();
+        let e = refusal("[safety]\nfal_tilt = 1\n");
         assert!(e.contains("fal_tilt"), "{e}");
     }
 
@@ -484,9 +483,7 @@ mod tests {
             "{half_band}"
         );
         assert_eq!(Config::default().odometry.fused(), FusedParams::LITTLEDOG);
-        let e = Config::parse("[odometry]\nbacklash_deg = 12\n", "t.toml")
-            .unwrap_err()
-            .to_string();
+        let e = refusal("[odometry]\nbacklash_deg = 12\n");
         assert!(
             e.contains("odometry.backlash_deg: must be in [0, 10], got 12"),
             "{e}"
