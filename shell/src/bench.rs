@@ -67,7 +67,7 @@ fn walking_ticks(ticks: u64, estimators: &[&str]) -> f64 {
             let stance = report.gait.map_or([true; 4], |g| g.stance);
             for (m, name) in models.each().into_iter().zip(ESTIMATORS) {
                 if estimators.contains(&name) {
-                    feed(m, &state, stance, Some(&report.command.targets));
+                    feed(m, &state, stance, Some(&report.command));
                     checksum += m.pose().translation.vector.x;
                 }
             }

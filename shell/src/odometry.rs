@@ -83,16 +83,9 @@ pub struct Sample {
     pub cycle: Option<u64>,
     /// When it arrived, onboard clock, ns.
     pub at_ns: u64,
-    /// The joint targets of the command the robot was executing (the state's
-    /// `command_echo`), if it was recorded.
-    pub targets: Option<[f32; 12]>,
-}
-
-/// The command channel's fields the replay reads.
-#[derive(Deserialize)]
-struct SentCommand {
-    sequence: u32,
-    targets: [f32; 12],
+    /// The command the robot was executing (the state's `command_echo`): its joint
+    /// targets and gains, if it was recorded.
+    pub command: Option<Command>,
 }
 
 /// The controller channel's fields the replay reads.
@@ -131,7 +124,7 @@ impl Replay {
         let mut ticks: BTreeMap<u64, ControllerTick> = BTreeMap::new();
         let mut max_cycle: Option<u64> = None;
         let mut truth = Vec::new();
-        let mut commands: BTreeMap<u32, [f32; 12]> = BTreeMap::new();
+        let mut commands: BTreeMap<u32, Command> = BTreeMap::new();
         for message in stream {
             let message = message.map_err(|e| EvalError::Mcap {
                 path: name.clone(),
@@ -156,9 +149,9 @@ impl Replay {
                 max_cycle = max_cycle.max(tick.cycle);
                 ticks.entry(tick.robot_time).or_insert(tick);
             } else if topic == COMMAND.topic {
-                let command: SentCommand = serde_json::from_slice(&message.data)
+                let command: Command = serde_json::from_slice(&message.data)
                     .map_err(|e| decode_error(COMMAND.topic, e))?;
-                commands.insert(command.sequence, command.targets);
+                commands.insert(command.sequence, command);
             } else if topic == MOCAP.topic {
                 let frame: MocapFrame = serde_json::from_slice(&message.data)
                     .map_err(|e| decode_error(MOCAP.topic, e))?;
@@ -200,7 +193,7 @@ impl Replay {
                     stance,
                     cycle,
                     at_ns,
-                    targets: commands.get(&state.command_echo).copied(),
+                    command: commands.get(&state.command_echo).copied(),
                 }
             })
             .collect();
@@ -250,8 +243,8 @@ pub struct Live {
     /// The newest state, until a tick answers it or a newer one arrives.
     pending: Option<(u64, State)>,
     stance: [bool; 4],
-    /// The last few commands sent: (sequence, targets).
-    commands: [(u32, [f32; 12]); 8],
+    /// The last few commands sent.
+    commands: [Option<Command>; 8],
     /// The robot's newest motion-capture pose, if any.
     mocap: Option<Isometry3>,
 }
@@ -273,7 +266,7 @@ impl Live {
             estimators: None,
             pending: None,
             stance: [true; 4],
-            commands: [(u32::MAX, [0.0; 12]); 8],
+            commands: [None; 8],
             mocap: None,
         }
     }
@@ -288,7 +281,7 @@ impl Live {
     /// A command was sent.
     pub fn command(&mut self, command: &Command) {
         let slot = command.sequence as usize % self.commands.len();
-        self.commands[slot] = (command.sequence, command.targets);
+        self.commands[slot] = Some(*command);
     }
 
     /// A state arrived at `at_ns`: the one before it, if no tick answered it, is
@@ -316,9 +309,10 @@ impl Live {
             )
         });
         let slot = state.command_echo as usize % self.commands.len();
-        let targets = self.commands[slot].0 == state.command_echo;
-        let targets = targets.then_some(&self.commands[slot].1);
-        estimators.update(state, self.stance, targets);
+        let command = self.commands[slot]
+            .as_ref()
+            .filter(|c| c.sequence == state.command_echo);
+        estimators.update(state, self.stance, command);
         (at_ns, state.robot_time, estimators.poses())
     }
 }
@@ -408,7 +402,7 @@ pub fn evaluate(
     let mut cycle_starts = Vec::new();
     let mut errors = [0.0; ESTIMATORS.len()];
     for (k, s) in samples.iter().enumerate() {
-        estimators.update(&s.state, s.stance, s.targets.as_ref());
+        estimators.update(&s.state, s.stance, s.command.as_ref());
         let truth = replay.truth_at(s.at_ns).translation.vector;
         errors = estimators
             .poses()
@@ -486,7 +480,11 @@ pub fn excerpt(
         bytes.extend_from_slice(&encode(&Record {
             state: s.state,
             stance: s.stance,
-            targets: s.targets,
+            command: s.command.map(|c| Command {
+                sequence: 0,
+                sent_at: 0,
+                ..c
+            }),
         }));
     }
     Ok(bytes)

@@ -2,7 +2,7 @@
 //! it) walking the HIL's simulation in-process and lock-step: repeatable runs for
 //! evaluations that need the controller's own stance sets, as odometry does.
 
-use untether_core::protocol::{Behaviour, Message, State};
+use untether_core::protocol::{Behaviour, Command, Message, State};
 use untether_core::time::Instant;
 use untether_hil::sim::{Simulation, Tick};
 use untether_shell::config::Config;
@@ -16,9 +16,9 @@ pub struct Controlled {
     pub state: State,
     /// The truth at that state (the end of the tick that produced it).
     pub truth: untether_hil::sim::Truth,
-    /// The joint targets of the command the robot executed when it sampled the
+    /// The command (targets and gains) the robot executed when it sampled the
     /// state (the previous tick's), none at the first.
-    pub executing: Option<[f32; 12]>,
+    pub executing: Option<Command>,
     /// The stance set the controller's gait reported (all four unless walking).
     pub stance: [bool; 4],
     /// The controller's clock.
@@ -74,7 +74,7 @@ pub fn crawl(sim: &mut Simulation, config: &Config, stand_s: f64, steps: u64) ->
         sequence += 1;
         let mut command = report.command;
         command.sequence = sequence;
-        executing = Some(command.targets);
+        executing = Some(command);
         sim.receive(&Message::Command(command));
         tick = sim.tick();
         ticks += 1;

@@ -30,8 +30,8 @@ fn distance(ticks: &[Controlled]) -> f64 {
 /// Final position error, m.
 fn replay(ticks: &[Controlled], model: &mut dyn Odometry) -> f64 {
     for t in ticks {
-        if let Some(targets) = &t.executing {
-            model.command(targets);
+        if let Some(command) = &t.executing {
+            model.command(command);
         }
         model.update(&t.state, t.stance, t.now);
     }

@@ -6,7 +6,7 @@
 //!
 //! | bytes | field |
 //! |---|---|
-//! | 4 | magic `UOE1` |
+//! | 4 | magic `UOE2` |
 //! | 3 × f32 | start position, m (the estimators start here) |
 //! | 4 × f32 | start orientation, quaternion `[w, x, y, z]` |
 //!
@@ -21,23 +21,24 @@
 //! | 3 × f32 | accelerometer, m/s² |
 //! | 4 × f32 | foot forces, N |
 //! | u8 | stance set, bit `i` for leg `i` |
-//! | u8 | 1 if PD targets follow (0: none recorded; the 48 bytes are zero) |
-//! | 12 × f32 | the PD targets of the command the robot executed |
+//! | u8 | 1 if the command follows (0: none recorded; its 144 bytes are zero) |
+//! | 12 × f32 | the PD targets of the command the robot executed, rad |
+//! | 12 × 2 × f32 | its gains, `kp` (N·m/rad) then `kd` (N·m·s/rad) of each joint |
 
 use super::{ESTIMATORS, Estimators, FusedParams, feed, from_wxyz};
 use crate::kinematics::RobotGeometry;
-use crate::protocol::{Faults, JOINTS, LEGS, State};
+use crate::protocol::{Command, Faults, JOINTS, LEGS, PdGains, State};
 use crate::{Isometry3, Real, Vector3};
 
 /// The excerpt's first four bytes.
-pub const MAGIC: [u8; 4] = *b"UOE1";
+pub const MAGIC: [u8; 4] = *b"UOE2";
 /// Bytes before the first record.
 pub const HEADER_BYTES: usize = 4 + 7 * 4;
 /// Bytes of one record.
-pub const RECORD_BYTES: usize = 8 + (12 + 4 + 3 + 3 + 4) * 4 + 2 + 12 * 4;
+pub const RECORD_BYTES: usize = 8 + (12 + 4 + 3 + 3 + 4) * 4 + 2 + (12 + 24) * 4;
 
 /// Two seconds of the thesis's crawl on the HIL (flat floor, default sensor errors,
-/// seed 1): 200 states with their stance sets and PD targets, cut from a recording
+/// seed 1): 200 states with their stance sets and commands, cut from a recording
 /// by `untether odometry excerpt` (docs/odometry.md says how).
 pub const WALK: &[u8] = include_bytes!("walk.uoe");
 
@@ -48,8 +49,9 @@ pub struct Record {
     pub state: State,
     /// The stance set the controller used.
     pub stance: [bool; LEGS],
-    /// The PD targets the robot executed, if recorded.
-    pub targets: Option<[f32; JOINTS]>,
+    /// The command the robot executed (its targets and gains; sequence and time
+    /// zero), if recorded.
+    pub command: Option<Command>,
 }
 
 /// Why bytes are not an excerpt.
@@ -67,7 +69,7 @@ pub enum ExcerptError {
 impl core::fmt::Display for ExcerptError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
-            ExcerptError::Magic => write!(f, "not an odometry excerpt (no UOE1 magic)"),
+            ExcerptError::Magic => write!(f, "not an odometry excerpt (no UOE2 magic)"),
             ExcerptError::Length { bytes } => write!(
                 f,
                 "{bytes} bytes is not a {HEADER_BYTES}-byte header and whole {RECORD_BYTES}-byte records"
@@ -162,9 +164,14 @@ pub fn encode(record: &Record) -> [u8; RECORD_BYTES] {
     put_f32s(&mut out, 84, &s.linear_acceleration);
     put_f32s(&mut out, 96, &s.foot_forces);
     out[112] = (0..LEGS).fold(0, |bits, i| bits | (u8::from(record.stance[i]) << i));
-    if let Some(targets) = &record.targets {
+    if let Some(command) = &record.command {
         out[113] = 1;
-        put_f32s(&mut out, 114, targets);
+        put_f32s(&mut out, 114, &command.targets);
+        let gains: [f32; 2 * JOINTS] = core::array::from_fn(|k| {
+            let g = command.gains[k / 2];
+            if k % 2 == 0 { g.kp } else { g.kd }
+        });
+        put_f32s(&mut out, 162, &gains);
     }
     out
 }
@@ -188,7 +195,18 @@ fn decode(bytes: &[u8]) -> Record {
     Record {
         state,
         stance: core::array::from_fn(|i| bytes[112] & (1 << i) != 0),
-        targets: (bytes[113] == 1).then(|| f32s(bytes, 114)),
+        command: (bytes[113] == 1).then(|| {
+            let gains: [f32; 2 * JOINTS] = f32s(bytes, 162);
+            Command {
+                sequence: 0,
+                sent_at: 0,
+                targets: f32s(bytes, 114),
+                gains: core::array::from_fn(|j| PdGains {
+                    kp: gains[2 * j],
+                    kd: gains[2 * j + 1],
+                }),
+            }
+        }),
     }
 }
 
@@ -199,7 +217,7 @@ pub fn final_pose(excerpt: &Excerpt<'_>, geometry: RobotGeometry, name: &str) ->
     let mut estimators = Estimators::new(geometry, excerpt.start(), FusedParams::LITTLEDOG);
     let model = estimators.each().into_iter().nth(which)?;
     for record in excerpt.records() {
-        feed(model, &record.state, record.stance, record.targets.as_ref());
+        feed(model, &record.state, record.stance, record.command.as_ref());
     }
     Some(model.pose())
 }
@@ -226,7 +244,15 @@ mod tests {
                 faults: Faults::NONE,
             },
             stance: [true, false, true, true],
-            targets: Some(core::array::from_fn(|i| i as f32 * -0.05)),
+            command: Some(Command {
+                sequence: 0,
+                sent_at: 0,
+                targets: core::array::from_fn(|i| i as f32 * -0.05),
+                gains: core::array::from_fn(|i| PdGains {
+                    kp: 20.0 + i as f32,
+                    kd: 0.1 * i as f32,
+                }),
+            }),
         };
         let start = Isometry3::translation(0.0, 0.0, 0.15);
         let mut bytes = [0u8; HEADER_BYTES + RECORD_BYTES];
@@ -242,7 +268,7 @@ mod tests {
                 bytes: bytes.len() - 1
             }
         );
-        assert_eq!(Excerpt::parse(b"UOE2").unwrap_err(), ExcerptError::Magic);
+        assert_eq!(Excerpt::parse(b"UOE1").unwrap_err(), ExcerptError::Magic);
     }
 
     /// The embedded walk: every estimator moves the body forward, a few centimetres

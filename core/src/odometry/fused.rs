@@ -29,12 +29,26 @@
 //!   measured whenever the robot stands still ([`YawDrift`]) and taken out, and what
 //!   is left counts as noise. Without it the legs' apparent rotation (feet that roll
 //!   unevenly) walks the yaw gyro bias away.
-//! - **Contact**: the gait's stance set, weighed by the foot force: a planted foot
-//!   whose force reads below [`FusedParams::contact_force`] counts with probability
-//!   [`FusedParams::unloaded_probability`], and its covariance grows by 1/p. The
-//!   force sensors drift (LittleDog's by newtons a minute, as much as a foot's
-//!   load): each one's offset is what it reads in the air, averaged over its swings
-//!   ([`FusedParams::force_zero_time`]), and is taken off before the comparison.
+//! - **Contact**: the gait's stance set, weighed by the load each planted foot
+//!   carries, and its covariance grows by 1/p for a contact probability p. Told the
+//!   commands ([`Odometry::command`]: PD targets and gains), the filter reads the
+//!   load from the joints: the PD torques `τ = kp (target − encoder) − kd q̇` (the
+//!   encoders are motor-side, where the PD acts, so backlash does not enter; zero
+//!   for a gear inside its band) hold the foot's ground force,
+//!   `f = −Jcᵀ⁻¹ τ` (massless legs; `Jc` the Jacobian of the foot's material point at
+//!   the contact), to within the encoders' resolution times kp: a tenth of a newton
+//!   where a foot carries 5–15 N. Its load along the ground normal, `f_n`, counts as
+//!   `p = f_n² / (f_n² + l²)` with [`FusedParams::load_half`] `l`, and a velocity
+//!   spans two samples, so the smaller of the two loads counts (the first sample of a
+//!   stance, its foot still landing, counts for nothing); a foot the ground does not
+//!   push is not used. Not told the commands, the filter falls back to the foot
+//!   force sensors: a planted foot reading below [`FusedParams::contact_force`]
+//!   counts with probability [`FusedParams::unloaded_probability`]. They drift
+//!   (LittleDog's by newtons a minute, as much as a foot's load): each one's offset
+//!   is what it reads in the air, averaged over its swings
+//!   ([`FusedParams::force_zero_time`]), and is taken off before the comparison. On
+//!   the HIL's crawl, the joints' load in place of the sensors took the fused
+//!   error from a mean of 3.4 to 2.5 cm, worst 5.5 to 3.3 cm (flat seeds 1–5).
 //! - **Slip**: a foot whose innovation's Mahalanobis distance exceeds the χ²(3)
 //!   gate is not used that tick (counted: [`Fused::rejected`]). A foot that creeps
 //!   (millimetres a stance, too slowly for the gate at any one sample) shows in its
@@ -46,9 +60,9 @@
 //!   the filter lets its velocity go and takes the next feet ungated
 //!   ([`Fused::recoveries`] counts it), rather than run away on the IMU for good.
 
-use super::{Covariance, Odometry, YawDrift, rolling_constraint};
+use super::{Covariance, Odometry, RollingConstraint, YawDrift, rolling_constraint};
 use crate::kinematics::{Leg, RobotGeometry};
-use crate::protocol::{JOINTS, LEGS, State};
+use crate::protocol::{Command, LEGS, State};
 use crate::time::Instant;
 use crate::{Isometry3, Matrix3, Real, UnitQuaternion, Vector3};
 
@@ -87,6 +101,9 @@ pub struct FusedParams {
     pub backlash_uncertainty: Real,
     /// A planted foot's own speed, m/s (rolling the model does not hold, settling).
     pub foot_speed_noise: Real,
+    /// The load along the ground normal at which a planted foot counts half, N
+    /// (the joints' PD torques give it; see the module's "Contact").
+    pub load_half: Real,
     /// Foot force below which a planted foot may not be loaded, N.
     pub contact_force: Real,
     /// The contact probability of a planted foot reading below that force.
@@ -130,6 +147,10 @@ impl FusedParams {
         backlash_half_band: core::f64::consts::PI as Real / 180.0,
         backlash_uncertainty: 0.2887 * core::f64::consts::PI as Real / 180.0,
         foot_speed_noise: 0.01,
+        // Chosen on the flat floor's seeds 6–12 (the evaluation uses 1–5): mean
+        // final error 3.9 cm with the foot force sensors instead; 3.12 / 3.05 /
+        // 3.02 / 3.04 / 3.12 cm at 2 / 3 / 4 / 6 / 8 N. A foot carries 5–15 N.
+        load_half: 4.0,
         contact_force: 1.0,
         unloaded_probability: 0.3,
         // A swing lasts 0.36 s (the crawl's); the sensors drift up to 7.5 N/min.
@@ -149,6 +170,15 @@ impl FusedParams {
     };
 }
 
+/// A command's PD loops, in the filter's scalar.
+#[derive(Clone, Copy, Debug)]
+struct Pd {
+    /// Joint targets, rad.
+    targets: [Real; 12],
+    /// `(kp, kd)` of each joint.
+    gains: [(Real, Real); 12],
+}
+
 /// The fused error-state EKF.
 #[derive(Clone, Copy, Debug)]
 pub struct Fused {
@@ -163,8 +193,11 @@ pub struct Fused {
     /// The last state's joint angles (backlash taken out where the load direction
     /// is known), their load directions (−1, 0 inside the band, +1) and time.
     last: Option<([Real; 12], [i8; 12], Instant)>,
-    /// The PD targets in force ([`Odometry::command`]).
-    targets: Option<[Real; 12]>,
+    /// The PD targets and gains in force ([`Odometry::command`]).
+    pd: Option<Pd>,
+    /// Each planted foot's load along the ground normal at the last state, N (zero
+    /// in the air or unknown).
+    load: [Real; LEGS],
     /// Turns the attitude filter's orientation into this filter's world frame, as
     /// of when it was aligned.
     imu_to_world: Option<(UnitQuaternion, Instant)>,
@@ -206,7 +239,8 @@ impl Fused {
             ba: Vector3::zeros(),
             cov,
             last: None,
-            targets: None,
+            pd: None,
+            load: [0.0; LEGS],
             imu_to_world: None,
             drift: YawDrift::new(params.still_tolerance, params.still_time),
             rejected: 0,
@@ -358,7 +392,7 @@ impl Fused {
     /// (the encoder reads the target) the joint is somewhere in it.
     fn joint_angles(&self, state: &State) -> ([Real; 12], [i8; 12]) {
         let m: [Real; 12] = core::array::from_fn(|j| state.joint_angles[j] as Real);
-        let Some(targets) = self.targets else {
+        let Some(Pd { targets, .. }) = self.pd else {
             return (m, [0; 12]);
         };
         let h = self.params.backlash_half_band;
@@ -391,9 +425,22 @@ impl Fused {
     }
 }
 
+/// The ground's force on a planted foot, body frame, N, from its leg's joint torques
+/// `torque` (what the motors apply): with massless legs the motors hold the ground's
+/// push, `τ + Jcᵀ f = 0`. `None` at a singular leg.
+fn foot_force(c: &RollingConstraint, torque: &Vector3) -> Option<Vector3> {
+    c.contact_jacobian
+        .transpose()
+        .try_inverse()
+        .map(|inverse| -(inverse * torque))
+}
+
 impl Odometry for Fused {
-    fn command(&mut self, targets: &[f32; JOINTS]) {
-        self.targets = Some(targets.map(|t| t as Real));
+    fn command(&mut self, command: &Command) {
+        self.pd = Some(Pd {
+            targets: command.targets.map(|t| t as Real),
+            gains: command.gains.map(|g| (g.kp as Real, g.kd as Real)),
+        });
     }
 
     fn update(&mut self, state: &State, stance: [bool; LEGS], now: Instant) {
@@ -424,7 +471,7 @@ impl Odometry for Fused {
         let dq: [Real; 12] = core::array::from_fn(|j| (q[j] - before[j]) / dt);
         // Each joint velocity's variance: the two angles' errors, except that a joint
         // loaded the same way at both keeps the same backlash error, which cancels.
-        let commanded = self.targets.is_some();
+        let commanded = self.pd.is_some();
         let variance = |j: usize| -> Real {
             let enc = pr.encoder_noise * pr.encoder_noise;
             let one = |l: i8| match (l, commanded) {
@@ -471,9 +518,11 @@ impl Odometry for Fused {
             self.recoveries += 1;
         }
         let mut used = 0;
+        let mut unloaded = 0;
         for leg in Leg::ALL {
             let i = leg.index();
             if !stance[i] {
+                self.load[i] = 0.0;
                 self.creep[i] = Vector3::zeros();
                 // In the air the foot carries nothing: the reading is the offset.
                 let zero = (dt / pr.force_zero_time).min(1.0);
@@ -492,13 +541,38 @@ impl Odometry for Fused {
             let mut noise = c.jacobian * joints * c.jacobian.transpose()
                 + lx * lx.transpose() * sigma_gyro2
                 + Matrix3::identity() * (pr.foot_speed_noise * pr.foot_speed_noise);
-            if (state.foot_forces[i] as Real) - self.force_offset[i] < pr.contact_force {
+            // The load along the normal the foot carried over the two samples (the
+            // sensor's fallback does not tell; it counts as carried).
+            let mut carried = Real::INFINITY;
+            if let Some(Pd { targets, gains }) = &self.pd {
+                let torque = Vector3::from(core::array::from_fn(|k| {
+                    let j = 3 * i + k;
+                    let (kp, kd) = gains[j];
+                    let motor = state.joint_angles[j] as Real;
+                    if load[j] == 0 {
+                        0.0
+                    } else {
+                        kp * (targets[j] - motor) - kd * dq[j]
+                    }
+                }));
+                let now_load = foot_force(&c, &torque).map_or(0.0, |f| f.dot(&normal));
+                carried = now_load.min(self.load[i]);
+                self.load[i] = now_load;
+                let half = pr.load_half / carried.max(Real::EPSILON);
+                noise *= 1.0 + half * half;
+            } else if (state.foot_forces[i] as Real) - self.force_offset[i] < pr.contact_force {
                 noise /= pr.unloaded_probability;
             }
             // The innovation joins the foot's average; the noise grows by
             // 1 + d²/c², d how far that average strays from the planted feet's.
             let (innovation, ph, hph) = self.leg_innovation(y, c.lever);
             self.creep[i] = self.creep[i] * (1.0 - alpha) + innovation * alpha;
+            if carried <= 0.0 {
+                // Carrying nothing, the foot is not used; its motion still counts
+                // towards its average, as a foot that has just landed settles.
+                unloaded += 1;
+                continue;
+            }
             let weight =
                 1.0 + (self.creep[i] - mean).norm_squared() / (pr.creep_speed * pr.creep_speed);
             let gate = (!ungated).then_some(pr.gate);
@@ -508,7 +582,7 @@ impl Odometry for Fused {
                 self.rejected += 1;
             }
         }
-        self.locked_out = if planted > 0 && used == 0 {
+        self.locked_out = if planted > unloaded && used == 0 {
             self.locked_out + 1
         } else {
             0

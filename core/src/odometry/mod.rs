@@ -31,7 +31,7 @@ pub use drift::YawDrift;
 pub use fused::{Fused, FusedParams};
 
 use crate::kinematics::{Leg, RobotGeometry};
-use crate::protocol::{JOINTS, LEGS, State};
+use crate::protocol::{Command, LEGS, State};
 use crate::rigid::fit_rigid;
 use crate::time::Instant;
 use crate::{Isometry3, Matrix3, Real, Rotation3, UnitQuaternion, Vector3};
@@ -82,9 +82,9 @@ impl Estimators {
     }
 
     /// Every one takes a state ([`feed`]).
-    pub fn update(&mut self, state: &State, stance: [bool; LEGS], targets: Option<&[f32; JOINTS]>) {
+    pub fn update(&mut self, state: &State, stance: [bool; LEGS], command: Option<&Command>) {
         for model in self.each() {
-            feed(model, state, stance, targets);
+            feed(model, state, stance, command);
         }
     }
 
@@ -105,17 +105,17 @@ impl Estimators {
     }
 }
 
-/// Hands `model` a state as recordings and the loop have it: the PD targets of the
-/// command it echoes, if known, then the state with its stance set, stamped with
+/// Hands `model` a state as recordings and the loop have it: the command it echoes
+/// (PD targets and gains), if known, then the state with its stance set, stamped with
 /// the robot's clock.
 pub fn feed(
     model: &mut dyn Odometry,
     state: &State,
     stance: [bool; LEGS],
-    targets: Option<&[f32; JOINTS]>,
+    command: Option<&Command>,
 ) {
-    if let Some(targets) = targets {
-        model.command(targets);
+    if let Some(command) = command {
+        model.command(command);
     }
     model.update(state, stance, Instant::from_micros(state.robot_time));
 }
@@ -127,10 +127,11 @@ pub type Covariance = nalgebra::Matrix6<Real>;
 pub trait Odometry {
     /// Takes one robot state, with the feet the gait holds planted and the time.
     fn update(&mut self, state: &State, stance: [bool; LEGS], now: Instant);
-    /// The joint targets the robot's PD loops hold while the next states are sampled
-    /// (the command [`State::command_echo`] names), for models that read each gear's
-    /// load direction from them. The others ignore it.
-    fn command(&mut self, _targets: &[f32; JOINTS]) {}
+    /// The command the robot's PD loops execute while the next states are sampled
+    /// (the one [`State::command_echo`] names), for models that read each gear's
+    /// load direction and each leg's load from its targets and gains. The others
+    /// ignore it.
+    fn command(&mut self, _command: &Command) {}
     /// The body pose estimate, body → world.
     fn pose(&self) -> Isometry3;
     /// The covariance of [`Odometry::pose`], if the model keeps one.
@@ -540,6 +541,10 @@ pub(crate) struct RollingConstraint {
     pub b: Vector3,
     /// d(foot centre)/dq of the leg.
     pub jacobian: Matrix3,
+    /// d(the foot's material point at the contact)/dq: the centre's, plus the
+    /// shin's turn about it, `J + r [n]× Jω`. A force `f` on the foot there loads
+    /// the joints by `Jcᵀ f`.
+    pub contact_jacobian: Matrix3,
 }
 
 /// The constraint of `leg` at joint angles `q` and velocities `dq` (all twelve),
@@ -559,10 +564,12 @@ pub(crate) fn rolling_constraint(
     let jacobian = g.jacobian(ql);
     let angular = Vector3::x() * dql[0] + pose.pitch_axis * (dql[1] + dql[2]);
     let r = geometry.foot_radius;
+    let turn = Matrix3::from_columns(&[Vector3::x(), pose.pitch_axis, pose.pitch_axis]);
     RollingConstraint {
         lever: pose.foot_center - normal * r,
         b: -(jacobian * dql) + angular.cross(&normal) * r,
         jacobian,
+        contact_jacobian: jacobian + normal.cross_matrix() * turn * r,
     }
 }
 
@@ -592,7 +599,17 @@ fn se3_exp(rho: Vector3, phi: Vector3) -> Isometry3 {
 mod tests {
     use super::*;
     use crate::kinematics::LITTLEDOG;
-    use crate::protocol::{Faults, JOINTS};
+    use crate::protocol::{Faults, JOINTS, PdGains};
+
+    /// A command holding `targets` with the walking gains.
+    fn walking(targets: [f32; JOINTS]) -> Command {
+        Command {
+            sequence: 0,
+            sent_at: 0,
+            targets,
+            gains: [PdGains { kp: 20.0, kd: 0.1 }; JOINTS],
+        }
+    }
 
     /// A state whose encoders read the joint angles that put each foot centre at
     /// `feet` (world) with the body at `body`, and whose IMU reads `body`'s rotation.
@@ -895,6 +912,48 @@ mod tests {
         assert!(never_still > 0.7, "{never_still}");
     }
 
+    /// A command whose PD targets make each leg's motors push its foot down on the
+    /// ground by `loads` (N, along the body's z) at the joint angles of `state`:
+    /// `τ = −Jcᵀ f`, held by targets `τ / kp` beyond the encoders.
+    fn holding(state: &State, loads: [Real; LEGS]) -> Command {
+        let q = state.joint_angles.map(|a| a as Real);
+        let mut targets = state.joint_angles;
+        for leg in Leg::ALL {
+            let i = leg.index();
+            let c = rolling_constraint(&LITTLEDOG, leg, &q, &[0.0; 12], Vector3::z());
+            let torque = -(c.contact_jacobian.transpose() * Vector3::new(0.0, 0.0, loads[i]));
+            for k in 0..3 {
+                targets[3 * i + k] += (torque[k] / 20.0) as f32;
+            }
+        }
+        walking(targets)
+    }
+
+    /// A standing robot, four feet planted by the gait, whose front-right foot slides
+    /// 2 cm forward in a second: told by the joints' torques that the ground does not
+    /// push that foot, the fused filter does not believe it and stays put; told it
+    /// carries its share, the filter is dragged along.
+    #[test]
+    fn the_fused_filter_ignores_a_planted_foot_the_ground_does_not_push() {
+        let (start, feet) = standing();
+        let drift = |fr_load: Real| {
+            let mut model = Fused::new(LITTLEDOG, start, FusedParams::LITTLEDOG);
+            for k in 0..200u64 {
+                let mut moved = feet;
+                let s = (k as Real / 100.0 - 0.5).clamp(0.0, 1.0);
+                moved[Leg::FrontRight.index()].x += 0.02 * s;
+                let state = state_for(&start, &moved);
+                model.command(&holding(&state, [7.0, fr_load, 7.0, 7.0]));
+                model.update(&state, [true; 4], Instant::from_micros(10_000 * k));
+            }
+            (model.pose().translation.vector - start.translation.vector).norm()
+        };
+        let (unloaded, loaded) = (drift(0.0), drift(7.0));
+        std::eprintln!("a sliding planted foot: {unloaded:.2e} m unloaded, {loaded:.2e} m loaded");
+        assert!(unloaded < 2e-4, "{unloaded}");
+        assert!(loaded > 10.0 * unloaded, "{loaded} vs {unloaded}");
+    }
+
     /// A standing robot whose knees' PD targets sweep across the joints (the motors
     /// cross their gears' dead bands while the joints stay put: the encoders move by
     /// a whole band): told the targets, the fused filter takes the band out and
@@ -920,7 +979,7 @@ mod tests {
                     state.joint_angles[j] += offset.clamp(-h, h);
                 }
                 if told {
-                    model.command(&targets);
+                    model.command(&walking(targets));
                 }
                 model.update(&state, [true; 4], Instant::from_micros(10_000 * k));
             }
