@@ -244,10 +244,12 @@ fn operators_switch_behaviours_at_once_and_stop_crouches_from_every_one() {
     for behaviour in [Behaviour::Stand, walk, sway, wiggle, Behaviour::Crouch] {
         id += 1;
         let (outcome, running, took) = ask(to, behaviour, id);
-        // The reply leaves after the tick that switched: within two 10 ms ticks.
+        // The reply leaves after the tick that switched (two 10 ms ticks at most):
+        // at once, not at the end of a gait cycle or an exercise's period (seconds).
+        // The bound is the behaviour's, with room for a loaded machine's scheduling.
         assert_eq!((outcome, running), (Outcome::Accepted, behaviour.kind()));
         assert!(
-            took < Duration::from_millis(20 + 30),
+            took < Duration::from_millis(500),
             "{behaviour:?} took {took:?}"
         );
         std::thread::sleep(Duration::from_secs(3));

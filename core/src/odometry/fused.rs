@@ -17,7 +17,7 @@
 //! - **Its covariance is derived, not tuned**: joint velocities are backward
 //!   differences of encoder angles with noise σ_q each, so `Σ_q̇ = 2σ_q²/dt² I`
 //!   (per joint: see backlash below), and
-//!   `Σ_y = J Σ_q̇ Jᵀ + [lever]× Σ_gyro [lever]×ᵀ + σ_foot² I`, where the last term is the foot's own motion in stance (rolling it does not model, settling).
+//!   `Σ_y = J Σ_q̇ Jᵀ + [lever]× Σ_gyro [lever]×ᵀ + σ_foot² I`, where the last term is the foot's own motion in stance (rolling it does not model, settling) and what the gears' play leaves in the joint velocities.
 //! - **Backlash**: the encoders are motor-side, behind the gears. Told the PD
 //!   targets ([`Odometry::command`]), the filter reads each joint's load direction
 //!   (the sign of target − encoder) and puts the joint half a band from its motor,
@@ -99,7 +99,8 @@ pub struct FusedParams {
     /// How far a joint's half band may differ from [`FusedParams::backlash_half_band`]
     /// (one standard deviation), rad.
     pub backlash_uncertainty: Real,
-    /// A planted foot's own speed, m/s (rolling the model does not hold, settling).
+    /// A planted foot's own speed, m/s (rolling the model does not hold, settling,
+    /// and what the gears' play leaves in the joint velocities).
     pub foot_speed_noise: Real,
     /// The load along the ground normal at which a planted foot counts half, N
     /// (the joints' PD torques give it; see the module's "Contact").
@@ -146,21 +147,29 @@ impl FusedParams {
         // Backlash 1–3° (uniform): half band 1° ± 0.5°, σ = 1°/√12.
         backlash_half_band: core::f64::consts::PI as Real / 180.0,
         backlash_uncertainty: 0.2887 * core::f64::consts::PI as Real / 180.0,
-        foot_speed_noise: 0.01,
-        // Chosen on the flat floor's seeds 6–12 (the evaluation uses 1–5): mean
-        // final error 3.9 cm with the foot force sensors instead; 3.12 / 3.05 /
-        // 3.02 / 3.04 / 3.12 cm at 2 / 3 / 4 / 6 / 8 N. A foot carries 5–15 N.
-        load_half: 4.0,
+        // The planted foot's speed, its load and the creep scale below were chosen
+        // together on the flat floor's seeds 6–12, which the evaluation (seeds 1–5)
+        // does not use; mean / worst final error there:
+        //   the foot force sensors, 1 cm/s, 3 mm/s:        3.87 / 7.08 cm
+        //   joints' load at 4 N, 1 cm/s, 3 mm/s:           3.02 / 5.28 cm
+        //   (2 / 3 / 6 / 8 N: 3.12 / 3.05 / 3.04 / 3.12 cm mean)
+        //   4 N, 1 cm/s, 7 mm/s:                           2.58 / 4.37 cm
+        //   (5 / 10 / 15 mm/s: 2.59 / 2.49 / 2.66 cm mean)
+        //   6 N, 3 cm/s, 7 mm/s:                           2.10 / 3.50 cm
+        //   (2 cm/s: 2.25, 5 cm/s: 2.11; 4 N: 2.21 cm mean)
+        // Low friction's seeds 2 and 3 agree (mean 8.1 cm at 4 N, 1 cm/s, 7 mm/s;
+        // 7.2 cm at 6 N, 3 cm/s). A foot carries 5–15 N.
+        foot_speed_noise: 0.03,
+        load_half: 6.0,
         contact_force: 1.0,
         unloaded_probability: 0.3,
         // A swing lasts 0.36 s (the crawl's); the sensors drift up to 7.5 N/min.
         force_zero_time: 0.3,
         gate: 16.27,
-        // Chosen on the flat floor's seeds 6–8, which the evaluation (seeds 1–5)
-        // does not use: 3 mm/s took their mean final error from 7.9 to 6.2 cm
-        // (1.5 mm/s 6.8, 6 mm/s 6.6, 1 cm/s 7.6).
+        // With the foot's speed and load above (first chosen on seeds 6–8 at 3 mm/s,
+        // with the foot force sensors weighing contact).
         creep_time: 0.2,
-        creep_speed: 0.003,
+        creep_speed: 0.007,
         attitude_tilt_noise: 0.1 * core::f64::consts::PI as Real / 180.0,
         attitude_yaw_noise: 0.005,
         // 0.11°: a standing robot's encoders stay within a count or two of 0.01°; a

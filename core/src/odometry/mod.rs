@@ -991,7 +991,7 @@ mod tests {
         assert!(blind > 4.0 * told, "{blind} vs {told}");
     }
 
-    /// A standing robot whose front-left foot creeps forward at 1 cm/s for 2 s (too
+    /// A standing robot whose front-left foot creeps forward at 2 cm/s for 2 s (too
     /// slowly for the χ² gate to see at any one sample): the filter's creep
     /// weighting, which compares each foot's averaged innovation with the other
     /// planted feet's, lets the body follow it about a third as far as without it.
@@ -1002,7 +1002,7 @@ mod tests {
             let mut model = Fused::new(LITTLEDOG, start, params);
             for k in 0..200u64 {
                 let mut moved = feet;
-                moved[0].x += 0.01 * k as Real * 0.01;
+                moved[0].x += 0.02 * k as Real * 0.01;
                 let state = state_for(&start, &moved);
                 model.update(&state, [true; 4], Instant::from_micros(10_000 * k));
             }
@@ -1014,7 +1014,7 @@ mod tests {
             ..FusedParams::LITTLEDOG
         });
         std::eprintln!(
-            "a foot creeping 2 cm: body off by {weighted:.2e} m weighted, {plain:.2e} m not"
+            "a foot creeping 4 cm: body off by {weighted:.2e} m weighted, {plain:.2e} m not"
         );
         assert!(plain > 2e-3, "{plain}");
         assert!(weighted < plain / 2.5, "{weighted} vs {plain}");
