@@ -7,10 +7,9 @@
 //! so a change never makes a planted foot jump.
 //!
 //! **Stance.** Each foot is planted for part of the cycle. While planted it moves
-//! backward in the body frame at the walking speed and turns about the body centre
-//! at the steering rate, centred on its home position: a foot fixed on the ground
-//! under a body that advances `step_length` and turns `steering × max_turn` per
-//! cycle.
+//! in the body frame as the ground does under a body that advances `step_length` and
+//! turns `steering × max_turn` per cycle, through its home position at mid-stance:
+//! every planted foot follows the same rigid motion.
 //!
 //! **Swing.** A foot lifts, moves to where its next stance begins, and lands,
 //! following a smooth profile `step_height` high.
@@ -438,14 +437,28 @@ impl Gait {
     }
 
     /// Where a planted foot is, `tau` cycles after mid-stance (body frame, before
-    /// any body shift).
+    /// any body shift): its home carried by the ground's motion under a body that
+    /// advances `step_length` and turns `θ = steering × max_turn` a cycle,
+    /// `ṗ = −step_length x̂ − θ ẑ × p`, whose solution is
+    /// `Rz(−θτ) home − step_length (sin θτ, cos θτ − 1) / θ`. Every planted foot
+    /// follows the same rigid motion, whatever its phase.
     fn stance_point(&self, leg: Leg, tau: Real) -> Vector3 {
         let p = &self.params;
-        let turn = -p.steering * p.max_turn * tau;
+        let turn = p.steering * p.max_turn * tau;
         let home = self.home(leg);
-        let x = home.x - p.step_length * tau;
         let (s, c) = (sin(turn), cos(turn));
-        Vector3::new(c * x - s * home.y, s * x + c * home.y, home.z)
+        // sin(a)/a and (cos(a) − 1)/a, by their series near a = 0.
+        let (along, across) = if turn.abs() > 1e-4 {
+            (s / turn, (c - 1.0) / turn)
+        } else {
+            (1.0 - turn * turn / 6.0, -turn / 2.0)
+        };
+        let drift = p.step_length * tau;
+        Vector3::new(
+            c * home.x + s * home.y - drift * along,
+            -s * home.x + c * home.y - drift * across,
+            home.z,
+        )
     }
 
     /// The nominal foot target and stance flag of `leg` at `phase`, before the body shift.
@@ -695,9 +708,8 @@ mod tests {
         // Each planted foot's point of contact is its centre less what the foot has
         // rolled from home (r times the shin's pitch forward, the hip's roll sideways).
         // Rigid ground under a rigid body: while two feet stay planted, their contact
-        // points keep their distance, for either gait walking straight (steering
-        // turns each planted foot by its own stance phase, which is not rigid). The
-        // centres do not: the shins turn at different rates.
+        // points keep their distance, for either gait and any steering. The centres
+        // do not: the shins turn at different rates.
         let r = LITTLEDOG.foot_radius;
         let home = |gait: &Gait, leg: Leg| LITTLEDOG.leg(leg).inverse(gait.home(leg)).unwrap();
         let contact = |leg: Leg, h: [Real; 3], centre: Vector3| {
@@ -709,24 +721,28 @@ mod tests {
             (GaitKind::Crawl, GaitParams::CRAWL),
             (GaitKind::Trot, GaitParams::TROT),
         ] {
-            let mut gait = Gait::new(kind, params, LITTLEDOG, Instant::ZERO).unwrap();
-            let h = Leg::ALL.map(|leg| home(&gait, leg));
-            // For each pair planted together: their distances when it began.
-            let mut since: [[Option<(Real, Real)>; 4]; 4] = [[None; 4]; 4];
-            for tick in 0..(params.period * 300.0) as u64 {
-                let s = gait.sample(Instant::from_millis(10 * tick));
-                for a in Leg::ALL {
-                    for b in Leg::ALL {
-                        let (i, j) = (a.index(), b.index());
-                        if !(s.stance[i] && s.stance[j]) || i >= j {
-                            since[i][j] = None;
-                            continue;
+            for steering in [0.0, 0.7, -1.0] {
+                let params = GaitParams { steering, ..params };
+                let mut gait = Gait::new(kind, params, LITTLEDOG, Instant::ZERO).unwrap();
+                let h = Leg::ALL.map(|leg| home(&gait, leg));
+                // For each pair planted together: their distances when it began.
+                let mut since: [[Option<(Real, Real)>; 4]; 4] = [[None; 4]; 4];
+                for tick in 0..(params.period * 300.0) as u64 {
+                    let s = gait.sample(Instant::from_millis(10 * tick));
+                    for a in Leg::ALL {
+                        for b in Leg::ALL {
+                            let (i, j) = (a.index(), b.index());
+                            if !(s.stance[i] && s.stance[j]) || i >= j {
+                                since[i][j] = None;
+                                continue;
+                            }
+                            let c =
+                                (contact(a, h[i], s.feet[i]) - contact(b, h[j], s.feet[j])).norm();
+                            let f = (s.feet[i] - s.feet[j]).norm();
+                            let (c0, f0) = *since[i][j].get_or_insert((c, f));
+                            contacts_moved = contacts_moved.max((c - c0).abs());
+                            centres_moved = centres_moved.max((f - f0).abs());
                         }
-                        let c = (contact(a, h[i], s.feet[i]) - contact(b, h[j], s.feet[j])).norm();
-                        let f = (s.feet[i] - s.feet[j]).norm();
-                        let (c0, f0) = *since[i][j].get_or_insert((c, f));
-                        contacts_moved = contacts_moved.max((c - c0).abs());
-                        centres_moved = centres_moved.max((f - f0).abs());
                     }
                 }
             }
