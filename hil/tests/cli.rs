@@ -37,7 +37,7 @@ fn serves_the_robot_link_and_the_mocap_stream_at_the_addresses_it_prints() {
             "--mocap-port",
             "0",
         ])
-        .args(["--duration", "2", "--seed", "5", "--no-record", "--truth"])
+        .args(["--duration", "4", "--seed", "5", "--no-record", "--truth"])
         .arg(&truth)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -70,9 +70,11 @@ fn serves_the_robot_link_and_the_mocap_stream_at_the_addresses_it_prints() {
     });
     let hello = protocol::encode(&hello, &mut buffer).unwrap().to_vec();
     let (mut answered, mut states, mut frames) = (false, 0, std::collections::BTreeSet::new());
-    // Listen for as long as the HIL runs: its two simulated seconds take longer than
-    // two on the wall when the machine is loaded (a fixed two-second window once
-    // caught only 5 states). The generous deadline only bounds a HIL that hangs.
+    // Listen for as long as the HIL runs: its simulated seconds take longer on the
+    // wall when the machine is loaded (a fixed two-second window once caught only 5
+    // states), and it streams to us only from when our Hello is through, which a
+    // loaded machine can delay by a second or more (a 2 s run once sent 48 states).
+    // The generous deadline only bounds a HIL that hangs.
     let deadline = Instant::now() + Duration::from_secs(60);
     let mut recv = [0u8; 1024];
     let mut exited = false;
@@ -97,16 +99,17 @@ fn serves_the_robot_link_and_the_mocap_stream_at_the_addresses_it_prints() {
         let _ = child.kill();
     }
     let status = child.wait().unwrap();
-    assert!(exited, "untether-hil --duration 2 still running after 60 s");
+    assert!(exited, "untether-hil --duration 4 still running after 60 s");
     assert!(status.success());
     assert!(
-        answered && states > 50,
+        // A stream, not one datagram: a fifth of the run at least.
+        answered && states > 80,
         "answered {answered}, {states} states"
     );
     // The robot and the scenario's chessboard are both tracked.
     assert_eq!(frames.into_iter().collect::<Vec<_>>(), vec![1, 2]);
     let rows = std::fs::read_to_string(&truth).unwrap().lines().count();
-    assert_eq!(rows, 201, "header and one row per 10 ms tick");
+    assert_eq!(rows, 401, "header and one row per 10 ms tick");
     let _ = std::fs::remove_file(truth);
 }
 
