@@ -480,11 +480,8 @@ pub fn excerpt(
         bytes.extend_from_slice(&encode(&Record {
             state: s.state,
             stance: s.stance,
-            command: s.command.map(|c| Command {
-                sequence: 0,
-                sent_at: 0,
-                ..c
-            }),
+            // The record keeps the targets and gains (docs/odometry.md).
+            command: s.command,
         }));
     }
     Ok(bytes)

@@ -206,7 +206,7 @@ pub struct Fused {
     pd: Option<Pd>,
     /// Each planted foot's load along the ground normal at the last state, N (zero
     /// in the air or unknown).
-    load: [Real; LEGS],
+    foot_load: [Real; LEGS],
     /// Turns the attitude filter's orientation into this filter's world frame, as
     /// of when it was aligned.
     imu_to_world: Option<(UnitQuaternion, Instant)>,
@@ -249,7 +249,7 @@ impl Fused {
             cov,
             last: None,
             pd: None,
-            load: [0.0; LEGS],
+            foot_load: [0.0; LEGS],
             imu_to_world: None,
             drift: YawDrift::new(params.still_tolerance, params.still_time),
             rejected: 0,
@@ -531,7 +531,7 @@ impl Odometry for Fused {
         for leg in Leg::ALL {
             let i = leg.index();
             if !stance[i] {
-                self.load[i] = 0.0;
+                self.foot_load[i] = 0.0;
                 self.creep[i] = Vector3::zeros();
                 // In the air the foot carries nothing: the reading is the offset.
                 let zero = (dt / pr.force_zero_time).min(1.0);
@@ -565,8 +565,8 @@ impl Odometry for Fused {
                     }
                 }));
                 let now_load = foot_force(&c, &torque).map_or(0.0, |f| f.dot(&normal));
-                carried = now_load.min(self.load[i]);
-                self.load[i] = now_load;
+                carried = now_load.min(self.foot_load[i]);
+                self.foot_load[i] = now_load;
                 let half = pr.load_half / carried.max(Real::EPSILON);
                 noise *= 1.0 + half * half;
             } else if (state.foot_forces[i] as Real) - self.force_offset[i] < pr.contact_force {
