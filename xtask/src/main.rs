@@ -137,56 +137,125 @@ fn describe(command: &Command) -> String {
     s
 }
 
-/// One target's self-test, compared with the host's.
+/// One target's self-test, compared with the host build of its scalar.
 struct TargetRun {
     name: &'static str,
     scalar: &'static str,
     comparison: report::Comparison,
+    /// A single-precision target against the host's double precision: what f32
+    /// rounding costs.
+    precision: Option<report::Comparison>,
 }
 
 impl TargetRun {
     fn row(&self) -> String {
         let c = &self.comparison;
-        format!(
+        let mut row = format!(
             "{:<36} {:<6} {}/{} pass   max relative deviation from host {:.1e}, odometry positions within {:.1e} m",
             self.name, self.scalar, c.passed, c.total, c.worst_relative, c.worst_position_m
-        )
+        );
+        if let Some(p) = &self.precision {
+            row += &format!(
+                " (from the host's f64: {:.1e} relative, positions within {:.1e} m)",
+                p.worst_relative, p.worst_position_m
+            );
+        }
+        row
     }
 
     fn check(&self) -> Result<()> {
-        if self.comparison.problems.is_empty() && self.comparison.passed == self.comparison.total {
+        let mut problems = self.comparison.problems.clone();
+        if let Some(p) = &self.precision {
+            problems.extend(p.problems.iter().map(|q| format!("{q} (f32 against f64)")));
+        }
+        if problems.is_empty() && self.comparison.passed == self.comparison.total {
             Ok(())
         } else {
-            bail!("{}: {}", self.name, self.comparison.problems.join("; "))
+            bail!("{}: {}", self.name, problems.join("; "))
         }
     }
 }
 
-fn host_report(ctx: &Ctx) -> Result<Vec<report::CheckLine>> {
-    let text = output(ctx.cargo(&[
-        "run",
-        "--quiet",
-        "-p",
-        "untether-firmware",
-        "--",
-        "selftest",
-    ]))?;
+/// The host's self-test reports, one per scalar: each target is compared number for
+/// number with the host build of its own scalar.
+struct HostReports {
+    /// `untether selftest` (f64).
+    f64: Vec<report::CheckLine>,
+    /// The core's self-test built with `--features f32`.
+    f32: Vec<report::CheckLine>,
+}
+
+/// A host self-test's report, every check passed.
+fn host_selftest(ctx: &Ctx, args: &[&str], scalar: &str) -> Result<Vec<report::CheckLine>> {
+    let text = output(ctx.cargo(args))?;
     let lines = report::parse(&text).map_err(anyhow::Error::msg)?;
-    ensure!(lines.iter().all(|l| l.passed), "the host self-test failed");
+    ensure!(
+        lines.iter().all(|l| l.passed),
+        "the host's {scalar} self-test failed"
+    );
     Ok(lines)
+}
+
+fn host_reports(ctx: &Ctx) -> Result<HostReports> {
+    Ok(HostReports {
+        f64: host_selftest(
+            ctx,
+            &[
+                "run",
+                "--quiet",
+                "-p",
+                "untether-firmware",
+                "--",
+                "selftest",
+            ],
+            "f64",
+        )?,
+        f32: host_selftest(
+            ctx,
+            &[
+                "run",
+                "--quiet",
+                "-p",
+                "untether-core",
+                "--features",
+                "f32",
+                "--example",
+                "selftest",
+            ],
+            "f32",
+        )?,
+    })
 }
 
 fn compared(
     name: &'static str,
     scalar: &'static str,
-    host: &[report::CheckLine],
+    hosts: &HostReports,
     text: &str,
 ) -> Result<TargetRun> {
     let lines = report::parse(text).map_err(anyhow::Error::msg)?;
+    let same = if scalar == "f32" {
+        &hosts.f32
+    } else {
+        &hosts.f64
+    };
     let run = TargetRun {
         name,
         scalar,
-        comparison: report::compare(host, &lines, RELATIVE_TOLERANCE),
+        comparison: report::compare(
+            same,
+            &lines,
+            RELATIVE_TOLERANCE,
+            report::POSITION_TOLERANCE_M,
+        ),
+        precision: (scalar == "f32").then(|| {
+            report::compare(
+                &hosts.f64,
+                &lines,
+                RELATIVE_TOLERANCE,
+                report::F32_POSITION_TOLERANCE_M,
+            )
+        }),
     };
     run.check()?;
     Ok(run)
@@ -240,7 +309,7 @@ fn build_board(ctx: &Ctx) -> Result<PathBuf> {
     Ok(ctx.target_dir.join(BOARD_TARGET).join("release/untether"))
 }
 
-fn board_with(ctx: &Ctx, host: &[report::CheckLine]) -> Result<TargetRun> {
+fn board_with(ctx: &Ctx, hosts: &HostReports) -> Result<TargetRun> {
     let binary = build_board(ctx)?;
     println!("{}", gate_binary(&binary)?);
     let qemu = |arg: &str| {
@@ -260,14 +329,14 @@ fn board_with(ctx: &Ctx, host: &[report::CheckLine]) -> Result<TargetRun> {
     compared(
         "board i586 (qemu-i386 -cpu pentium2)",
         "f64",
-        host,
+        hosts,
         &output(qemu("selftest"))?,
     )
 }
 
 fn board(ctx: &Ctx) -> Result<TargetRun> {
-    let host = host_report(ctx)?;
-    board_with(ctx, &host)
+    let hosts = host_reports(ctx)?;
+    board_with(ctx, &hosts)
 }
 
 /// The emulated microcontrollers: (target, features, scalar, name).
@@ -286,21 +355,21 @@ const MCUS: [(&str, &[&str], &str, &str); 2] = [
     ),
 ];
 
-fn mcu_with(ctx: &Ctx, host: &[report::CheckLine]) -> Result<Vec<TargetRun>> {
+fn mcu_with(ctx: &Ctx, hosts: &HostReports) -> Result<Vec<TargetRun>> {
     let mut runs = Vec::new();
     for (target, features, scalar, name) in MCUS {
         let mut c = Command::new(&ctx.cargo);
         c.args(["run", "--quiet", "--release", "--target", target])
             .args(features)
             .current_dir(ctx.mcu_dir());
-        runs.push(compared(name, scalar, host, &output(c)?)?);
+        runs.push(compared(name, scalar, hosts, &output(c)?)?);
     }
     Ok(runs)
 }
 
 fn mcu(ctx: &Ctx) -> Result<Vec<TargetRun>> {
-    let host = host_report(ctx)?;
-    mcu_with(ctx, &host)
+    let hosts = host_reports(ctx)?;
+    mcu_with(ctx, &hosts)
 }
 
 /// Instructions of one control tick of the board's `untether`, by callgrind: the
@@ -617,20 +686,22 @@ fn board_trial(ctx: &Ctx) -> Result<()> {
 
 fn demo(ctx: &Ctx) -> Result<()> {
     let trial = trial(ctx)?;
-    let host = host_report(ctx)?;
-    let board = board_with(ctx, &host)?;
-    let mcus = mcu_with(ctx, &host)?;
+    let hosts = host_reports(ctx)?;
+    let board = board_with(ctx, &hosts)?;
+    let mcus = mcu_with(ctx, &hosts)?;
     println!();
     println!("{trial}");
     println!();
     println!("untether self-test on every target");
-    println!(
-        "{:<36} {:<6} {}/{} pass",
-        "host x86_64",
-        "f64",
-        host.iter().filter(|l| l.passed).count(),
-        host.len()
-    );
+    for (scalar, host) in [("f64", &hosts.f64), ("f32", &hosts.f32)] {
+        println!(
+            "{:<36} {:<6} {}/{} pass",
+            "host x86_64",
+            scalar,
+            host.iter().filter(|l| l.passed).count(),
+            host.len()
+        );
+    }
     for r in std::iter::once(&board).chain(&mcus) {
         println!("{}", r.row());
     }

@@ -56,14 +56,26 @@ pub struct Comparison {
     pub problems: Vec<String>,
 }
 
-/// How far an `odometry.*` check's position (m) may differ from the host's: the
-/// odometry issue's "the same log gives the same numbers, within 1e-6 m".
+/// How far an `odometry.*` check's position (m) may differ from the host build of
+/// the same scalar: the odometry issue's "the same log gives the same numbers, within
+/// 1e-6 m".
 pub const POSITION_TOLERANCE_M: f64 = 1e-6;
+
+/// How far a single-precision target's `odometry.*` positions may differ from the
+/// host's double-precision ones, m: what f32 rounding leaves after the excerpt's two
+/// seconds (1.3e-6 m for the fused filter), with room; a numerically ill filter
+/// strays by far more.
+pub const F32_POSITION_TOLERANCE_M: f64 = 1e-5;
 
 /// Compares `target` with `host`: the same checks, all passed, each value within
 /// `tolerance` relative of the host's; `odometry.*` positions within
-/// [`POSITION_TOLERANCE_M`].
-pub fn compare(host: &[CheckLine], target: &[CheckLine], tolerance: f64) -> Comparison {
+/// `position_tolerance` (m).
+pub fn compare(
+    host: &[CheckLine],
+    target: &[CheckLine],
+    tolerance: f64,
+    position_tolerance: f64,
+) -> Comparison {
     let mut problems = Vec::new();
     let mut worst: f64 = 0.0;
     let mut worst_position: f64 = 0.0;
@@ -77,9 +89,9 @@ pub fn compare(host: &[CheckLine], target: &[CheckLine], tolerance: f64) -> Comp
                 if h.name.starts_with("odometry.") {
                     let off = (h.value - t.value).abs();
                     worst_position = worst_position.max(off);
-                    if off > POSITION_TOLERANCE_M || off.is_nan() {
+                    if off > position_tolerance || off.is_nan() {
                         problems.push(format!(
-                            "{}: {:e} m differs from the host's {:e} m by {off:.1e} m (> {POSITION_TOLERANCE_M:e})",
+                            "{}: {:e} m differs from the host's {:e} m by {off:.1e} m (> {position_tolerance:e})",
                             t.name, t.value, h.value
                         ));
                     }
@@ -141,7 +153,7 @@ mod tests {
     fn agreement_within_tolerance_and_each_kind_of_disagreement() {
         let host = parse(HOST).unwrap();
         let close = parse("check a pass value=1.000001e0\ncheck b pass value=-2.5e-3\n").unwrap();
-        let c = compare(&host, &close, 1e-5);
+        let c = compare(&host, &close, 1e-5, POSITION_TOLERANCE_M);
         assert!(c.problems.is_empty(), "{:?}", c.problems);
         assert_eq!((c.passed, c.total), (2, 2));
         assert!((c.worst_relative - 1e-6).abs() < 1e-9);
@@ -149,9 +161,9 @@ mod tests {
         let far =
             parse("check a pass value=1.001e0\ncheck b FAIL value=-2.5e-3\ncheck z pass value=0\n")
                 .unwrap();
-        let c = compare(&host, &far, 1e-5);
+        let c = compare(&host, &far, 1e-5, POSITION_TOLERANCE_M);
         assert_eq!(c.problems.len(), 3, "{:?}", c.problems);
-        let missing = compare(&host, &host[..1], 1e-5);
+        let missing = compare(&host, &host[..1], 1e-5, POSITION_TOLERANCE_M);
         assert_eq!(missing.problems, vec!["b: missing".to_string()]);
     }
 
@@ -169,7 +181,7 @@ mod tests {
 ",
         )
         .unwrap();
-        let c = compare(&host, &near, 1e-5);
+        let c = compare(&host, &near, 1e-5, POSITION_TOLERANCE_M);
         assert!(c.problems.is_empty(), "{:?}", c.problems);
         assert!((c.worst_position_m - 5e-7).abs() < 1e-9);
         let far = parse(
@@ -177,6 +189,11 @@ mod tests {
 ",
         )
         .unwrap();
-        assert_eq!(compare(&host, &far, 1e-5).problems.len(), 1);
+        assert_eq!(
+            compare(&host, &far, 1e-5, POSITION_TOLERANCE_M)
+                .problems
+                .len(),
+            1
+        );
     }
 }
