@@ -181,8 +181,9 @@ impl TargetRun {
 struct HostReports {
     /// `untether selftest` (f64).
     f64: Vec<report::CheckLine>,
-    /// The core's self-test built with `--features f32`.
-    f32: Vec<report::CheckLine>,
+    /// The core's self-test built with `--features f32`, where an f32 target is
+    /// compared.
+    f32: Option<Vec<report::CheckLine>>,
 }
 
 /// A host self-test's report, every check passed.
@@ -196,7 +197,24 @@ fn host_selftest(ctx: &Ctx, args: &[&str], scalar: &str) -> Result<Vec<report::C
     Ok(lines)
 }
 
-fn host_reports(ctx: &Ctx) -> Result<HostReports> {
+/// The host's f64 report and, `with_f32`, its f32 one.
+fn host_reports(ctx: &Ctx, with_f32: bool) -> Result<HostReports> {
+    let f32 = with_f32.then(|| {
+        host_selftest(
+            ctx,
+            &[
+                "run",
+                "--quiet",
+                "-p",
+                "untether-core",
+                "--features",
+                "f32",
+                "--example",
+                "selftest",
+            ],
+            "f32",
+        )
+    });
     Ok(HostReports {
         f64: host_selftest(
             ctx,
@@ -210,20 +228,7 @@ fn host_reports(ctx: &Ctx) -> Result<HostReports> {
             ],
             "f64",
         )?,
-        f32: host_selftest(
-            ctx,
-            &[
-                "run",
-                "--quiet",
-                "-p",
-                "untether-core",
-                "--features",
-                "f32",
-                "--example",
-                "selftest",
-            ],
-            "f32",
-        )?,
+        f32: f32.transpose()?,
     })
 }
 
@@ -234,10 +239,10 @@ fn compared(
     text: &str,
 ) -> Result<TargetRun> {
     let lines = report::parse(text).map_err(anyhow::Error::msg)?;
-    let same = if scalar == "f32" {
-        &hosts.f32
-    } else {
-        &hosts.f64
+    let same = match (scalar, &hosts.f32) {
+        ("f32", Some(f32)) => f32,
+        ("f32", None) => bail!("{name}: no f32 host report to compare it with"),
+        _ => &hosts.f64,
     };
     let run = TargetRun {
         name,
@@ -335,7 +340,7 @@ fn board_with(ctx: &Ctx, hosts: &HostReports) -> Result<TargetRun> {
 }
 
 fn board(ctx: &Ctx) -> Result<TargetRun> {
-    let hosts = host_reports(ctx)?;
+    let hosts = host_reports(ctx, false)?;
     board_with(ctx, &hosts)
 }
 
@@ -368,7 +373,7 @@ fn mcu_with(ctx: &Ctx, hosts: &HostReports) -> Result<Vec<TargetRun>> {
 }
 
 fn mcu(ctx: &Ctx) -> Result<Vec<TargetRun>> {
-    let hosts = host_reports(ctx)?;
+    let hosts = host_reports(ctx, true)?;
     mcu_with(ctx, &hosts)
 }
 
@@ -686,14 +691,15 @@ fn board_trial(ctx: &Ctx) -> Result<()> {
 
 fn demo(ctx: &Ctx) -> Result<()> {
     let trial = trial(ctx)?;
-    let hosts = host_reports(ctx)?;
+    let hosts = host_reports(ctx, true)?;
     let board = board_with(ctx, &hosts)?;
     let mcus = mcu_with(ctx, &hosts)?;
     println!();
     println!("{trial}");
     println!();
     println!("untether self-test on every target");
-    for (scalar, host) in [("f64", &hosts.f64), ("f32", &hosts.f32)] {
+    let f32 = hosts.f32.as_ref().map(|h| ("f32", h));
+    for (scalar, host) in std::iter::once(("f64", &hosts.f64)).chain(f32) {
         println!(
             "{:<36} {:<6} {}/{} pass",
             "host x86_64",
