@@ -2,8 +2,8 @@
 //!
 //! Every reading is made from the physics' truth and then corrupted the way the real
 //! robot's sensors are: motor-side encoders (quantised, behind gear backlash, with
-//! rare missed counts), a gyro with noise, bias and bias random walk, an
-//! accelerometer with noise and bias, an on-robot attitude filter whose yaw drifts,
+//! rare missed counts), a gyro (the body's mean rate over each sample period) with
+//! noise, bias and bias random walk, an accelerometer with noise and bias, an on-robot attitude filter whose yaw drifts,
 //! single-axis foot force sensors along the lower legs that are noisy and drift,
 //! an IR range finder, and a battery that runs down with use. Each model draws from
 //! its own seeded stream.
@@ -59,6 +59,17 @@ pub struct SensorSuite {
     ir_rng: Rng,
     energy_used: f64,
     last_velocity: Option<(f64, na::Vector3<f64>)>,
+    last_rotation: Option<(f64, na::UnitQuaternion<f64>)>,
+}
+
+/// The mean body-frame rate of a body turning from `before` to `after` (body →
+/// world) in `dt` s, rad/s.
+fn mean_rate(
+    before: &na::UnitQuaternion<f64>,
+    after: &na::UnitQuaternion<f64>,
+    dt: f64,
+) -> na::Vector3<f64> {
+    (before.inverse() * after).scaled_axis() / dt
 }
 
 fn f32s<const N: usize>(v: [f64; N]) -> [f32; N] {
@@ -97,6 +108,7 @@ impl SensorSuite {
             ir_rng: Rng::stream(seed, "sensors.ir"),
             energy_used: 0.0,
             last_velocity: None,
+            last_rotation: None,
         }
     }
 
@@ -156,8 +168,16 @@ impl SensorSuite {
         let rotation = pose.rotation;
         let (linear, angular) = physics.body_velocity();
 
-        // Gyro: the body rate in the body frame, with bias and noise.
-        let rate = rotation.inverse() * angular;
+        // Gyro: the body's mean rate over the last sample period, body frame (the
+        // rotation since the last sample over its time, as the accelerometer's
+        // specific force below is a mean), with bias and noise. A real IMU band-limits
+        // its rates before it samples them; the body's instantaneous rate carries the
+        // legs' 1 kHz PD chatter, which a 100 Hz sample of it would alias.
+        let rate = match self.last_rotation {
+            Some((t, before)) if now > t => mean_rate(&before, &rotation, now - t),
+            _ => rotation.inverse() * angular,
+        };
+        self.last_rotation = Some((now, rotation));
         let noise = self.config.gyro.noise;
         let angular_rate: [f64; 3] =
             std::array::from_fn(|i| rate[i] + self.gyro_bias[i] + self.gyro_rng.gaussian(noise));
@@ -236,6 +256,24 @@ mod tests {
             a.half_band(),
             SensorSuite::new(&config, 1, 27.0).half_band()
         );
+    }
+
+    #[test]
+    fn the_gyro_reads_the_mean_rate_and_does_not_alias_chatter() {
+        // A steady turn about a tilted axis, from a tilted start: its body rate.
+        let start = na::UnitQuaternion::from_euler_angles(0.1, -0.2, 0.7);
+        let rate = na::Vector3::new(0.3, -0.1, 0.5);
+        let after = start * na::UnitQuaternion::from_scaled_axis(rate * 0.01);
+        assert!((mean_rate(&start, &after, 0.01) - rate).norm() < 1e-12);
+        // Chatter at 1 kHz, in step with the 100 Hz samples: at each sample the
+        // body is back where it was, at its fastest. The mean rate sees none of it.
+        let chatter = |t: f64| {
+            let angle = 1e-4 * (2.0 * std::f64::consts::PI * 1000.0 * t).sin();
+            start * na::UnitQuaternion::from_scaled_axis(na::Vector3::x() * angle)
+        };
+        let fastest = 1e-4 * 2.0 * std::f64::consts::PI * 1000.0;
+        let mean = mean_rate(&chatter(0.01), &chatter(0.02), 0.01);
+        assert!(mean.norm() < 1e-9 * fastest, "{mean}");
     }
 
     #[test]

@@ -10,6 +10,15 @@
 //! motion-capture pose then, and run to its end, as the live ones of `untether run`
 //! do: the stand before the walk is part of the run (the fused filter measures its
 //! attitude filter's drift there). The distance counts from the gait's start.
+//!
+//! One motion-capture frame's heading is good to about 0.1° (the HIL's; seed 1's
+//! first frame is 0.38° off), and a start heading that far off puts a 3.2 m walk
+//! 0.6 cm (2.1 cm) sideways at its end: the reference's error, not the estimator's.
+//! So each estimator's track is turned about the start, once the run is over, by
+//! its mean heading difference from the motion capture over the stand (every frame
+//! until the gait starts; the yaw-and-position alignment of visual-inertial
+//! evaluations over a first segment, Zhang & Scaramuzza 2018, without the
+//! position: the start's is good to half a millimetre).
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -342,15 +351,17 @@ pub struct Evaluation {
     /// the start of each gait cycle (the crawl's sway within a cycle is not
     /// distance), m.
     pub distance_m: f64,
-    /// Each estimator's position error at the end, m, in [`ESTIMATORS`] order.
+    /// Each estimator's position error at the end, m, in [`ESTIMATORS`] order (its
+    /// track turned to the stand's heading: see the module's introduction).
     pub final_error_m: [f64; ESTIMATORS.len()],
     /// Each estimator's heading error at the end (its yaw less the truth's, wrapped),
-    /// degrees, in [`ESTIMATORS`] order.
+    /// degrees, in [`ESTIMATORS`] order (turned like the position).
     pub final_heading_deg: [f64; ESTIMATORS.len()],
     /// The attitude filter's yaw drift the fused filter measured standing still,
     /// rad/s.
     pub attitude_drift: f64,
-    /// Seconds since the first state, and each estimator's position error then.
+    /// Seconds since the first state, and each estimator's position error then
+    /// (turned like [`Evaluation::final_error_m`]).
     pub series: Vec<(f64, [f64; ESTIMATORS.len()])>,
 }
 
@@ -380,7 +391,8 @@ impl Evaluation {
 }
 
 /// Replays `replay` through every estimator from its first state, the fused filter
-/// with the sensor figures `fused`.
+/// with the sensor figures `fused`, and judges each one's track turned to the
+/// motion capture's heading over the stand.
 pub fn evaluate(
     replay: &Replay,
     geometry: RobotGeometry,
@@ -398,35 +410,64 @@ pub fn evaluate(
     let samples = &replay.samples;
     let origin = replay.truth_at(samples[0].at_ns);
     let mut estimators = Estimators::new(geometry, origin, fused);
-    let mut series = Vec::with_capacity(samples.len());
+    let mut poses = Vec::with_capacity(samples.len());
+    let mut truths = Vec::with_capacity(samples.len());
     let mut cycle_starts = Vec::new();
-    let mut errors = [0.0; ESTIMATORS.len()];
     for (k, s) in samples.iter().enumerate() {
         estimators.update(&s.state, s.stance, s.command.as_ref());
-        let truth = replay.truth_at(s.at_ns).translation.vector;
-        errors = estimators
-            .poses()
-            .map(|pose| (pose.translation.vector - truth).norm());
-        let t = (s.at_ns - samples[0].at_ns) as f64 * 1e-9;
-        series.push((t, errors));
+        let truth = replay.truth_at(s.at_ns);
+        poses.push(estimators.poses());
+        truths.push(truth);
         if k == walked || (k > walked && s.cycle != samples[k - 1].cycle && s.cycle.is_some()) {
-            cycle_starts.push(truth);
+            cycle_starts.push(truth.translation.vector);
         }
     }
-    let end = replay.truth_at(samples[samples.len() - 1].at_ns);
+    // The start's heading, from the stand's frames rather than the first one's.
+    let stand = walked.max(1);
+    let turns: [UnitQuaternion; ESTIMATORS.len()] = std::array::from_fn(|e| {
+        heading_turn((0..stand).map(|k| (poses[k][e].rotation, truths[k].rotation)))
+    });
+    let start = origin.translation.vector;
+    let aligned = |k: usize, e: usize| {
+        let pose = poses[k][e];
+        let p = start + turns[e] * (pose.translation.vector - start);
+        Isometry3::from_parts(p.into(), turns[e] * pose.rotation)
+    };
+    let series: Vec<(f64, [f64; ESTIMATORS.len()])> = (0..samples.len())
+        .map(|k| {
+            let t = (samples[k].at_ns - samples[0].at_ns) as f64 * 1e-9;
+            let truth = truths[k].translation.vector;
+            (
+                t,
+                std::array::from_fn(|e| (aligned(k, e).translation.vector - truth).norm()),
+            )
+        })
+        .collect();
+    let last = samples.len() - 1;
+    let end = truths[last];
     cycle_starts.push(end.translation.vector);
     let distance_m = cycle_starts.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
-    let final_heading_deg = estimators
-        .poses()
-        .map(|pose| heading_error_deg(&end.rotation, &pose.rotation));
+    let final_heading_deg =
+        std::array::from_fn(|e| heading_error_deg(&end.rotation, &aligned(last, e).rotation));
     Ok(Evaluation {
         steps: replay.cycles,
         distance_m,
-        final_error_m: errors,
+        final_error_m: series[last].1,
         final_heading_deg,
         attitude_drift: estimators.fused().attitude_drift(),
         series,
     })
+}
+
+/// The turn about the world's vertical that best brings the estimates' headings to
+/// the truth's, over `(estimate, truth)` pairs: their mean heading difference (a
+/// circular mean, so that ±180° does not average to 0).
+fn heading_turn(pairs: impl Iterator<Item = (UnitQuaternion, UnitQuaternion)>) -> UnitQuaternion {
+    let (sin, cos) = pairs.fold((0.0, 0.0), |(sin, cos), (estimate, truth)| {
+        let d = heading_error_deg(&estimate, &truth).to_radians();
+        (sin + d.sin(), cos + d.cos())
+    });
+    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), Real::atan2(sin, cos))
 }
 
 /// How far `estimate` is turned from `truth` about the world's vertical, degrees
@@ -584,6 +625,24 @@ mod tests {
         assert!((heading_error_deg(&truth, &left) - 2.0).abs() < 1e-9);
         let tilted = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.05) * truth;
         assert!(heading_error_deg(&truth, &tilted).abs() < 1e-9);
+    }
+
+    /// An estimator started 0.4° off (one noisy frame) and the truth's frames
+    /// scattered about the real heading: the stand's mean turn takes the 0.4° back
+    /// out, also across ±180°.
+    #[test]
+    fn the_stand_turns_a_track_by_its_mean_heading_difference() {
+        for real in [0.3f64, 180.0] {
+            let yaw =
+                |deg: f64| UnitQuaternion::from_axis_angle(&Vector3::z_axis(), deg.to_radians());
+            let pairs = (0..100).map(|k| {
+                let noise = if k % 2 == 0 { 0.1 } else { -0.1 };
+                (yaw(real + 0.4), yaw(real + noise))
+            });
+            let turn = heading_turn(pairs);
+            let turned = heading_error_deg(&yaw(real), &(turn * yaw(real + 0.4)));
+            assert!(turned.abs() < 1e-9, "{real}: {turned}");
+        }
     }
 
     #[test]

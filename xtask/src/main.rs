@@ -453,6 +453,17 @@ fn release_programs(ctx: &Ctx) -> Result<(PathBuf, PathBuf)> {
     Ok((ctx.target_dir.join("release"), runs))
 }
 
+/// An error in metres as the odometry table prints it: centimetres, to the tenth of
+/// a millimetre below 10 cm (where the 2 cm line falls), else to the millimetre.
+fn centimetres(metres: f64) -> String {
+    let cm = 100.0 * metres;
+    if cm.abs() < 10.0 {
+        format!("{cm:.2} cm")
+    } else {
+        format!("{cm:.1} cm")
+    }
+}
+
 /// The odometry issue's runs: `untether odometry eval --scenario` (lock-step) on
 /// flat seeds 1–5, low friction and 3° backlash, 40 crawl steps each, all at once
 /// (each is paced by its own robot); recordings and plots in `runs/`. Returns a
@@ -519,8 +530,8 @@ fn odometry(ctx: &Ctx) -> Result<String> {
             .zip(&errors)
             .map(|(n, e)| {
                 format!(
-                    "{:.1} cm ({:.2} %)",
-                    e * 100.0,
+                    "{} ({:.2} %)",
+                    centimetres(*e),
                     v["drift_percent"][n].as_f64().unwrap_or(f64::NAN)
                 )
             })
@@ -537,15 +548,10 @@ fn odometry(ctx: &Ctx) -> Result<String> {
     }
     let column = |i: usize| flat.iter().map(move |e| e[i]);
     let mean: Vec<String> = (0..names.len())
-        .map(|i| {
-            format!(
-                "{:.1} cm",
-                100.0 * column(i).sum::<f64>() / flat.len() as f64
-            )
-        })
+        .map(|i| centimetres(column(i).sum::<f64>() / flat.len() as f64))
         .collect();
     let worst: Vec<String> = (0..names.len())
-        .map(|i| format!("{:.1} cm", 100.0 * column(i).fold(0.0, f64::max)))
+        .map(|i| centimetres(column(i).fold(0.0, f64::max)))
         .collect();
     table += &format!(
         "| flat, mean of {} seeds | | | {} |\n",

@@ -22,8 +22,16 @@
 //!   targets ([`Odometry::command`]), the filter reads each joint's load direction
 //!   (the sign of target − encoder) and puts the joint half a band from its motor,
 //!   away from the target; a joint loaded the same way at both samples keeps the
-//!   same gear error, which the difference cancels, while one inside its band or
-//!   changing sides adds the band's uncertainty to its velocity's variance.
+//!   same gear error, which the difference cancels. Inside its band (the motor at
+//!   the target, no torque through the gear) a joint stays where the gear left it:
+//!   still half a band from the motor on the side it was last loaded, not at the
+//!   band's middle (on the HIL's crawl, 0.96–0.99 of a half band at the first
+//!   sample inside, 0.4–0.8 mid-spell, and 98 % of hip-roll spells end on the side
+//!   they began). So it keeps that side, and its velocity's variance grows by
+//!   `(κ h)²` for what it moves within the band ([`FusedParams::band_motion`] κ of
+//!   the half band `h`), and by the whole band, `(2h)²`, at the sample it comes
+//!   out on the other side (it crossed the band unseen). A joint whose load flips
+//!   between two samples changes its gear error by twice the band's uncertainty.
 //! - **Attitude**: the robot's own attitude filter (aligned to the start pose)
 //!   measures the orientation error with its tilt noise; its slow yaw drift is
 //!   measured whenever the robot stands still ([`YawDrift`]) and taken out, and what
@@ -99,6 +107,11 @@ pub struct FusedParams {
     /// How far a joint's half band may differ from [`FusedParams::backlash_half_band`]
     /// (one standard deviation), rad.
     pub backlash_uncertainty: Real,
+    /// How far a joint inside its band moves in a sample, unseen by its encoder, as
+    /// a fraction of [`FusedParams::backlash_half_band`] (one standard deviation):
+    /// the gear is free there, and the joint drifts from the side it was last
+    /// loaded towards the band's middle.
+    pub band_motion: Real,
     /// A planted foot's own speed, m/s (rolling the model does not hold, settling,
     /// and what the gears' play leaves in the joint velocities).
     pub foot_speed_noise: Real,
@@ -147,6 +160,10 @@ impl FusedParams {
         // Backlash 1–3° (uniform): half band 1° ± 0.5°, σ = 1°/√12.
         backlash_half_band: core::f64::consts::PI as Real / 180.0,
         backlash_uncertainty: 0.2887 * core::f64::consts::PI as Real / 180.0,
+        // Mid-spell the HIL's joints have moved 0.2–0.6 of a half band from where
+        // the gear left them (flat seeds 6–12: 0.1: 2.40 / 3.08 cm; 0.3: 1.63 /
+        // 2.21; 0.6: 1.68 / 2.35).
+        band_motion: 0.3,
         // The planted foot's speed, its load and the creep scale below were chosen
         // together on the flat floor's seeds 6–12, which the evaluation (seeds 1–5)
         // does not use; mean / worst final error there:
@@ -159,8 +176,15 @@ impl FusedParams {
         //   (2 cm/s: 2.25, 5 cm/s: 2.11; 4 N: 2.21 cm mean)
         // Low friction's seeds 2 and 3 agree (mean 8.1 cm at 4 N, 1 cm/s, 7 mm/s;
         // 7.2 cm at 6 N, 3 cm/s). A foot carries 5–15 N.
-        foot_speed_noise: 0.03,
-        load_half: 6.0,
+        // Chosen again on seeds 6–12 once the HIL's gyro no longer aliased the legs'
+        // chatter and a joint inside its band kept its side (the evaluation's start
+        // heading from the stand): 6 N, 3 cm/s: 2.74 / 3.60 cm; 1.5 N, 5 cm/s:
+        // 1.73 / 2.42; 1 N, 5 cm/s: 1.63 / 2.21 (4 or 6 cm/s: 1.65, 1.70; 0.5 N:
+        // 1.57 / 2.01; 2 N: 1.86). Low friction prefers the loads weighed harder (its
+        // landing feet slide): seeds 4–7 mean 7.1 cm at 6 N, 3 cm/s; 11.7 cm at 1 N,
+        // 5 cm/s.
+        foot_speed_noise: 0.05,
+        load_half: 1.0,
         contact_force: 1.0,
         unloaded_probability: 0.3,
         // A swing lasts 0.36 s (the crawl's); the sensors drift up to 7.5 N/min.
@@ -188,6 +212,18 @@ struct Pd {
     gains: [(Real, Real); 12],
 }
 
+/// The joint angles of one state as the filter reads them.
+#[derive(Clone, Copy, Debug)]
+struct Joints {
+    /// Each joint's angle, backlash taken out where the gear's side is known, rad.
+    q: [Real; 12],
+    /// Each joint's load direction: −1, +1, or 0 inside its band (or unknown).
+    load: [i8; 12],
+    /// The side each gear was last loaded to (0 before it ever was): where a joint
+    /// inside its band still sits.
+    side: [i8; 12],
+}
+
 /// The fused error-state EKF.
 #[derive(Clone, Copy, Debug)]
 pub struct Fused {
@@ -199,9 +235,8 @@ pub struct Fused {
     bg: Vector3,
     ba: Vector3,
     cov: Matrix15,
-    /// The last state's joint angles (backlash taken out where the load direction
-    /// is known), their load directions (−1, 0 inside the band, +1) and time.
-    last: Option<([Real; 12], [i8; 12], Instant)>,
+    /// The last state's joints and time.
+    last: Option<(Joints, Instant)>,
     /// The PD targets and gains in force ([`Odometry::command`]).
     pd: Option<Pd>,
     /// Each planted foot's load along the ground normal at the last state, N (zero
@@ -281,7 +316,7 @@ impl Fused {
     /// The attitude filter's yaw drift rate measured so far while standing still,
     /// rad/s ([`YawDrift`]).
     pub fn attitude_drift(&self) -> Real {
-        self.last.map_or(0.0, |(_, _, now)| self.drift.rate(now))
+        self.last.map_or(0.0, |(_, now)| self.drift.rate(now))
     }
 
     /// Each foot force sensor's offset as its swings have shown it, N.
@@ -395,26 +430,36 @@ impl Fused {
         true
     }
 
-    /// The joint angles with each gear's backlash taken out where its load direction
-    /// is known, and those directions. A PD joint pressed beyond its dead band sits
-    /// half a band from its motor on the side away from the target; within the band
-    /// (the encoder reads the target) the joint is somewhere in it.
-    fn joint_angles(&self, state: &State) -> ([Real; 12], [i8; 12]) {
+    /// The joint angles with each gear's backlash taken out where its side is
+    /// known, their load directions and the gears' sides. A PD joint pressed beyond
+    /// its dead band sits half a band from its motor on the side away from the
+    /// target; within the band (the encoder reads the target) it stays on the side
+    /// it was last loaded to.
+    fn joint_angles(&self, state: &State) -> Joints {
         let m: [Real; 12] = core::array::from_fn(|j| state.joint_angles[j] as Real);
+        let before = self.last.map_or([0; 12], |(joints, _)| joints.side);
         let Some(Pd { targets, .. }) = self.pd else {
-            return (m, [0; 12]);
+            return Joints {
+                q: m,
+                load: [0; 12],
+                side: before,
+            };
         };
         let h = self.params.backlash_half_band;
-        let mut q = m;
-        let mut load = [0i8; 12];
+        let mut joints = Joints {
+            q: m,
+            load: [0; 12],
+            side: before,
+        };
         for j in 0..12 {
             let error = targets[j] - m[j];
             if error.abs() > self.params.encoder_noise {
-                load[j] = if error > 0.0 { 1 } else { -1 };
-                q[j] = m[j] - h * Real::from(load[j]);
+                joints.load[j] = if error > 0.0 { 1 } else { -1 };
+                joints.side[j] = joints.load[j];
             }
+            joints.q[j] = m[j] - h * Real::from(joints.side[j]);
         }
-        (q, load)
+        joints
     }
 
     /// One foot's measurement `y = Rᵀ v + [lever]× b_g`: its innovation, `P Hᵀ`
@@ -456,10 +501,11 @@ impl Odometry for Fused {
         let pr = self.params;
         let attitude = super::imu_orientation(state);
         self.drift.update(state, stance, &attitude, now);
-        let (q, load) = self.joint_angles(state);
-        let Some((before, load_before, then)) = self.last.replace((q, load, now)) else {
+        let joints = self.joint_angles(state);
+        let Some((before, then)) = self.last.replace((joints, now)) else {
             return;
         };
+        let q = joints.q;
         let dt = match now.checked_since(then) {
             Some(d) if d.secs() > 0.0 && d.secs() < 0.5 => d.secs(),
             _ => return,
@@ -477,23 +523,30 @@ impl Odometry for Fused {
             UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -self.drift.rate(now) * since);
         self.correct_attitude(undrift * imu_to_world * attitude);
 
-        let dq: [Real; 12] = core::array::from_fn(|j| (q[j] - before[j]) / dt);
-        // Each joint velocity's variance: the two angles' errors, except that a joint
-        // loaded the same way at both keeps the same backlash error, which cancels.
+        let dq: [Real; 12] = core::array::from_fn(|j| (q[j] - before.q[j]) / dt);
+        // Each joint velocity's variance: the two angles' encoder errors; a gear on
+        // the same side at both keeps the same backlash error, which cancels. Inside
+        // the band the joint moves unseen; coming out on the other side it has
+        // crossed the whole band; flipping sides between two loaded samples changes
+        // the error by twice the band's uncertainty.
         let commanded = self.pd.is_some();
         let variance = |j: usize| -> Real {
-            let enc = pr.encoder_noise * pr.encoder_noise;
-            let one = |l: i8| match (l, commanded) {
-                (_, false) => enc,
-                (0, true) => enc + pr.backlash_half_band * pr.backlash_half_band / 3.0,
-                _ => enc + pr.backlash_uncertainty * pr.backlash_uncertainty,
-            };
-            let both = if load[j] != 0 && load[j] == load_before[j] {
-                2.0 * enc
-            } else {
-                one(load[j]) + one(load_before[j])
-            };
-            both / (dt * dt)
+            let mut v = 2.0 * pr.encoder_noise * pr.encoder_noise;
+            let (load, was) = (joints.load[j], before.load[j]);
+            if commanded && !(load != 0 && load == was) {
+                let h = pr.backlash_half_band;
+                let b = pr.backlash_uncertainty;
+                if load == 0 || was == 0 {
+                    v += (pr.band_motion * h) * (pr.band_motion * h);
+                }
+                if joints.side[j] != before.side[j] {
+                    v += 4.0 * b * b;
+                    if was == 0 {
+                        v += 4.0 * h * h;
+                    }
+                }
+            }
+            v / (dt * dt)
         };
         let normal = self.r.inverse() * Vector3::z();
         let sigma_gyro2 = pr.gyro_noise * pr.gyro_noise;
@@ -542,12 +595,12 @@ impl Odometry for Fused {
             let c = rolling_constraint(&self.geometry, leg, &q, &dq, normal);
             let y = c.b + c.lever.cross(&gyro);
             let lx = c.lever.cross_matrix();
-            let joints = Matrix3::from_diagonal(&Vector3::new(
+            let spread = Matrix3::from_diagonal(&Vector3::new(
                 variance(3 * i),
                 variance(3 * i + 1),
                 variance(3 * i + 2),
             ));
-            let mut noise = c.jacobian * joints * c.jacobian.transpose()
+            let mut noise = c.jacobian * spread * c.jacobian.transpose()
                 + lx * lx.transpose() * sigma_gyro2
                 + Matrix3::identity() * (pr.foot_speed_noise * pr.foot_speed_noise);
             // The load along the normal the foot carried over the two samples (the
@@ -558,7 +611,7 @@ impl Odometry for Fused {
                     let j = 3 * i + k;
                     let (kp, kd) = gains[j];
                     let motor = state.joint_angles[j] as Real;
-                    if load[j] == 0 {
+                    if joints.load[j] == 0 {
                         0.0
                     } else {
                         kp * (targets[j] - motor) - kd * dq[j]
@@ -614,5 +667,62 @@ impl Odometry for Fused {
         c.fixed_view_mut::<3, 3>(3, 0)
             .copy_from(&self.cov.fixed_view::<3, 3>(0, 6));
         Some(c)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::LITTLEDOG;
+    use crate::odometry::tests::{standing, state_for};
+    use crate::protocol::{JOINTS, PdGains};
+
+    /// A gear pressed one way and then unloaded (the motor at its target, inside
+    /// the band) stays on the side it was pressed to: the joint is read half a band
+    /// from the motor there, not at the band's middle; pressed the other way, it
+    /// changes sides.
+    #[test]
+    fn a_joint_inside_its_band_stays_on_the_side_it_was_loaded() {
+        let (start, feet) = standing();
+        let state = state_for(&start, &feet);
+        let h = FusedParams::LITTLEDOG.backlash_half_band;
+        let mut model = Fused::new(LITTLEDOG, start, FusedParams::LITTLEDOG);
+        let knee = 2;
+        let read = |model: &mut Fused, offset: f32, at: u64| {
+            let mut targets = state.joint_angles;
+            targets[knee] += offset;
+            model.command(&Command {
+                sequence: 0,
+                sent_at: 0,
+                targets,
+                gains: [PdGains { kp: 20.0, kd: 0.1 }; JOINTS],
+            });
+            let joints = model.joint_angles(&state);
+            model.update(&state, [true; 4], Instant::from_micros(10_000 * at));
+            (
+                joints.q[knee] - state.joint_angles[knee] as Real,
+                joints.load[knee],
+            )
+        };
+        let unloaded = 1e-5;
+        assert_eq!(
+            read(&mut model, 0.0, 0),
+            (0.0, 0),
+            "never loaded: at the motor"
+        );
+        let (q, load) = read(&mut model, 0.05, 1);
+        assert!((q + h).abs() < 1e-12 && load == 1, "{q} {load}");
+        let (q, load) = read(&mut model, unloaded, 2);
+        assert!(
+            (q + h).abs() < 1e-12 && load == 0,
+            "inside the band: {q} {load}"
+        );
+        let (q, load) = read(&mut model, -0.05, 3);
+        assert!(
+            (q - h).abs() < 1e-12 && load == -1,
+            "the other side: {q} {load}"
+        );
+        let (q, load) = read(&mut model, -unloaded, 4);
+        assert!((q - h).abs() < 1e-12 && load == 0, "{q} {load}");
     }
 }
