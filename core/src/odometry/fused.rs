@@ -25,7 +25,7 @@
 //!   same gear error, which the difference cancels. Inside its band (the motor at
 //!   the target, no torque through the gear) a joint stays where the gear left it:
 //!   still half a band from the motor on the side it was last loaded, not at the
-//!   band's middle (on the HIL's crawl, 0.96–0.99 of a half band at the first
+//!   band's middle (on the HIL's crawl, 0.89–0.99 of a half band at the first
 //!   sample inside, 0.4–0.8 mid-spell, and 98 % of hip-roll spells end on the side
 //!   they began). So it keeps that side, and its velocity's variance grows by
 //!   `(κ h)²` for what it moves within the band ([`FusedParams::band_motion`] κ of
