@@ -705,24 +705,20 @@ mod tests {
             )
         };
         let unloaded = 1e-5;
+        // Single precision rounds the angles (an f32 build of the core).
+        let close = |a: Real, b: Real| (a - b).abs() < 1e-6;
         assert_eq!(
             read(&mut model, 0.0, 0),
             (0.0, 0),
             "never loaded: at the motor"
         );
         let (q, load) = read(&mut model, 0.05, 1);
-        assert!((q + h).abs() < 1e-12 && load == 1, "{q} {load}");
+        assert!(close(q, -h) && load == 1, "{q} {load}");
         let (q, load) = read(&mut model, unloaded, 2);
-        assert!(
-            (q + h).abs() < 1e-12 && load == 0,
-            "inside the band: {q} {load}"
-        );
+        assert!(close(q, -h) && load == 0, "inside the band: {q} {load}");
         let (q, load) = read(&mut model, -0.05, 3);
-        assert!(
-            (q - h).abs() < 1e-12 && load == -1,
-            "the other side: {q} {load}"
-        );
+        assert!(close(q, h) && load == -1, "the other side: {q} {load}");
         let (q, load) = read(&mut model, -unloaded, 4);
-        assert!((q - h).abs() < 1e-12 && load == 0, "{q} {load}");
+        assert!(close(q, h) && load == 0, "{q} {load}");
     }
 }
