@@ -3,10 +3,10 @@
 //! Every reading is made from the physics' truth and then corrupted the way the real
 //! robot's sensors are: motor-side encoders (quantised, behind gear backlash, with
 //! rare missed counts), a gyro (the body's mean rate over each sample period) with
-//! noise, bias and bias random walk, an accelerometer with noise and bias, an on-robot attitude filter whose yaw drifts,
-//! single-axis foot force sensors along the lower legs that are noisy and drift,
-//! an IR range finder, and a battery that runs down with use. Each model draws from
-//! its own seeded stream.
+//! noise, bias and bias random walk, an accelerometer with noise and bias, an
+//! on-robot attitude filter whose yaw drifts, single-axis foot force sensors along
+//! the lower legs that are noisy and drift, an IR range finder, and a battery that
+//! runs down with use. Each model draws from its own seeded stream.
 
 use nalgebra as na;
 

@@ -437,20 +437,15 @@ impl Fused {
     /// it was last loaded to.
     fn joint_angles(&self, state: &State) -> Joints {
         let m: [Real; 12] = core::array::from_fn(|j| state.joint_angles[j] as Real);
-        let before = self.last.map_or([0; 12], |(joints, _)| joints.side);
-        let Some(Pd { targets, .. }) = self.pd else {
-            return Joints {
-                q: m,
-                load: [0; 12],
-                side: before,
-            };
-        };
-        let h = self.params.backlash_half_band;
         let mut joints = Joints {
             q: m,
             load: [0; 12],
-            side: before,
+            side: self.last.map_or([0; 12], |(joints, _)| joints.side),
         };
+        let Some(Pd { targets, .. }) = self.pd else {
+            return joints;
+        };
+        let h = self.params.backlash_half_band;
         for j in 0..12 {
             let error = targets[j] - m[j];
             if error.abs() > self.params.encoder_noise {
