@@ -27,11 +27,19 @@
 //!   still half a band from the motor on the side it was last loaded, not at the
 //!   band's middle (on the HIL's crawl, 0.89–0.99 of a half band at the first
 //!   sample inside, 0.4–0.8 mid-spell, and 98 % of hip-roll spells end on the side
-//!   they began). So it keeps that side, and its velocity's variance grows by
+//!   they began). So it starts from that side, and its velocity's variance grows by
 //!   `(κ h)²` for what it moves within the band ([`FusedParams::band_motion`] κ of
-//!   the half band `h`), and by the whole band, `(2h)²`, at the sample it comes
-//!   out on the other side (it crossed the band unseen). A joint whose load flips
-//!   between two samples changes its gear error by twice the band's uncertainty.
+//!   the half band `h`). A free hip joint (roll or pitch) of a planted leg moves
+//!   with the leg's closure: it takes the velocity that keeps the foot where the
+//!   state moves the body (least squares over its column of the contact Jacobian),
+//!   its angle follows within the band, and the leg measures the body along its
+//!   other directions only. Where the stance needs little tangential force
+//!   (a slippery floor) the hips sit inside their bands for a third of it and
+//!   wander across them, unseen by their encoders. A knee keeps its side (read
+//!   from the closure too, it made the flat floor worse) and, coming out on the
+//!   other side, has crossed the whole band unseen, `(2h)²`. A joint whose load
+//!   flips between two samples changes its gear error by twice the band's
+//!   uncertainty.
 //! - **Attitude**: the robot's own attitude filter (aligned to the start pose)
 //!   measures the orientation error with its tilt noise; its slow yaw drift is
 //!   measured whenever the robot stands still ([`YawDrift`]) and taken out, and what
@@ -110,7 +118,7 @@ pub struct FusedParams {
     /// How far a joint inside its band moves in a sample, unseen by its encoder, as
     /// a fraction of [`FusedParams::backlash_half_band`] (one standard deviation):
     /// the gear is free there, and the joint drifts from the side it was last
-    /// loaded towards the band's middle.
+    /// loaded (a planted leg's hips as its closure moves them).
     pub band_motion: Real,
     /// A planted foot's own speed, m/s (rolling the model does not hold, settling,
     /// and what the gears' play leaves in the joint velocities).
@@ -162,7 +170,9 @@ impl FusedParams {
         backlash_uncertainty: 0.2887 * core::f64::consts::PI as Real / 180.0,
         // Mid-spell the HIL's joints have moved 0.2–0.6 of a half band from where
         // the gear left them (flat seeds 6–12: 0.1: 2.40 / 3.08 cm; 0.3: 1.63 /
-        // 2.21; 0.6: 1.68 / 2.35).
+        // 2.21; 0.6: 1.68 / 2.35). With the hips following the leg's closure, flat
+        // seeds 6–12 / low friction's seeds 4–7, mean: 0.2: 1.93 / 6.16 cm; 0.3:
+        // 1.58 / 6.53; 0.4: 1.51 / 6.82; 0.6: 1.75 / 7.17.
         band_motion: 0.3,
         // The planted foot's speed, its load and the creep scale below were chosen
         // together on the flat floor's seeds 6–12, which the evaluation (seeds 1–5)
@@ -215,12 +225,15 @@ struct Pd {
 /// The joint angles of one state as the filter reads them.
 #[derive(Clone, Copy, Debug)]
 struct Joints {
-    /// Each joint's angle, backlash taken out where the gear's side is known, rad.
+    /// Each joint's angle, its encoder's plus [`Joints::gear`], rad.
     q: [Real; 12],
+    /// Each joint's angle less its motor-side encoder's, rad: half a band away from
+    /// the target while loaded; inside the band, where the last sample left it (a
+    /// hip joint then follows its planted leg's closure within the band).
+    gear: [Real; 12],
     /// Each joint's load direction: −1, +1, or 0 inside its band (or unknown).
     load: [i8; 12],
-    /// The side each gear was last loaded to (0 before it ever was): where a joint
-    /// inside its band still sits.
+    /// The side each gear was last loaded to (0 before it ever was).
     side: [i8; 12],
 }
 
@@ -433,14 +446,17 @@ impl Fused {
     /// The joint angles with each gear's backlash taken out where its side is
     /// known, their load directions and the gears' sides. A PD joint pressed beyond
     /// its dead band sits half a band from its motor on the side away from the
-    /// target; within the band (the encoder reads the target) it stays on the side
-    /// it was last loaded to.
+    /// target; within the band (the encoder reads the target) it stays where the
+    /// last sample left it: on the side it was last loaded to, or where its leg's
+    /// closure has since moved it ([`Fused::follow_closure`]).
     fn joint_angles(&self, state: &State) -> Joints {
         let m: [Real; 12] = core::array::from_fn(|j| state.joint_angles[j] as Real);
+        let last = self.last.map(|(joints, _)| joints);
         let mut joints = Joints {
             q: m,
+            gear: [0.0; 12],
             load: [0; 12],
-            side: self.last.map_or([0; 12], |(joints, _)| joints.side),
+            side: last.map_or([0; 12], |joints| joints.side),
         };
         let Some(Pd { targets, .. }) = self.pd else {
             return joints;
@@ -451,10 +467,56 @@ impl Fused {
             if error.abs() > self.params.encoder_noise {
                 joints.load[j] = if error > 0.0 { 1 } else { -1 };
                 joints.side[j] = joints.load[j];
+                joints.gear[j] = -h * Real::from(joints.load[j]);
+            } else {
+                joints.gear[j] = last.map_or(0.0, |joints| joints.gear[j]);
             }
-            joints.q[j] = m[j] - h * Real::from(joints.side[j]);
+            joints.q[j] = m[j] + joints.gear[j];
         }
         joints
+    }
+
+    /// A planted leg's hip joints inside their bands move unseen: they take the
+    /// velocities that keep the foot where the state moves it (least squares over
+    /// their columns of the contact Jacobian, `innovation ≈ Jc x`), each within its
+    /// band, and the innovation loses what they explain. Their angles move with
+    /// them (`joints`); the leg measures the body along its other directions.
+    fn follow_closure(
+        &self,
+        leg: usize,
+        contact_jacobian: &Matrix3,
+        innovation: &mut Vector3,
+        joints: &mut Joints,
+        motors: &[Real; 12],
+        dt: Real,
+    ) {
+        // The hips (roll, pitch); the knee keeps its side (docs/odometry.md).
+        let free = [0, 1].map(|k| joints.load[3 * leg + k] == 0);
+        if !free.contains(&true) {
+            return;
+        }
+        // Columns of the loaded joints zeroed and their unknowns pinned to zero.
+        let mut a = *contact_jacobian;
+        let mut pin = Matrix3::zeros();
+        for k in 0..3 {
+            if k == 2 || !free[k] {
+                a.column_mut(k).fill(0.0);
+                pin[(k, k)] = 1.0;
+            }
+        }
+        let Some(normal) = (a.transpose() * a + pin).cholesky() else {
+            return;
+        };
+        let x = normal.solve(&(a.transpose() * *innovation));
+        let h = self.params.backlash_half_band;
+        for k in (0..2).filter(|&k| free[k]) {
+            let j = 3 * leg + k;
+            let gear = (joints.gear[j] + x[k] * dt).clamp(-h, h);
+            let moved = (gear - joints.gear[j]) / dt;
+            joints.gear[j] = gear;
+            joints.q[j] = motors[j] + gear;
+            *innovation -= contact_jacobian.column(k) * moved;
+        }
     }
 
     /// One foot's measurement `y = Rᵀ v + [lever]× b_g`: its innovation, `P Hᵀ`
@@ -496,7 +558,7 @@ impl Odometry for Fused {
         let pr = self.params;
         let attitude = super::imu_orientation(state);
         self.drift.update(state, stance, &attitude, now);
-        let joints = self.joint_angles(state);
+        let mut joints = self.joint_angles(state);
         let Some((before, then)) = self.last.replace((joints, now)) else {
             return;
         };
@@ -519,24 +581,27 @@ impl Odometry for Fused {
         self.correct_attitude(undrift * imu_to_world * attitude);
 
         let dq: [Real; 12] = core::array::from_fn(|j| (q[j] - before.q[j]) / dt);
+        let motors: [Real; 12] = core::array::from_fn(|j| state.joint_angles[j] as Real);
         // Each joint velocity's variance: the two angles' encoder errors; a gear on
         // the same side at both keeps the same backlash error, which cancels. Inside
-        // the band the joint moves unseen; coming out on the other side it has
-        // crossed the whole band; flipping sides between two loaded samples changes
-        // the error by twice the band's uncertainty.
+        // the band the joint moves unseen; a knee coming out on the other side has
+        // crossed the whole band (a hip's crossing its closure followed); flipping
+        // sides between two loaded samples changes the error by twice the band's
+        // uncertainty.
         let commanded = self.pd.is_some();
+        let (loads, sides) = (joints.load, joints.side);
         let variance = |j: usize| -> Real {
             let mut v = 2.0 * pr.encoder_noise * pr.encoder_noise;
-            let (load, was) = (joints.load[j], before.load[j]);
+            let (load, was) = (loads[j], before.load[j]);
             if commanded && !(load != 0 && load == was) {
                 let h = pr.backlash_half_band;
                 let b = pr.backlash_uncertainty;
                 if load == 0 || was == 0 {
                     v += (pr.band_motion * h) * (pr.band_motion * h);
                 }
-                if joints.side[j] != before.side[j] {
+                if sides[j] != before.side[j] {
                     v += 4.0 * b * b;
-                    if was == 0 {
+                    if was == 0 && j % 3 == 2 {
                         v += 4.0 * h * h;
                     }
                 }
@@ -620,9 +685,14 @@ impl Odometry for Fused {
             } else if (state.foot_forces[i] as Real) - self.force_offset[i] < pr.contact_force {
                 noise /= pr.unloaded_probability;
             }
-            // The innovation joins the foot's average; the noise grows by
-            // 1 + d²/c², d how far that average strays from the planted feet's.
-            let (innovation, ph, hph) = self.leg_innovation(y, c.lever);
+            // The innovation, less what the free hips explain, joins the foot's
+            // average; the noise grows by 1 + d²/c², d how far that average strays
+            // from the planted feet's.
+            let (mut innovation, ph, hph) = self.leg_innovation(y, c.lever);
+            if commanded {
+                let jc = c.contact_jacobian;
+                self.follow_closure(i, &jc, &mut innovation, &mut joints, &motors, dt);
+            }
             self.creep[i] = self.creep[i] * (1.0 - alpha) + innovation * alpha;
             if carried <= 0.0 {
                 // Carrying nothing, the foot is not used; its motion still counts
@@ -638,6 +708,10 @@ impl Odometry for Fused {
             } else {
                 self.rejected += 1;
             }
+        }
+        // The free hips' angles, as the closure moved them.
+        if let Some((last, _)) = self.last.as_mut() {
+            *last = joints;
         }
         self.locked_out = if planted > unloaded && used == 0 {
             self.locked_out + 1
@@ -715,5 +789,78 @@ mod tests {
         assert!(close(q, h) && load == -1, "the other side: {q} {load}");
         let (q, load) = read(&mut model, -unloaded, 4);
         assert!(close(q, h) && load == 0, "{q} {load}");
+    }
+
+    /// A body creeping forward over four planted feet, one hip pitch inside its band
+    /// (its encoder, at the target, stays where it was): that hip follows the leg's
+    /// closure, so its angle tracks the true one within the band, and then stays at
+    /// the band's edge.
+    #[test]
+    fn a_hip_inside_its_band_follows_the_leg_closure() {
+        let (start, feet) = standing();
+        let h = FusedParams::LITTLEDOG.backlash_half_band;
+        // Point feet: the states below keep the feet's centres planted, as a foot
+        // that does not roll.
+        let geometry = RobotGeometry {
+            foot_radius: 0.0,
+            ..LITTLEDOG
+        };
+        let mut model = Fused::new(geometry, start, FusedParams::LITTLEDOG);
+        let pitch = 1; // the front-left hip pitch
+        // Pressed up to sample 100, inside the band after it; checked at 150.
+        let (pressed, checked) = (100, 150);
+        let mut frozen = 0.0;
+        let mut entry = (0.0, 0.0);
+        let mut gear = 0.0;
+        for k in 0..500 {
+            // Up to 4 mm/s from rest over 0.4 s (a cosine ramp), as the
+            // accelerometer says: long enough pressed for the filter to have it.
+            let (t, ramp, speed) = (0.01 * k as Real, 0.4, 0.004);
+            let pi = core::f64::consts::PI as Real;
+            let (x, a) = if t < ramp {
+                let phase = pi * t / ramp;
+                let x = 0.5 * speed * (t - ramp / pi * crate::math::sin(phase));
+                (x, 0.5 * speed * pi / ramp * crate::math::sin(phase))
+            } else {
+                (speed * (t - 0.5 * ramp), 0.0)
+            };
+            let body = Isometry3::translation(x, 0.0, 0.15);
+            let mut state = state_for(&body, &feet);
+            state.linear_acceleration[0] = a as f32;
+            state.robot_time = 10_000 * k as u64;
+            let truth = state.joint_angles[pitch] as Real;
+            let mut targets = state.joint_angles.map(|q| q + 0.05);
+            if k == pressed {
+                frozen = state.joint_angles[pitch];
+            }
+            if k > pressed {
+                state.joint_angles[pitch] = frozen;
+                targets[pitch] = frozen;
+            }
+            model.command(&Command {
+                sequence: 0,
+                sent_at: 0,
+                targets,
+                gains: [PdGains { kp: 20.0, kd: 0.1 }; JOINTS],
+            });
+            model.update(&state, [true; 4], Instant::from_micros(state.robot_time));
+            gear = model.last.expect("updated").0.gear[pitch];
+            if k == pressed {
+                entry = (truth, gear);
+                assert!(
+                    (gear + h).abs() < 1e-6,
+                    "pressed up, half a band below: {gear}"
+                );
+            }
+            if k == checked {
+                let (moved, followed) = (truth - entry.0, gear - entry.1);
+                assert!(moved > 0.3 * h, "the hip turned {moved} rad");
+                assert!(
+                    (followed - moved).abs() < 0.2 * moved,
+                    "followed {followed} rad of {moved}"
+                );
+            }
+        }
+        assert!((gear - h).abs() < 1e-6, "at the band's edge: {gear}");
     }
 }
