@@ -201,9 +201,15 @@ impl FusedParams {
         force_zero_time: 0.3,
         gate: 16.27,
         // With the foot's speed and load above (first chosen on seeds 6–8 at 3 mm/s,
-        // with the foot force sensors weighing contact).
-        creep_time: 0.2,
-        creep_speed: 0.007,
+        // with the foot force sensors weighing contact; then 0.2 s and 7 mm/s). Once
+        // the hips followed their legs' closure, chosen again as a pair (a shorter
+        // average is noisier, so it needs a wider scale); flat seeds 6–12 mean /
+        // worst, low friction's seeds 4–7 mean: 0.2 s, 7 mm/s: 1.58 / 2.30, 6.5 cm;
+        // 0.15 s, 7 mm/s: 1.71 / 2.23, 5.8; 0.12 s, 10 mm/s: 1.61 / 2.26, 5.5;
+        // 0.1 s, 12 mm/s: 1.59 / 2.31, 5.5; 0.05 s, 20 mm/s: 1.62 / 2.70, 5.9. A
+        // slide lasts 0.2–0.4 s after a landing on low friction.
+        creep_time: 0.12,
+        creep_speed: 0.01,
         attitude_tilt_noise: 0.1 * core::f64::consts::PI as Real / 180.0,
         attitude_yaw_noise: 0.005,
         // 0.11°: a standing robot's encoders stay within a count or two of 0.01°; a

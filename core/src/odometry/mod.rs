@@ -994,7 +994,8 @@ mod tests {
     /// A standing robot whose front-left foot creeps forward at 2 cm/s for 2 s (too
     /// slowly for the χ² gate to see at any one sample): the filter's creep
     /// weighting, which compares each foot's averaged innovation with the other
-    /// planted feet's, lets the body follow it about a third as far as without it.
+    /// planted feet's, lets the body follow it less than half as far as without it
+    /// (a third as far with the earlier 0.2 s average and 7 mm/s scale).
     #[test]
     fn the_fused_filter_discounts_a_creeping_foot() {
         let (start, feet) = standing();
@@ -1017,7 +1018,7 @@ mod tests {
             "a foot creeping 4 cm: body off by {weighted:.2e} m weighted, {plain:.2e} m not"
         );
         assert!(plain > 2e-3, "{plain}");
-        assert!(weighted < plain / 2.5, "{weighted} vs {plain}");
+        assert!(weighted < plain / 2.0, "{weighted} vs {plain}");
     }
 
     /// One accelerometer sample of a 30 g shock throws the fused filter's velocity
