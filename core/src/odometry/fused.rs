@@ -493,7 +493,6 @@ impl Fused {
         contact_jacobian: &Matrix3,
         innovation: &mut Vector3,
         joints: &mut Joints,
-        motors: &[Real; 12],
         dt: Real,
     ) {
         // The hips (roll, pitch); the knee keeps its side (docs/odometry.md).
@@ -518,10 +517,9 @@ impl Fused {
         for k in (0..2).filter(|&k| free[k]) {
             let j = 3 * leg + k;
             let gear = (joints.gear[j] + x[k] * dt).clamp(-h, h);
-            let moved = (gear - joints.gear[j]) / dt;
+            joints.q[j] += gear - joints.gear[j];
+            *innovation -= contact_jacobian.column(k) * ((gear - joints.gear[j]) / dt);
             joints.gear[j] = gear;
-            joints.q[j] = motors[j] + gear;
-            *innovation -= contact_jacobian.column(k) * moved;
         }
     }
 
@@ -587,7 +585,6 @@ impl Odometry for Fused {
         self.correct_attitude(undrift * imu_to_world * attitude);
 
         let dq: [Real; 12] = core::array::from_fn(|j| (q[j] - before.q[j]) / dt);
-        let motors: [Real; 12] = core::array::from_fn(|j| state.joint_angles[j] as Real);
         // Each joint velocity's variance: the two angles' encoder errors; a gear on
         // the same side at both keeps the same backlash error, which cancels. Inside
         // the band the joint moves unseen; a knee coming out on the other side has
@@ -696,8 +693,7 @@ impl Odometry for Fused {
             // from the planted feet's.
             let (mut innovation, ph, hph) = self.leg_innovation(y, c.lever);
             if commanded {
-                let jc = c.contact_jacobian;
-                self.follow_closure(i, &jc, &mut innovation, &mut joints, &motors, dt);
+                self.follow_closure(i, &c.contact_jacobian, &mut innovation, &mut joints, dt);
             }
             self.creep[i] = self.creep[i] * (1.0 - alpha) + innovation * alpha;
             if carried <= 0.0 {
