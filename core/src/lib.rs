@@ -7,6 +7,9 @@
 //! - reads no clock and does no I/O: time ([`time::Instant`]) and data are passed in;
 //! - never panics on outside input: decoders and solvers return typed errors.
 //!
+//! The `schema` feature derives the wire messages' JSON Schemas for the recordings
+//! (`untether-recording`, std only); `f32` makes [`Real`] single precision.
+//!
 //! Modules:
 //! - [`kinematics`]: the leg model, forward and inverse kinematics, the leg Jacobian,
 //!   the contact point of a spherical foot (thesis 4.2);
@@ -14,7 +17,6 @@
 //! - [`odometry`]: dead reckoning from the legs (thesis 4) and the fused EKF;
 //! - [`safety`]: command checks, fall detection, the stop to a safe crouch;
 //! - [`protocol`]: the wire messages of the whole system, their frames and COBS;
-//! - [`recording`]: the channels and JSON Schemas of recorded runs (MCAP);
 //! - [`gait`]: the crawl and the trot, with steering, as foot and joint targets;
 //! - [`history`]: a ring buffer of timestamped states with interpolation;
 //! - [`selftest`]: a fixed set of checks every target runs;
@@ -32,7 +34,6 @@ pub mod kinematics;
 pub mod math;
 pub mod odometry;
 pub mod protocol;
-pub mod recording;
 pub mod rigid;
 pub mod safety;
 pub mod selftest;

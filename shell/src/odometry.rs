@@ -23,44 +23,20 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use serde::Deserialize;
 use untether_core::kinematics::RobotGeometry;
 use untether_core::odometry::{self, Estimators, FusedParams};
 use untether_core::protocol::{Command, MocapFrame, State};
-use untether_core::recording::{COMMAND, MOCAP, STATE};
 use untether_core::{Isometry3, Real, UnitQuaternion, Vector3};
-
-use crate::record::CONTROLLER;
+use untether_recording::channels::{COMMAND, CONTROLLER, MOCAP, STATE};
+use untether_recording::messages::ControllerTick;
+use untether_recording::{ReadError, Recording};
 
 /// Why a recording could not be evaluated.
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
-    /// The file could not be read.
-    #[error("{path}: {source}")]
-    Io {
-        /// The file.
-        path: String,
-        /// Why.
-        source: std::io::Error,
-    },
-    /// The file is not a readable MCAP file.
-    #[error("{path}: not a readable MCAP recording: {why}")]
-    Mcap {
-        /// The file.
-        path: String,
-        /// What the reader said.
-        why: String,
-    },
-    /// A message did not decode as its channel's type.
-    #[error("{path}: a {topic} message does not decode: {why}")]
-    Message {
-        /// The file.
-        path: String,
-        /// Its channel.
-        topic: &'static str,
-        /// What serde said.
-        why: String,
-    },
+    /// The recording could not be read.
+    #[error(transparent)]
+    Read(#[from] ReadError),
     /// Something the evaluation needs is not in the recording.
     #[error("{path}: {what}")]
     Missing {
@@ -97,14 +73,6 @@ pub struct Sample {
     pub command: Option<Command>,
 }
 
-/// The controller channel's fields the replay reads.
-#[derive(Deserialize)]
-struct ControllerTick {
-    robot_time: u64,
-    stance: [bool; 4],
-    cycle: Option<u64>,
-}
-
 /// A recorded run, as the evaluation reads it.
 pub struct Replay {
     /// States in arrival order, with their stance sets.
@@ -121,51 +89,30 @@ impl Replay {
     /// body.
     pub fn read(path: &Path, body_id: u16) -> Result<Replay, EvalError> {
         let name = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|source| EvalError::Io {
-            path: name.clone(),
-            source,
-        })?;
-        let stream = mcap::MessageStream::new(&bytes).map_err(|e| EvalError::Mcap {
-            path: name.clone(),
-            why: e.to_string(),
-        })?;
+        let recording = Recording::open(path)?;
         let mut states = Vec::new();
         let mut ticks: BTreeMap<u64, ControllerTick> = BTreeMap::new();
         let mut max_cycle: Option<u64> = None;
         let mut truth = Vec::new();
         let mut commands: BTreeMap<u32, Command> = BTreeMap::new();
-        for message in stream {
-            let message = message.map_err(|e| EvalError::Mcap {
-                path: name.clone(),
-                why: e.to_string(),
-            })?;
-            let decode_error = |topic: &'static str, e: serde_json::Error| EvalError::Message {
-                path: name.clone(),
-                topic,
-                why: e.to_string(),
-            };
-            let topic = message.channel.topic.as_str();
-            if topic == STATE.topic {
-                let state: State = serde_json::from_slice(&message.data)
-                    .map_err(|e| decode_error(STATE.topic, e))?;
-                states.push((message.log_time, state));
-            } else if topic == CONTROLLER.topic {
-                let tick: ControllerTick = serde_json::from_slice(&message.data)
-                    .map_err(|e| decode_error(CONTROLLER.topic, e))?;
+        for message in recording.messages()? {
+            let message = message?;
+            if let Some(state) = message.decode(&STATE) {
+                states.push((message.log_time(), state?));
+            } else if let Some(tick) = message.decode(&CONTROLLER) {
+                let tick = tick?;
                 // A tick that found no newer state answers the same one again (the
                 // loop reuses the newest state): the stance set is the first's, the
                 // one in force when the state arrived; cycles count from all.
                 max_cycle = max_cycle.max(tick.cycle);
                 ticks.entry(tick.robot_time).or_insert(tick);
-            } else if topic == COMMAND.topic {
-                let command: Command = serde_json::from_slice(&message.data)
-                    .map_err(|e| decode_error(COMMAND.topic, e))?;
+            } else if let Some(command) = message.decode(&COMMAND) {
+                let command = command?;
                 commands.insert(command.sequence, command);
-            } else if topic == MOCAP.topic {
-                let frame: MocapFrame = serde_json::from_slice(&message.data)
-                    .map_err(|e| decode_error(MOCAP.topic, e))?;
+            } else if let Some(frame) = message.decode(&MOCAP) {
+                let frame = frame?;
                 if frame.body_id == body_id {
-                    truth.push((message.log_time, frame));
+                    truth.push((message.log_time(), frame));
                 }
             }
         }

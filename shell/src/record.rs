@@ -8,105 +8,28 @@
 //! error. The file's chunks are closed once a second, so a run that is killed keeps
 //! all but its last second (the `mcap recover` tool rebuilds the index).
 
-use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{self, BufWriter};
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, TrySendError, sync_channel};
 use std::thread::JoinHandle;
-use std::time::{SystemTime, UNIX_EPOCH};
 
-use serde::Serialize;
 use untether_core::gait::GaitSample;
-use untether_core::odometry::ESTIMATORS;
-use untether_core::protocol::{
-    Behaviour, BehaviourKind, Command, Message, MocapFrame, Refusal, State, Status,
+use untether_core::protocol::{Command, Message, MocapFrame, Refusal, State, Status};
+use untether_recording::channels::{
+    COMMAND, CONTROLLER, LOG, MOCAP, MOCAP_TRANSFORM, ODOMETRY, ONBOARD, OPERATOR, STATE,
 };
-use untether_core::recording::{
-    self, COMMAND, Channel, FrameTransform, LOG_SCHEMA, Log, MOCAP, MOCAP_TRANSFORM,
-    POSE_IN_FRAME_SCHEMA, Pose, PoseInFrame, STATE, Time, WORLD_FRAME,
-};
+pub use untether_recording::default_path;
+use untether_recording::foxglove::{FrameTransform, Log, Pose, PoseInFrame, Time};
+use untether_recording::messages::{ControllerTick, OperatorExchange};
+use untether_recording::{McapWriter, now_ns};
 
 use crate::controller::TickReport;
 use crate::odometry::{Estimates, Live};
 
-/// The controller's view of each tick it sent a command in.
-pub const CONTROLLER: Channel = Channel {
-    topic: "/controller",
-    schema_name: "untether.ControllerTick",
-    schema: r#"{"title":"untether.ControllerTick","description":"The controller's view of one tick: behaviour, stance set and gait phase (odometry replays it).","type":"object","properties":{"time_us":{"type":"integer","description":"controller clock (ticks x 10 ms), us"},"robot_time":{"type":"integer","description":"robot_time of the state the tick answered, us"},"behaviour":{"type":"string","enum":["Idle","Stand","Walk","Sway","Wiggle","Crouch","Stop"]},"stance":{"type":"array","items":{"type":"boolean"},"minItems":4,"maxItems":4,"description":"feet planted, FL FR HL HR"},"phase":{"type":["number","null"],"description":"gait phase in [0, 1) while walking"},"cycle":{"type":["integer","null"],"description":"gait cycles completed while walking"},"fallen":{"type":"boolean"},"rejected":{"type":["string","null"],"description":"why the safety check refused this tick's own targets"}},"required":["time_us","robot_time","behaviour","stance","phase","cycle","fallen","rejected"]}"#,
-};
-
-/// Operator messages and the replies they got.
-pub const OPERATOR: Channel = Channel {
-    topic: "/operator",
-    schema_name: "untether.OperatorExchange",
-    schema: r#"{"title":"untether.OperatorExchange","description":"One operator datagram and the status it was answered with.","type":"object","properties":{"from":{"type":"string","description":"the operator's address"},"request_id":{"type":"integer"},"behaviour":{"description":"the behaviour asked for; null for a status query or a refused datagram","oneOf":[{"type":"null"},{"type":"string","enum":["Stand","Crouch","Stop"]},{"type":"object","properties":{"Walk":{"type":"object","properties":{"gait":{"type":"string","enum":["Crawl","Trot"]},"speed":{"type":"number"},"steering":{"type":"number"}},"required":["gait","speed","steering"]}},"required":["Walk"]},{"type":"object","properties":{"Sway":{"type":"object","properties":{"amplitude":{"type":"number"},"period":{"type":"number"}},"required":["amplitude","period"]}},"required":["Sway"]},{"type":"object","properties":{"Wiggle":{"type":"object","properties":{"amplitude":{"type":"number"},"period":{"type":"number"}},"required":["amplitude","period"]}},"required":["Wiggle"]}]},"refused":{"type":["string","null"],"description":"why the datagram was refused before reaching the controller"},"reply":{"type":"object","properties":{"request_id":{"type":"integer"},"outcome":{"oneOf":[{"type":"string","enum":["Accepted"]},{"type":"object","properties":{"Refused":{"type":"string"}},"required":["Refused"]}]},"behaviour":{"type":"string"},"loop_rate":{"type":"number"},"jitter":{"type":"number"},"overruns":{"type":"integer"},"link_loss":{"type":"number"},"battery_voltage":{"type":"number"},"faults":{"type":"integer"}},"required":["request_id","outcome","behaviour","loop_rate","jitter","overruns","link_loss","battery_voltage","faults"]}},"required":["from","request_id","behaviour","refused","reply"]}"#,
-};
-
-/// The program's log (its tracing events).
-pub const LOG: Channel = Channel {
-    topic: "/log",
-    schema_name: "foxglove.Log",
-    schema: LOG_SCHEMA,
-};
-
-/// Each odometry estimator's pose estimate, per state, in [`ESTIMATORS`] order
-/// (`foxglove.PoseInFrame` in the world frame, stamped with the robot's clock).
-pub const ODOMETRY: [Channel; ESTIMATORS.len()] = {
-    const fn pose(topic: &'static str) -> Channel {
-        Channel {
-            topic,
-            schema_name: "foxglove.PoseInFrame",
-            schema: POSE_IN_FRAME_SCHEMA,
-        }
-    }
-    [
-        pose("/odometry/naive"),
-        pose("/odometry/rolling"),
-        pose("/odometry/kinodynamic"),
-        pose("/odometry/kinodynamic_euler"),
-        pose("/odometry/fused"),
-    ]
-};
-
-/// Every channel `untether run` records, in the order they are registered.
-pub const CHANNELS: [Channel; 12] = [
-    STATE,
-    COMMAND,
-    CONTROLLER,
-    MOCAP,
-    MOCAP_TRANSFORM,
-    OPERATOR,
-    LOG,
-    ODOMETRY[0],
-    ODOMETRY[1],
-    ODOMETRY[2],
-    ODOMETRY[3],
-    ODOMETRY[4],
-];
-
 /// Messages queued for the writer before new ones are dropped (about 3 s of a run).
 const QUEUE: usize = 2048;
-/// Target size of an MCAP chunk; chunks are also closed once a second.
-const CHUNK_BYTES: u64 = 256 * 1024;
-
-/// Where a run is recorded by default: `runs/<start time>.mcap`, start time in UTC as
-/// `YYYYMMDDTHHMMSSZ` (sortable, no characters a file system dislikes).
-pub fn default_path(prefix: &str) -> PathBuf {
-    let secs = SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    PathBuf::from("runs").join(format!("{prefix}{}.mcap", recording::file_stamp(secs)))
-}
-
-/// Nanoseconds since the Unix epoch: MCAP's log time.
-fn now_ns() -> u64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos().min(u128::from(u64::MAX)) as u64)
-}
 
 /// What the loop hands the recorder.
 #[derive(Clone, Debug)]
@@ -183,15 +106,7 @@ impl Recorder {
     /// estimators on the recorded stream and records their estimates (`/odometry/*`),
     /// off the control loop's thread.
     pub fn create(path: &Path, library: &str, odometry: Option<Live>) -> io::Result<Recorder> {
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).map_err(|e| {
-                io::Error::new(e.kind(), format!("cannot create {}: {e}", dir.display()))
-            })?;
-        }
-        let file = File::create(path).map_err(|e| {
-            io::Error::new(e.kind(), format!("cannot create {}: {e}", path.display()))
-        })?;
-        let mut file = JsonMcap::new(BufWriter::new(file), library, &CHANNELS)?;
+        let mut file = McapWriter::create(path, library, &ONBOARD)?;
         let (sender, receiver) = sync_channel(QUEUE);
         let writer = std::thread::Builder::new()
             .name("recorder".into())
@@ -275,7 +190,7 @@ fn queue(sender: &SyncSender<Queued>, entry: Entry) -> bool {
 const DRAIN_EVERY: std::time::Duration = std::time::Duration::from_millis(50);
 
 fn write_queue(
-    file: &mut JsonMcap<BufWriter<File>>,
+    file: &mut McapWriter<BufWriter<File>>,
     queue: &Receiver<Queued>,
     mut odometry: Option<Live>,
 ) -> io::Result<u64> {
@@ -306,27 +221,6 @@ fn write_queue(
     file.finish()
 }
 
-#[derive(Serialize)]
-struct ControllerTick<'a> {
-    time_us: u64,
-    robot_time: u64,
-    behaviour: BehaviourKind,
-    stance: [bool; 4],
-    phase: Option<untether_core::Real>,
-    cycle: Option<u64>,
-    fallen: bool,
-    rejected: Option<&'a str>,
-}
-
-#[derive(Serialize)]
-struct OperatorExchange<'a> {
-    from: &'a str,
-    request_id: u32,
-    behaviour: Option<Behaviour>,
-    refused: Option<Refusal>,
-    reply: &'a Status,
-}
-
 /// Which feet the behaviour holds planted: the gait's stance set while walking, all
 /// four otherwise (standing, the planted-feet exercises and the crouch).
 fn stance(gait: Option<&GaitSample>) -> [bool; 4] {
@@ -355,26 +249,25 @@ fn estimate(live: &mut Live, at_ns: u64, entry: &Entry) -> Option<Estimates> {
 
 /// Each estimator's pose, logged at the state's arrival.
 fn write_estimates(
-    file: &mut JsonMcap<BufWriter<File>>,
+    file: &mut McapWriter<BufWriter<File>>,
     (at_ns, robot_time, poses): &Estimates,
 ) -> io::Result<()> {
     for (channel, pose) in ODOMETRY.iter().zip(poses) {
         let p = pose.translation.vector;
         let q = pose.rotation.quaternion();
-        let message = PoseInFrame {
-            timestamp: Time::from_micros(*robot_time),
-            frame_id: WORLD_FRAME,
-            pose: Pose::from_wxyz(
+        let message = PoseInFrame::in_world(
+            *robot_time,
+            Pose::from_wxyz(
                 [p.x, p.y, p.z].map(f64::from),
                 [q.w, q.i, q.j, q.k].map(f64::from),
             ),
-        };
+        );
         file.write(channel, *at_ns, &message)?;
     }
     Ok(())
 }
 
-fn write_entry(file: &mut JsonMcap<BufWriter<File>>, at: u64, entry: &Entry) -> io::Result<()> {
+fn write_entry(file: &mut McapWriter<BufWriter<File>>, at: u64, entry: &Entry) -> io::Result<()> {
     match entry {
         Entry::State(s) => file.write(&STATE, at, s),
         Entry::Command(c) => file.write(&COMMAND, at, c),
@@ -383,7 +276,6 @@ fn write_entry(file: &mut JsonMcap<BufWriter<File>>, at: u64, entry: &Entry) -> 
             robot_time,
             report,
         } => {
-            let rejected = report.rejected.map(|r| format!("{r:?}"));
             let tick = ControllerTick {
                 time_us: *time_us,
                 robot_time: *robot_time,
@@ -392,18 +284,13 @@ fn write_entry(file: &mut JsonMcap<BufWriter<File>>, at: u64, entry: &Entry) -> 
                 phase: report.gait.map(|g| g.phase),
                 cycle: report.gait.map(|g| g.cycle),
                 fallen: report.fallen,
-                rejected: rejected.as_deref(),
+                rejected: report.rejected.map(|r| format!("{r:?}")),
             };
             file.write(&CONTROLLER, at, &tick)
         }
         Entry::Mocap(frame) => {
             file.write(&MOCAP, at, frame)?;
-            let child = recording::mocap_frame(frame.body_id);
-            file.write(
-                &MOCAP_TRANSFORM,
-                at,
-                &FrameTransform::from_mocap(frame, &child),
-            )
+            file.write(&MOCAP_TRANSFORM, at, &FrameTransform::from_mocap(frame))
         }
         Entry::Operator {
             from,
@@ -411,18 +298,17 @@ fn write_entry(file: &mut JsonMcap<BufWriter<File>>, at: u64, entry: &Entry) -> 
             refused,
             reply,
         } => {
-            let from = from.to_string();
             let (request_id, behaviour) = match request {
                 Some(Message::Behaviour(b)) => (b.request_id, Some(b.behaviour)),
                 Some(Message::StatusQuery(q)) => (q.request_id, None),
                 _ => (0, None),
             };
             let exchange = OperatorExchange {
-                from: &from,
+                from: from.to_string(),
                 request_id,
                 behaviour,
                 refused: *refused,
-                reply,
+                reply: *reply,
             };
             file.write(&OPERATOR, at, &exchange)
         }
@@ -436,107 +322,13 @@ fn write_entry(file: &mut JsonMcap<BufWriter<File>>, at: u64, entry: &Entry) -> 
             let log = Log {
                 timestamp: Time::from_micros(at / 1000),
                 level: *level,
-                message,
-                name,
-                file: source,
+                message: message.clone(),
+                name: name.clone(),
+                file: source.clone(),
                 line: *line,
             };
             file.write(&LOG, at, &log)
         }
-    }
-}
-
-/// An MCAP file of JSON channels: the writing half that `untether` shares with its
-/// tools (the HIL writes its own, for it may not import the shell).
-pub struct JsonMcap<W: io::Write + io::Seek> {
-    writer: mcap::Writer<W>,
-    channels: BTreeMap<&'static str, (u16, u32)>,
-    buffer: Vec<u8>,
-    written: u64,
-}
-
-fn mcap_error(e: mcap::McapError) -> io::Error {
-    match e {
-        mcap::McapError::Io(e) => e,
-        other => io::Error::other(other),
-    }
-}
-
-impl<W: io::Write + io::Seek> JsonMcap<W> {
-    /// Starts a file with these channels.
-    pub fn new(out: W, library: &str, channels: &[Channel]) -> io::Result<Self> {
-        let options = mcap::WriteOptions::new()
-            .compression(None)
-            .chunk_size(Some(CHUNK_BYTES))
-            .emit_message_indexes(false)
-            .profile("")
-            .library(library);
-        let mut writer = mcap::Writer::with_options(out, options).map_err(mcap_error)?;
-        let mut ids = BTreeMap::new();
-        for c in channels {
-            let schema = writer
-                .add_schema(
-                    c.schema_name,
-                    recording::SCHEMA_ENCODING,
-                    c.schema.as_bytes(),
-                )
-                .map_err(mcap_error)?;
-            let id = writer
-                .add_channel(
-                    schema,
-                    c.topic,
-                    recording::MESSAGE_ENCODING,
-                    &BTreeMap::new(),
-                )
-                .map_err(mcap_error)?;
-            ids.insert(c.topic, (id, 0));
-        }
-        Ok(JsonMcap {
-            writer,
-            channels: ids,
-            buffer: Vec::with_capacity(1024),
-            written: 0,
-        })
-    }
-
-    /// Writes `message` as JSON on `channel` at log time `at_ns`.
-    pub fn write<T: Serialize>(
-        &mut self,
-        channel: &Channel,
-        at_ns: u64,
-        message: &T,
-    ) -> io::Result<()> {
-        let Some((id, sequence)) = self.channels.get_mut(channel.topic) else {
-            return Err(io::Error::other(format!(
-                "{} is not a channel of this file",
-                channel.topic
-            )));
-        };
-        *sequence += 1;
-        let header = mcap::records::MessageHeader {
-            channel_id: *id,
-            sequence: *sequence,
-            log_time: at_ns,
-            publish_time: at_ns,
-        };
-        self.buffer.clear();
-        serde_json::to_writer(&mut self.buffer, message).map_err(io::Error::other)?;
-        self.writer
-            .write_to_known_channel(&header, &self.buffer)
-            .map_err(mcap_error)?;
-        self.written += 1;
-        Ok(())
-    }
-
-    /// Closes the current chunk and flushes it to the file.
-    pub fn flush(&mut self) -> io::Result<()> {
-        self.writer.flush().map_err(mcap_error)
-    }
-
-    /// Writes the summary and footer; returns the messages written.
-    pub fn finish(&mut self) -> io::Result<u64> {
-        self.writer.finish().map_err(mcap_error)?;
-        Ok(self.written)
     }
 }
 
@@ -628,7 +420,7 @@ mod tests {
             robot_time: state.robot_time,
             report: TickReport {
                 command,
-                behaviour: BehaviourKind::Stand,
+                behaviour: untether_core::protocol::BehaviourKind::Stand,
                 gait: None,
                 rejected: None,
                 fallen: false,
@@ -652,30 +444,22 @@ mod tests {
             line: 1,
         });
         let recorded = recorder.finish().unwrap();
-        assert_eq!(recorded.messages, CHANNELS.len() as u64, "{recorded:?}");
+        assert_eq!(recorded.messages, ONBOARD.len() as u64, "{recorded:?}");
         assert_eq!(recorded.dropped, 0);
 
-        let bytes = std::fs::read(&path).unwrap();
-        let mut seen = BTreeMap::new();
-        for message in mcap::MessageStream::new(&bytes).unwrap() {
+        let recording = untether_recording::Recording::open(&path).unwrap();
+        let mut seen = std::collections::BTreeMap::new();
+        for message in recording.messages().unwrap() {
             let message = message.unwrap();
-            let schema = message.channel.schema.as_ref().unwrap();
-            assert_eq!(schema.encoding, "jsonschema");
-            assert_eq!(message.channel.message_encoding, "json");
-            let channel = CHANNELS
-                .iter()
-                .find(|c| c.topic == message.channel.topic)
-                .unwrap();
-            assert_eq!(schema.name, channel.schema_name);
-            let value: serde_json::Value = serde_json::from_slice(&message.data).unwrap();
-            assert!(value.is_object(), "{}", channel.topic);
-            *seen.entry(message.channel.topic.clone()).or_insert(0) += 1;
-            if channel.topic == STATE.topic {
-                let back: State = serde_json::from_slice(&message.data).unwrap();
-                assert_eq!(back, state);
+            let channel = ONBOARD.iter().find(|c| c.topic == message.topic()).unwrap();
+            assert_eq!(message.schema_name(), channel.schema_name);
+            assert!(message.value().unwrap().is_object(), "{}", channel.topic);
+            *seen.entry(channel.topic).or_insert(0) += 1;
+            if let Some(back) = message.decode(&STATE) {
+                assert_eq!(back.unwrap(), state);
             }
         }
-        for c in CHANNELS {
+        for c in ONBOARD {
             assert_eq!(seen.get(c.topic), Some(&1), "{}", c.topic);
         }
         std::fs::remove_dir_all(dir).unwrap();

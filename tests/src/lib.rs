@@ -394,4 +394,4 @@ pub fn binary(name: &str) -> std::path::PathBuf {
     path
 }
 
-pub use untether_hil::truth::{TruthRow, heading_change, read as read_truth};
+pub use untether_recording::truth_log::{TruthRow, heading_change, read as read_truth};

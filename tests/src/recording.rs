@@ -1,4 +1,5 @@
-//! Reading MCAP recordings back, and checking every message against its schema.
+//! Reading MCAP recordings back as JSON, and checking every message against its
+//! channel's JSON Schema with a real validator (`jsonschema`, draft 2020-12).
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -29,36 +30,25 @@ pub struct Recording {
 impl Recording {
     /// Reads a finished MCAP file of JSON channels; panics on anything malformed.
     pub fn read(path: &Path) -> Recording {
-        let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-        let summary = mcap::Summary::read(&bytes)
-            .expect("a readable summary")
-            .expect("the file was finished: it has a summary");
+        let file = untether_recording::Recording::open(path).unwrap_or_else(|e| panic!("{e}"));
         let mut schemas = BTreeMap::new();
-        for channel in summary.channels.values() {
-            assert_eq!(channel.message_encoding, "json", "{}", channel.topic);
-            let schema = channel.schema.as_ref().expect("every channel has a schema");
-            assert_eq!(schema.encoding, "jsonschema", "{}", channel.topic);
-            let value: Value = serde_json::from_slice(&schema.data).expect("the schema is JSON");
-            assert_eq!(value["title"], schema.name.as_str(), "{}", channel.topic);
-            schemas.insert(channel.topic.clone(), value);
+        for (topic, (name, schema)) in file.schemas().unwrap_or_else(|e| panic!("{e}")) {
+            assert_eq!(schema["title"], name.as_str(), "{topic}");
+            schemas.insert(topic, schema);
         }
-        let mut messages = Vec::new();
-        for message in mcap::MessageStream::new(&bytes).expect("a readable file") {
-            let message = message.expect("every message reads");
-            let value = serde_json::from_slice(&message.data).unwrap_or_else(|e| {
-                panic!("{}: not JSON: {e}", message.channel.topic);
-            });
-            messages.push(Recorded {
-                topic: message.channel.topic.clone(),
-                schema_name: message
-                    .channel
-                    .schema
-                    .as_ref()
-                    .map_or(String::new(), |s| s.name.clone()),
-                log_time: message.log_time,
-                value,
-            });
-        }
+        let messages = file
+            .messages()
+            .unwrap_or_else(|e| panic!("{e}"))
+            .map(|m| {
+                let m = m.unwrap_or_else(|e| panic!("{e}"));
+                Recorded {
+                    topic: m.topic().to_string(),
+                    schema_name: m.schema_name().to_string(),
+                    log_time: m.log_time(),
+                    value: m.value().unwrap_or_else(|e| panic!("{e}")),
+                }
+            })
+            .collect();
         Recording { messages, schemas }
     }
 
@@ -81,105 +71,30 @@ impl Recording {
 
     /// Checks every message against its channel's schema; returns the first problem.
     pub fn check_schemas(&self) -> Result<(), String> {
+        let mut validators = BTreeMap::new();
+        for (topic, schema) in &self.schemas {
+            let validator = jsonschema::validator_for(schema)
+                .map_err(|e| format!("{topic}: the schema does not compile: {e}"))?;
+            validators.insert(topic.as_str(), validator);
+        }
         for m in &self.messages {
-            let schema = &self.schemas[&m.topic];
-            check(schema, &m.value, &m.topic)?;
+            let validator = validators
+                .get(m.topic.as_str())
+                .ok_or_else(|| format!("{}: no schema", m.topic))?;
+            if let Some(e) = validator.iter_errors(&m.value).next() {
+                return Err(format!("{}: {e} at {}", m.topic, e.instance_path()));
+            }
         }
         Ok(())
     }
 }
 
-/// Checks `value` against the subset of JSON Schema the recordings use: `type` (one
-/// or a list), `properties`, `required`, `items`, `minItems`, `maxItems`, `minimum`,
-/// `maximum`, `enum`, `oneOf`. A property the schema does not name is refused, so a
-/// field added to a message without its schema fails. Returns what is wrong.
+/// Checks `value` against `schema`; returns what is wrong.
 pub fn check(schema: &Value, value: &Value, at: &str) -> Result<(), String> {
-    if let Some(options) = schema.get("oneOf").and_then(Value::as_array) {
-        let passing = options
-            .iter()
-            .filter(|s| check(s, value, at).is_ok())
-            .count();
-        if passing != 1 {
-            return Err(format!("{at}: {passing} of oneOf match {value}"));
-        }
+    let validator =
+        jsonschema::validator_for(schema).map_err(|e| format!("{at}: bad schema: {e}"))?;
+    match validator.iter_errors(value).next() {
+        Some(e) => Err(format!("{at}: {e} at {}", e.instance_path())),
+        None => Ok(()),
     }
-    if let Some(allowed) = schema.get("enum").and_then(Value::as_array)
-        && !allowed.contains(value)
-    {
-        return Err(format!("{at}: {value} not in {allowed:?}"));
-    }
-    if let Some(t) = schema.get("type") {
-        let types: Vec<&str> = match t {
-            Value::String(s) => vec![s.as_str()],
-            Value::Array(a) => a.iter().filter_map(Value::as_str).collect(),
-            _ => return Err(format!("{at}: bad type in the schema")),
-        };
-        let fits = |t: &str| match t {
-            "object" => value.is_object(),
-            "array" => value.is_array(),
-            "string" => value.is_string(),
-            "integer" => value.is_u64() || value.is_i64(),
-            "number" => value.is_number(),
-            "boolean" => value.is_boolean(),
-            "null" => value.is_null(),
-            _ => false,
-        };
-        if !types.iter().any(|t| fits(t)) {
-            return Err(format!("{at}: {value} is not {types:?}"));
-        }
-    }
-    if let Some(v) = value.as_f64() {
-        if let Some(min) = schema.get("minimum").and_then(Value::as_f64)
-            && v < min
-        {
-            return Err(format!("{at}: {v} below {min}"));
-        }
-        if let Some(max) = schema.get("maximum").and_then(Value::as_f64)
-            && v > max
-        {
-            return Err(format!("{at}: {v} above {max}"));
-        }
-    }
-    if let Some(object) = value.as_object() {
-        let properties = schema.get("properties").and_then(Value::as_object);
-        for key in schema
-            .get("required")
-            .and_then(Value::as_array)
-            .into_iter()
-            .flatten()
-        {
-            let key = key.as_str().unwrap_or_default();
-            if !object.contains_key(key) {
-                return Err(format!("{at}: {key} missing"));
-            }
-        }
-        if let Some(properties) = properties {
-            for (key, v) in object {
-                match properties.get(key) {
-                    Some(s) => check(s, v, &format!("{at}.{key}"))?,
-                    None => return Err(format!("{at}: {key} is not in the schema")),
-                }
-            }
-        }
-    }
-    if let Some(items) = value.as_array() {
-        let n = items.len() as u64;
-        let below = schema
-            .get("minItems")
-            .and_then(Value::as_u64)
-            .is_some_and(|m| n < m);
-        let above = schema
-            .get("maxItems")
-            .and_then(Value::as_u64)
-            .is_some_and(|m| n > m);
-        if below || above {
-            return Err(format!("{at}: {n} items"));
-        }
-        if let Some(s) = schema.get("items") {
-            for (i, v) in items.iter().enumerate() {
-                check(s, v, &format!("{at}[{i}]"))?;
-            }
-        }
-    }
-    Ok(())
 }

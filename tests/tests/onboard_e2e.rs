@@ -61,7 +61,7 @@ fn check_recording(trial: &Trial, steps: u64) {
     let recording = Recording::read(&trial.recording);
     let counts = recording.counts();
     eprintln!("recording {}: {counts:?}", trial.recording.display());
-    for channel in untether_shell::record::CHANNELS {
+    for channel in untether_recording::channels::ONBOARD {
         assert!(
             recording.schemas.contains_key(channel.topic),
             "{} not registered",
@@ -108,7 +108,7 @@ fn check_recording(trial: &Trial, steps: u64) {
     assert_eq!(cycles, Some(steps), "cycles completed while walking");
     // The estimators ran beside the loop: one estimate each per state, started at
     // the motion capture's pose, and the fused one ends near the truth.
-    for channel in untether_shell::record::ODOMETRY {
+    for channel in untether_recording::channels::ODOMETRY {
         let n = counts[channel.topic];
         assert!(
             n + 2 >= states && n <= states,

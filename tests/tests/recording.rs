@@ -5,14 +5,14 @@
 use serde::Serialize;
 use serde_json::Value;
 use untether_core::protocol::{Message, golden};
-use untether_core::recording::{
-    COMMAND, Channel, FrameTransform, LOG_SCHEMA, Log, MOCAP, MOCAP_TRANSFORM, STATE, Time,
-    mocap_frame,
-};
+use untether_recording::Channel;
+use untether_recording::channels::{COMMAND, LOG, MOCAP, MOCAP_TRANSFORM, OPERATOR, STATE};
+use untether_recording::foxglove::{FrameTransform, Log, Time};
+use untether_recording::messages::OperatorExchange;
 use untether_tests::recording::{Recording, check};
 
-fn conforms<T: Serialize>(channel: &Channel, message: &T) {
-    let schema: Value = serde_json::from_str(channel.schema).expect("the schema is JSON");
+fn conforms<T: Serialize + schemars::JsonSchema>(channel: &Channel<T>, message: &T) {
+    let schema = channel.schema();
     assert_eq!(schema["title"], channel.schema_name, "{}", channel.topic);
     let value = serde_json::to_value(message).unwrap();
     if let Err(why) = check(&schema, &value, channel.topic) {
@@ -32,8 +32,22 @@ fn protocol_messages_conform_to_their_channels_schemas() {
             Message::Command(c) => conforms(&COMMAND, &c),
             Message::Mocap(m) => {
                 conforms(&MOCAP, &m);
-                let child = mocap_frame(m.body_id);
-                conforms(&MOCAP_TRANSFORM, &FrameTransform::from_mocap(&m, &child));
+                conforms(&MOCAP_TRANSFORM, &FrameTransform::from_mocap(&m));
+            }
+            Message::Status(reply) => {
+                for behaviour in golden::EXAMPLES.iter().filter_map(|e| match e.message {
+                    Message::Behaviour(b) => Some(b.behaviour),
+                    _ => None,
+                }) {
+                    let exchange = OperatorExchange {
+                        from: "127.0.0.1:9".into(),
+                        request_id: 5,
+                        behaviour: Some(behaviour),
+                        refused: None,
+                        reply,
+                    };
+                    conforms(&OPERATOR, &exchange);
+                }
             }
             _ => {}
         }
@@ -41,18 +55,17 @@ fn protocol_messages_conform_to_their_channels_schemas() {
     let log = Log {
         timestamp: Time::from_micros(1),
         level: 2,
-        message: "hello",
-        name: "untether",
-        file: "x.rs",
+        message: "hello".into(),
+        name: "untether".into(),
+        file: "x.rs".into(),
         line: 3,
     };
-    let schema: Value = serde_json::from_str(LOG_SCHEMA).unwrap();
-    check(&schema, &serde_json::to_value(log).unwrap(), "/log").unwrap();
+    conforms(&LOG, &log);
 }
 
 #[test]
-fn the_checker_refuses_what_a_schema_does_not_allow() {
-    let schema: Value = serde_json::from_str(STATE.schema).unwrap();
+fn the_schemas_refuse_what_their_types_do_not_allow() {
+    let schema = STATE.schema();
     let Message::State(s) = golden::EXAMPLES[2].message else {
         unreachable!()
     };
@@ -66,7 +79,9 @@ fn the_checker_refuses_what_a_schema_does_not_allow() {
     missing.as_object_mut().unwrap().remove("faults");
     let mut wrong = good.clone();
     wrong["sequence"] = Value::from(1.5);
-    for bad in [short, extra, missing, wrong] {
+    let mut negative = good.clone();
+    negative["robot_time"] = Value::from(-1);
+    for bad in [short, extra, missing, wrong, negative] {
         assert!(check(&schema, &bad, "s").is_err(), "{bad}");
     }
 }
@@ -122,7 +137,7 @@ fn a_hil_run_records_every_channel_with_its_ground_truth() {
 
     let recording = Recording::read(&path);
     let counts = recording.counts();
-    for channel in untether_hil::record::CHANNELS {
+    for channel in untether_recording::channels::HIL {
         assert!(
             counts.get(channel.topic).copied().unwrap_or(0) > 0,
             "nothing on {}: {counts:?}",

@@ -590,7 +590,7 @@ fn trial(ctx: &Ctx) -> Result<String> {
     let stamp = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_secs());
-    let stamp = untether_core::recording::file_stamp(stamp);
+    let stamp = untether_recording::file_stamp(stamp);
     let truth = runs.join(format!("trial-{stamp}.truth.csv"));
     let hil_recording = runs.join(format!("trial-{stamp}.hil.mcap"));
     let recording = runs.join(format!("trial-{stamp}.mcap"));
@@ -647,7 +647,7 @@ fn trial(ctx: &Ctx) -> Result<String> {
     // From the settled stand until untether left: then the HIL's watchdog crouches
     // the robot for good.
     const WATCHDOG: u32 = 1;
-    let mut rows: Vec<_> = untether_hil::truth::read(&truth)
+    let mut rows: Vec<_> = untether_recording::truth_log::read(&truth)
         .into_iter()
         .filter(|r| r.time >= 2.0)
         .collect();
@@ -660,7 +660,7 @@ fn trial(ctx: &Ctx) -> Result<String> {
         rows.first().context("no truth")?,
         rows.last().context("no truth")?,
     );
-    let heading = untether_hil::truth::heading_change(&rows);
+    let heading = untether_recording::truth_log::heading_change(&rows);
     let upright = rows.iter().all(|r| r.tilt < 0.5);
     Ok(format!(
         "trial: 40 crawl steps of 8 cm (plan 3.2 m): by the HIL's truth the body went {:.3} m ahead and {:.3} m to the left, heading changed {heading:.1}°, {}\nrecordings: {} (untether), {} (HIL, with the truth; CSV {})",

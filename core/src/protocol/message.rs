@@ -56,6 +56,7 @@ impl Kind {
 
 /// Who is speaking in a [`Hello`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub enum Peer {
     /// The onboard computer (`untether`).
     Onboard,
@@ -72,6 +73,7 @@ pub enum Peer {
 /// Its layout is the same in every protocol version, so a peer of another version
 /// can still read it and report the mismatch (docs/protocol.md, "Versions").
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct Hello {
     /// The protocol version the sender speaks.
     pub protocol_version: u8,
@@ -83,6 +85,7 @@ pub struct Hello {
 
 /// PD gains of one joint's position loop on the robot.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct PdGains {
     /// Proportional gain, N·m/rad.
     pub kp: f32,
@@ -92,6 +95,7 @@ pub struct PdGains {
 
 /// Joint position targets for the robot's 1 kHz PD loops (onboard → robot, 100 Hz).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct Command {
     /// Increases by one per command; the robot echoes it in [`State::command_echo`].
     pub sequence: u32,
@@ -105,6 +109,7 @@ pub struct Command {
 
 /// Fault flags in [`State::faults`] and [`Status::faults`]: a bit set.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct Faults(pub u32);
 
 impl Faults {
@@ -138,6 +143,7 @@ impl Faults {
 
 /// The robot's sensors and status (robot → onboard, 100 Hz).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct State {
     /// The robot's own clock when sampled, µs.
     pub robot_time: u64,
@@ -169,6 +175,7 @@ pub struct State {
 
 /// One rigid body's pose from motion capture (120 Hz).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct MocapFrame {
     /// The motion-capture clock when captured, µs.
     pub timestamp: u64,
@@ -184,6 +191,7 @@ pub struct MocapFrame {
 
 /// Stop now: the robot goes to its limp-safe crouch and latches [`Faults::ESTOP`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct Estop {
     /// The sender's clock when sent, µs.
     pub sent_at: u64,
@@ -193,6 +201,7 @@ pub struct Estop {
 
 /// The gaits `walk` can use.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub enum Gait {
     /// Statically stable crawl: one foot in flight at a time.
     Crawl,
@@ -202,6 +211,7 @@ pub enum Gait {
 
 /// Parameters of `walk`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct Walk {
     /// Which gait.
     pub gait: Gait,
@@ -213,6 +223,7 @@ pub struct Walk {
 
 /// Parameters of the planted-feet exercises `sway` and `wiggle`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct Exercise {
     /// Amplitude: metres of body travel for `sway`, a scale in (0, 1] for `wiggle`.
     pub amplitude: f32,
@@ -222,6 +233,7 @@ pub struct Exercise {
 
 /// A behaviour and its parameters.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub enum Behaviour {
     /// Stand at the configured body height.
     Stand,
@@ -240,6 +252,7 @@ pub enum Behaviour {
 
 /// Which behaviour runs, without parameters (for status replies).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub enum BehaviourKind {
     /// Nothing has run yet.
     Idle,
@@ -273,6 +286,7 @@ impl Behaviour {
 
 /// Operator → onboard: switch to a behaviour. Answered by a [`Status`].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct BehaviourRequest {
     /// Chosen by the operator; the reply carries it back.
     pub request_id: u32,
@@ -282,6 +296,7 @@ pub struct BehaviourRequest {
 
 /// Operator → onboard: report status. Answered by a [`Status`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct StatusQuery {
     /// Chosen by the operator; the reply carries it back.
     pub request_id: u32,
@@ -289,6 +304,7 @@ pub struct StatusQuery {
 
 /// Why the onboard computer refused an operator message.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub enum Refusal {
     /// The datagram was not a valid frame or message.
     Malformed,
@@ -304,6 +320,7 @@ pub enum Refusal {
 
 /// The outcome of an operator message.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub enum Outcome {
     /// Done (the behaviour switched, or the status is attached).
     Accepted,
@@ -313,6 +330,7 @@ pub enum Outcome {
 
 /// Onboard → operator: the reply to every operator message.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct Status {
     /// The request this answers (0 if the request could not be read).
     pub request_id: u32,

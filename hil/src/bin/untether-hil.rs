@@ -2,18 +2,16 @@
 #![forbid(unsafe_code)]
 
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{self, BufWriter};
 use std::net::{IpAddr, Ipv4Addr, SocketAddr};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{SystemTime, UNIX_EPOCH};
 
 use clap::Parser;
-use untether_core::recording;
 use untether_hil::record::{McapLog, Recorder};
-use untether_hil::scenario::Scenario;
+use untether_hil::scenario::{Scenario, ScenarioError};
 use untether_hil::server::{Pace, Server, ServerConfig};
 use untether_hil::truth::TruthLog;
 
@@ -57,25 +55,51 @@ struct Cli {
     truth: Option<PathBuf>,
 }
 
+/// Why the HIL could not run.
+#[derive(Debug, thiserror::Error)]
+enum HilError {
+    /// The scenario file was refused.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// `--duration` is not a positive number of seconds.
+    #[error("--duration: must be a positive number of seconds, got {0}")]
+    Duration(f64),
+    /// A socket could not be bound or read.
+    #[error("cannot bind the HIL's sockets: {0}")]
+    Bind(io::Error),
+    /// A recording or truth log could not be created.
+    #[error("{path}: {source}")]
+    Output {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: io::Error,
+    },
+    /// The signal handler could not be installed.
+    #[error("cannot install the Ctrl-C handler: {0}")]
+    Signal(#[from] ctrlc::Error),
+    /// The robot link failed while running.
+    #[error("link failed: {0}")]
+    Link(io::Error),
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match run(&cli) {
         Ok(()) => ExitCode::SUCCESS,
-        Err(message) => {
-            eprintln!("untether-hil: {message}");
+        Err(e) => {
+            eprintln!("untether-hil: {e}");
             ExitCode::from(2)
         }
     }
 }
 
-fn run(cli: &Cli) -> Result<(), String> {
-    let scenario = Scenario::load(&cli.scenario).map_err(|e| e.to_string())?;
+fn run(cli: &Cli) -> Result<(), HilError> {
+    let scenario = Scenario::load(&cli.scenario)?;
     if let Some(d) = cli.duration
         && !(d.is_finite() && d > 0.0)
     {
-        return Err(format!(
-            "--duration: must be a positive number of seconds, got {d}"
-        ));
+        return Err(HilError::Duration(d));
     }
     let pace = if cli.lockstep {
         Pace::Lockstep
@@ -90,27 +114,23 @@ fn run(cli: &Cli) -> Result<(), String> {
         mocap_addr: SocketAddr::new(cli.bind, cli.mocap_port),
         duration: cli.duration,
     };
-    let mut server =
-        Server::bind(&config).map_err(|e| format!("cannot bind the HIL's sockets: {e}"))?;
+    let mut server = Server::bind(&config).map_err(HilError::Bind)?;
     let record_path = (!cli.no_record).then(|| {
-        cli.record.clone().unwrap_or_else(|| {
-            let secs = SystemTime::now()
-                .duration_since(UNIX_EPOCH)
-                .map_or(0, |d| d.as_secs());
-            PathBuf::from("runs").join(format!("hil-{}.mcap", recording::file_stamp(secs)))
-        })
+        cli.record
+            .clone()
+            .unwrap_or_else(|| untether_recording::default_path("hil-"))
     });
     let mut mcap = record_path
         .as_deref()
-        .map(|path| create(path).and_then(|f| McapLog::new(f).map_err(|e| e.to_string())))
+        .map(|path| create(path, McapLog::new))
         .transpose()?;
     let mut truth = cli
         .truth
         .as_deref()
-        .map(|path| create(path).and_then(|f| TruthLog::new(f).map_err(|e| e.to_string())))
+        .map(|path| create(path, TruthLog::new))
         .transpose()?;
-    let robot = server.robot_addr().map_err(|e| e.to_string())?;
-    let mocap = server.mocap_addr().map_err(|e| e.to_string())?;
+    let robot = server.robot_addr().map_err(HilError::Bind)?;
+    let mocap = server.mocap_addr().map_err(HilError::Bind)?;
     println!(
         "untether-hil {}: scenario {} seed {} {}: robot link listens on udp {robot} (states to the Hello's sender), mocap listens on udp {mocap} (frames to subscribers), recording {}{}",
         env!("CARGO_PKG_VERSION"),
@@ -127,8 +147,7 @@ fn run(cli: &Cli) -> Result<(), String> {
     // Ctrl-C or a SIGTERM ends the run cleanly: the recording is closed.
     let stop = Arc::new(AtomicBool::new(false));
     let on_signal = stop.clone();
-    ctrlc::set_handler(move || on_signal.store(true, Ordering::Relaxed))
-        .map_err(|e| format!("cannot install the Ctrl-C handler: {e}"))?;
+    ctrlc::set_handler(move || on_signal.store(true, Ordering::Relaxed))?;
     let mut recorders: Vec<&mut dyn Recorder> = Vec::new();
     if let Some(m) = mcap.as_mut() {
         recorders.push(m);
@@ -136,9 +155,7 @@ fn run(cli: &Cli) -> Result<(), String> {
     if let Some(t) = truth.as_mut() {
         recorders.push(t);
     }
-    let summary = server
-        .run(&stop, &mut recorders)
-        .map_err(|e| format!("link failed: {e}"))?;
+    let summary = server.run(&stop, &mut recorders).map_err(HilError::Link)?;
     let l = summary.link;
     eprintln!(
         "untether-hil: {:.2} s simulated in {:.2} s; states {}, commands {} accepted {} rejected {} stale; dropped {} bad frames, {} wrong version, {} unknown kind, {} bad payload, {} unexpected",
@@ -157,12 +174,18 @@ fn run(cli: &Cli) -> Result<(), String> {
     Ok(())
 }
 
-/// Creates `path` and its folder, for writing.
-fn create(path: &Path) -> Result<BufWriter<File>, String> {
+/// Creates `path` and its folder, and starts `log` on it.
+fn create<L>(
+    path: &Path,
+    log: impl FnOnce(BufWriter<File>) -> io::Result<L>,
+) -> Result<L, HilError> {
+    let fail = |source| HilError::Output {
+        path: path.to_path_buf(),
+        source,
+    };
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        std::fs::create_dir_all(dir).map_err(fail)?;
     }
-    let file = File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
-    Ok(BufWriter::new(file))
+    let file = File::create(path).map_err(fail)?;
+    log(BufWriter::new(file)).map_err(fail)
 }

@@ -1,0 +1,80 @@
+//! untether's own recorded messages: what neither the wire protocol nor Foxglove
+//! defines. The wire messages themselves are recorded as `untether-core` defines them.
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+use untether_core::protocol::{Behaviour, BehaviourKind, Refusal, Status};
+
+/// The controller's view of one tick: behaviour, stance set and gait phase
+/// (odometry replays it).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct ControllerTick {
+    /// Controller clock (ticks × 10 ms), µs.
+    pub time_us: u64,
+    /// `robot_time` of the state the tick answered, µs.
+    pub robot_time: u64,
+    /// The behaviour running.
+    pub behaviour: BehaviourKind,
+    /// Feet planted, FL FR HL HR (all four unless walking).
+    pub stance: [bool; 4],
+    /// Gait phase in [0, 1) while walking.
+    pub phase: Option<untether_core::Real>,
+    /// Gait cycles completed while walking.
+    pub cycle: Option<u64>,
+    /// Whether a fall is latched.
+    pub fallen: bool,
+    /// Why the safety check refused this tick's own targets.
+    pub rejected: Option<String>,
+}
+
+/// One operator datagram and the status it was answered with.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct OperatorExchange {
+    /// The operator's address.
+    pub from: String,
+    /// The request's id (0 if it could not be read).
+    pub request_id: u32,
+    /// The behaviour asked for; null for a status query or a refused datagram.
+    pub behaviour: Option<Behaviour>,
+    /// Why the datagram was refused before reaching the controller.
+    pub refused: Option<Refusal>,
+    /// The reply.
+    pub reply: Status,
+}
+
+/// One foot's ground truth.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct FootTruth {
+    /// Whether the foot touches the ground.
+    pub contact: bool,
+    /// The foot sphere's centre, m.
+    pub center: [f64; 3],
+    /// Horizontal speed of the contact point while in contact, m/s.
+    pub slip: f64,
+}
+
+/// The HIL's ground truth at the end of a 10 ms tick: what the robot link never
+/// carries. World frame: x ahead at start, z up.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Truth {
+    /// Simulated time, µs.
+    pub time_us: u64,
+    /// `robot_time` of this tick's state, µs.
+    pub robot_time: u64,
+    /// `sequence` of this tick's state.
+    pub state_sequence: u32,
+    /// Body centre, m.
+    pub position: [f64; 3],
+    /// Quaternion w x y z, body to world.
+    pub orientation: [f64; 4],
+    /// Body velocity, m/s.
+    pub linear_velocity: [f64; 3],
+    /// Body rate, world frame, rad/s.
+    pub angular_velocity: [f64; 3],
+    /// True joint angles, rad.
+    pub joint_angles: [f64; 12],
+    /// FL FR HL HR.
+    pub feet: [FootTruth; 4],
+    /// Fault bits of this tick's state.
+    pub faults: u32,
+}
