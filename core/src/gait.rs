@@ -259,6 +259,22 @@ fn swing_window(kind: GaitKind, leg: Leg, swing_fraction: Real) -> (Real, Real) 
 }
 
 /// A smooth step from 0 (s ≤ 0) to 1 (s ≥ 1), with zero slope at both ends.
+/// Whether `leg` is planted at `phase` (outside its swing window).
+fn planted(kind: GaitKind, leg: Leg, swing_fraction: Real, phase: Real) -> bool {
+    let (start, length) = swing_window(kind, leg, swing_fraction);
+    rem_euclid(phase - start, 1.0) >= length
+}
+
+/// Where a gait is at a time: see [`Gait::cycle_at`].
+#[derive(Clone, Copy, Debug)]
+struct CycleAt {
+    ended: u64,
+    start: Instant,
+    params: GaitParams,
+    pending: Option<GaitParams>,
+    phase: Real,
+}
+
 fn smooth(s: Real) -> Real {
     let s = s.clamp(0.0, 1.0);
     0.5 - 0.5 * cos(PI * s)
@@ -466,7 +482,7 @@ impl Gait {
         let (start, length) = swing_window(self.kind, leg, self.params.swing_fraction);
         let stance_length = 1.0 - length;
         let since_swing = rem_euclid(phase - start, 1.0);
-        if since_swing < length {
+        if !planted(self.kind, leg, self.params.swing_fraction, phase) {
             let s = since_swing / length;
             let lift = self.stance_point(leg, stance_length / 2.0);
             let land = self.stance_point(leg, -stance_length / 2.0);
@@ -511,20 +527,52 @@ impl Gait {
         from + (to - from) * smooth(q - k as Real)
     }
 
-    /// The gait at `now` (a time before the start counts as the start).
-    pub fn sample(&mut self, now: Instant) -> GaitSample {
-        let period_us = (self.params.period * 1e6) as u64;
-        while now.micros().saturating_sub(self.cycle_start.micros()) >= period_us.max(1) {
-            self.cycle_start = Instant::from_micros(self.cycle_start.micros() + period_us.max(1));
-            self.cycle += 1;
-            if let Some(p) = self.pending.take() {
-                self.params = p;
-                self.home_angles = self.solve_homes();
+    /// Where the gait is at `now` without advancing it: the cycles that ended by
+    /// then, when the current one began, the parameters in force (pending ones take
+    /// over at the first boundary) and the phase (a time before the start counts as
+    /// the start).
+    fn cycle_at(&self, now: Instant) -> CycleAt {
+        let mut at = CycleAt {
+            ended: 0,
+            start: self.cycle_start,
+            params: self.params,
+            pending: self.pending,
+            phase: 0.0,
+        };
+        loop {
+            let period_us = ((at.params.period * 1e6) as u64).max(1);
+            if now.micros().saturating_sub(at.start.micros()) < period_us {
+                let elapsed = now.micros().saturating_sub(at.start.micros());
+                at.phase = (elapsed as Real / period_us as Real).clamp(0.0, 1.0 - Real::EPSILON);
+                return at;
+            }
+            at.start = Instant::from_micros(at.start.micros() + period_us);
+            at.ended += 1;
+            if let Some(p) = at.pending.take() {
+                at.params = p;
             }
         }
-        let period_us = (self.params.period * 1e6) as u64;
-        let elapsed = now.micros().saturating_sub(self.cycle_start.micros());
-        let phase = (elapsed as Real / period_us.max(1) as Real).clamp(0.0, 1.0 - Real::EPSILON);
+    }
+
+    /// The feet the gait holds planted at `now`: [`Gait::sample`]'s stance set,
+    /// without advancing the gait or solving any leg.
+    pub fn stance(&self, now: Instant) -> [bool; 4] {
+        let at = self.cycle_at(now);
+        Leg::ALL.map(|leg| planted(self.kind, leg, at.params.swing_fraction, at.phase))
+    }
+
+    /// The gait at `now` (a time before the start counts as the start).
+    pub fn sample(&mut self, now: Instant) -> GaitSample {
+        let at = self.cycle_at(now);
+        let switched = at.params != self.params;
+        self.cycle_start = at.start;
+        self.cycle += at.ended;
+        self.params = at.params;
+        self.pending = at.pending;
+        if switched {
+            self.home_angles = self.solve_homes();
+        }
+        let phase = at.phase;
         let shift = self.body_shift(phase);
         let mut feet = [Vector3::zeros(); 4];
         let mut stance = [false; 4];
@@ -658,6 +706,31 @@ mod tests {
         }
         eprintln!("worst stability margin {worst:.4} m");
         assert!(worst > 0.01, "stability margin {worst} m");
+    }
+
+    /// The stance set asked for ahead of a sample is the one the sample reports,
+    /// across cycle boundaries, parameter changes and a slower period.
+    #[test]
+    fn the_stance_ahead_of_a_sample_is_the_samples() {
+        for (kind, params) in [
+            (GaitKind::Crawl, GaitParams::CRAWL),
+            (GaitKind::Trot, GaitParams::TROT),
+        ] {
+            let mut gait = Gait::new(kind, params, LITTLEDOG, Instant::from_millis(500)).unwrap();
+            for i in 0..(params.period * 400.0) as u64 {
+                let now = Instant::from_millis(7 * i);
+                if i % 97 == 0 {
+                    let changed = GaitParams {
+                        steering: if i % 2 == 0 { 0.5 } else { -0.3 },
+                        period: params.period * if i % 3 == 0 { 1.25 } else { 1.0 },
+                        ..params
+                    };
+                    gait.set_params(changed).unwrap();
+                }
+                let ahead = gait.stance(now);
+                assert_eq!(ahead, gait.sample(now).stance, "{kind:?} at {now:?}");
+            }
+        }
     }
 
     #[test]
