@@ -149,6 +149,13 @@ impl<T: Interpolate, const N: usize> History<T, N> {
     }
 }
 
+impl Interpolate for crate::Isometry3 {
+    /// Position linearly, orientation by slerp.
+    fn interpolate(&self, later: &Self, fraction: Real) -> Self {
+        self.lerp_slerp(later, fraction)
+    }
+}
+
 impl Interpolate for Real {
     fn interpolate(&self, later: &Self, fraction: Real) -> Self {
         self + (later - self) * fraction

@@ -129,9 +129,84 @@ impl fmt::Display for Duration {
     }
 }
 
+/// How much two computers' clocks may drift apart, in parts per million: more than
+/// any crystal oscillator's error (tens of ppm), so the map below never holds an
+/// offset the clocks have drifted past.
+pub const CLOCK_DRIFT_PPM: u64 = 100;
+
+/// Maps another computer's clock (the robot's) onto this one's, from the remote time
+/// each message carries and the local time it arrived.
+///
+/// A message arrives its transport delay after it was stamped, so arrival − remote
+/// is the clocks' offset plus a delay that is never negative: the smallest such
+/// difference is the best estimate of the offset (the minimum filter of NTP and of
+/// ROS drivers' hardware time sync). The estimate is aged by [`CLOCK_DRIFT_PPM`] of
+/// the time since the last message, so that a remote clock running slow is followed
+/// too. The result is a remote time as the local clock read it when the message left,
+/// plus the least delay seen.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ClockMap {
+    /// The estimated offset (local − remote, µs) and the local time it was last aged.
+    offset: Option<(i64, Instant)>,
+}
+
+impl ClockMap {
+    /// A map that has seen no message.
+    pub const fn new() -> Self {
+        ClockMap { offset: None }
+    }
+
+    /// A message stamped `remote` arrived at `arrived` (local clock).
+    pub fn observe(&mut self, remote: Instant, arrived: Instant) {
+        let sample = (arrived - remote).micros();
+        let offset = match self.offset {
+            Some((offset, since)) => {
+                let elapsed = arrived.micros().saturating_sub(since.micros());
+                let aged = offset.saturating_add((elapsed * CLOCK_DRIFT_PPM / 1_000_000) as i64);
+                aged.min(sample)
+            }
+            None => sample,
+        };
+        self.offset = Some((offset, arrived));
+    }
+
+    /// The local time of remote time `remote`; `None` before any message.
+    pub fn to_local(&self, remote: Instant) -> Option<Instant> {
+        self.offset
+            .map(|(offset, _)| remote + Duration::from_micros(offset))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A remote clock 5 s behind, its messages delayed 0.3 to 10.3 ms: the map lands
+    /// within a millisecond of the least delay; a remote clock 50 ppm slow is
+    /// followed within the same.
+    #[test]
+    fn the_clock_map_takes_the_least_delayed_message_and_follows_drift() {
+        for slow_ppm in [0u64, 50] {
+            let mut map = ClockMap::new();
+            assert_eq!(map.to_local(Instant::ZERO), None);
+            let mut worst = 0i64;
+            for k in 0..20_000u64 {
+                let local_sent = 5_000_000 + k * 10_000;
+                let remote = Instant::from_micros(
+                    local_sent - 5_000_000 - k * 10_000 * slow_ppm / 1_000_000,
+                );
+                // Delays scattered over 10 ms that reach their floor (300 µs) about
+                // once a second.
+                let delay = 300 + (k * 7919) % 101 * 100;
+                map.observe(remote, Instant::from_micros(local_sent + delay));
+                if k > 200 {
+                    let mapped = map.to_local(remote).unwrap().micros() as i64;
+                    worst = worst.max((mapped - local_sent as i64 - 300).abs());
+                }
+            }
+            assert!(worst < 1_000, "{slow_ppm} ppm slow: {worst} µs off");
+        }
+    }
 
     #[test]
     fn arithmetic_is_signed_and_saturating() {

@@ -39,8 +39,9 @@ struct Cli {
 enum Command {
     /// Run the core's self-test: one line per check, then a summary; exit 1 on failure.
     Selftest,
-    /// Run N walking control ticks on a fixed state, no I/O, and print a checksum
-    /// (the workload `cargo xtask bench-tick` counts instructions of).
+    /// Run N walking ticks (the live estimate, then the controller) on a fixed
+    /// state, no I/O, and print a checksum (the workload `cargo xtask bench-tick`
+    /// counts instructions of).
     BenchTick {
         /// Ticks to run after the warm-up.
         #[arg(long, default_value_t = 1000)]
@@ -266,6 +267,16 @@ struct RunArgs {
     /// Do not record the run.
     #[arg(long)]
     no_record: bool,
+    /// What clocks the loop: the wall clock (a tick every 10 ms), or the robot (a
+    /// tick for each state, as fast as they come: `untether-hil --lockstep`).
+    #[arg(long, value_enum, default_value_t = PaceArg::Wall)]
+    pace: PaceArg,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum PaceArg {
+    Wall,
+    Robot,
 }
 
 fn run(args: &RunArgs) -> Result<ExitCode> {
@@ -302,11 +313,7 @@ fn run(args: &RunArgs) -> Result<ExitCode> {
             Recorder::create(
                 path,
                 concat!("untether ", env!("CARGO_PKG_VERSION")),
-                Some(odometry::Live::new(
-                    LITTLEDOG,
-                    config.odometry.fused(),
-                    args.mocap_body,
-                )),
+                record::OffLoop::configured(&config.odometry),
             )
             .context("--record")
         })
@@ -351,11 +358,17 @@ fn run(args: &RunArgs) -> Result<ExitCode> {
     ctrlc::set_handler(move || on_signal.store(true, Ordering::Relaxed))
         .context("cannot install the Ctrl-C handler")?;
     let io = Io {
-        pace: runner::Pace::Wall,
-        link: &mut link,
+        pace: match args.pace {
+            PaceArg::Wall => runner::Pace::Wall,
+            PaceArg::Robot => runner::Pace::Robot,
+        },
         operator: Some(&mut server),
-        mocap: mocap.as_mut(),
+        mocap: mocap
+            .as_mut()
+            .map(|m| m as &mut dyn untether_shell::link::Source<_>),
+        mocap_body: args.mocap_body,
         recorder: recorder.as_mut(),
+        ..Io::robot(&mut link)
     };
     let result = runner::run(&config, io, &plan, duration, &stop);
     // The recording is closed whatever ended the run.
@@ -398,7 +411,7 @@ fn odometry_eval(args: &EvalArgs) -> Result<ExitCode> {
         Some(deg) if !(deg.is_finite() && (low..=high).contains(&deg)) => {
             bail!("--backlash-deg {deg}: the gears' dead band in degrees, {low} to {high}")
         }
-        Some(deg) => config::Odometry { backlash_deg: deg }.fused(),
+        Some(deg) => config::fused_with_backlash(deg),
         None => FusedParams::LITTLEDOG,
     };
     let log = match (&args.log, &args.scenario) {
@@ -531,7 +544,7 @@ fn ctl(
     };
     let status = operator::request(to, &message, Duration::from_secs(2))?;
     println!(
-        "{:?}: behaviour {:?}, loop {} Hz, jitter {} µs, overruns {}, link loss {:.1} %, battery {:.2} V, faults {:#x}",
+        "{:?}: behaviour {:?}, loop {} Hz, jitter {} µs, overruns {}, link loss {:.1} %, battery {:.2} V, faults {:#x}, {}",
         status.outcome,
         status.behaviour,
         status.loop_rate,
@@ -539,7 +552,10 @@ fn ctl(
         status.overruns,
         100.0 * status.link_loss,
         status.battery_voltage,
-        status.faults.0
+        status.faults.0,
+        status
+            .pose
+            .map_or("pose unknown".to_string(), |p| operator::describe_pose(&p)),
     );
     Ok(if status.outcome == Outcome::Accepted {
         ExitCode::SUCCESS

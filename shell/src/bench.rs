@@ -1,44 +1,64 @@
-//! A fixed, I/O-free workload of control ticks, for counting the instructions one
-//! tick costs on the board (`cargo xtask bench-tick` runs it under callgrind), with
-//! or without every odometry estimator updated each tick.
+//! A fixed, I/O-free workload of ticks, for counting the instructions one tick costs
+//! on the board (`cargo xtask bench-tick` runs it under callgrind): the tick as the
+//! loop runs it (the live fused estimate of the state, then the controller), with or
+//! without more odometry estimators updated each tick.
 
 use untether_core::Isometry3;
 use untether_core::kinematics::LITTLEDOG;
-use untether_core::odometry::{ESTIMATORS, Estimators, FusedParams, feed};
-use untether_core::protocol::{Behaviour, Gait, Message, State, Walk, golden};
+use untether_core::odometry::{ESTIMATORS, FusedParams, Model, Odometry, feed};
+use untether_core::protocol::{Behaviour, Gait, Message, Walk, golden};
 use untether_core::time::Instant;
 
 use crate::config::Config;
 use crate::controller::Controller;
+use crate::estimate::Estimation;
+use crate::tick::{ReadState, Tick, TickRecord};
 
-/// Runs `ticks` 10 ms controller ticks of the default crawl on a fixed robot state
-/// (the golden `State`), from a fresh controller; returns a checksum of the commands
-/// so that nothing is optimised away.
+/// Why a workload was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    /// An estimator name that is not one of [`ESTIMATORS`].
+    #[error("no estimator {name:?}: one of {}", ESTIMATORS.join(", "))]
+    UnknownEstimator {
+        /// The name given.
+        name: String,
+    },
+}
+
+/// Runs `ticks` 10 ms ticks of the default crawl on a fixed robot state (the golden
+/// `State`, each echoing the previous command), from a fresh controller; returns a
+/// checksum of the commands and poses so that nothing is optimised away.
 pub fn control_ticks(ticks: u64) -> f64 {
-    walking_ticks(ticks, &[])
+    walking_ticks(ticks, &mut [])
 }
 
-/// The same ticks, each also updating the estimators named (of
-/// [`ESTIMATORS`]; unknown names are refused) with the state and the
-/// gait's stance set: the difference from [`control_ticks`] is their cost.
-pub fn odometry_ticks(ticks: u64, estimators: &[&str]) -> Result<f64, String> {
-    if let Some(unknown) = estimators.iter().find(|e| !ESTIMATORS.contains(e)) {
-        return Err(format!(
-            "no estimator {unknown:?}: one of {}",
-            ESTIMATORS.join(", ")
-        ));
-    }
-    Ok(walking_ticks(ticks, estimators))
+/// The same ticks, each also updating the estimators named (of [`ESTIMATORS`]) with
+/// the state, its stance set and its command: the difference from
+/// [`control_ticks`] is their cost.
+pub fn odometry_ticks(ticks: u64, estimators: &[&str]) -> Result<f64, BenchError> {
+    let start = Isometry3::translation(0.0, 0.0, 0.15);
+    let mut models = estimators
+        .iter()
+        .map(|name| {
+            Model::named(name, LITTLEDOG, start, FusedParams::LITTLEDOG).ok_or_else(|| {
+                BenchError::UnknownEstimator {
+                    name: name.to_string(),
+                }
+            })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(walking_ticks(ticks, &mut models))
 }
 
-fn walking_ticks(ticks: u64, estimators: &[&str]) -> f64 {
+fn walking_ticks(ticks: u64, models: &mut [Model]) -> f64 {
     let Message::State(mut state) = golden::EXAMPLES[2].message else {
         return f64::NAN;
     };
-    let mut controller = Controller::new(Config::default());
     let config = Config::default();
+    let estimation = Estimation::new(LITTLEDOG, config.odometry.fused(), 1);
+    let mut tick = Tick::new(Controller::new(config.clone()), estimation);
     let speed = (config.crawl.step_length / config.crawl.period) as f32;
-    controller.request(
+    tick.controller().request(
         &Behaviour::Walk(Walk {
             gait: Gait::Crawl,
             speed,
@@ -46,32 +66,53 @@ fn walking_ticks(ticks: u64, estimators: &[&str]) -> f64 {
         }),
         Instant::ZERO,
     );
-    let start = Isometry3::translation(0.0, 0.0, 0.15);
-    let mut models = Estimators::new(LITTLEDOG, start, FusedParams::LITTLEDOG);
     let mut checksum = 0.0;
     // Past the blend into the gait: the steady walking tick is what is measured.
     let warm_up = 100;
     for k in 0..warm_up + ticks {
         state.sequence = state.sequence.wrapping_add(1);
         state.robot_time = 10_000 * k;
-        let now = Instant::from_millis(10 * k);
-        if let Some(report) = controller.tick(now, &state as &State)
-            && k >= warm_up
-        {
-            checksum += report
-                .command
-                .targets
+        let mut record = TickRecord::new(Instant::from_millis(10 * k));
+        let read = ReadState {
+            state,
+            read_at: Instant::from_micros(state.robot_time),
+            unix_ns: 0,
+        };
+        if let Some(control) = tick.run(&mut record, &[read]) {
+            state.command_echo = control.report.command.sequence;
+            if k < warm_up {
+                continue;
+            }
+            let command = &control.report.command;
+            checksum += command.targets.iter().map(|&t| f64::from(t)).sum::<f64>();
+            checksum += record
+                .states
                 .iter()
-                .map(|&t| f64::from(t))
+                .map(|s| s.message.pose.translation.vector.x)
                 .sum::<f64>();
-            let stance = report.gait.map_or([true; 4], |g| g.stance);
-            for (m, name) in models.each().into_iter().zip(ESTIMATORS) {
-                if estimators.contains(&name) {
-                    feed(m, &state, stance, Some(&report.command));
-                    checksum += m.pose().translation.vector.x;
-                }
+            for m in models.iter_mut() {
+                feed(m, &state, control.stance, Some(command));
+                checksum += m.pose().translation.vector.x;
             }
         }
     }
     checksum
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_workload_walks_and_refuses_unknown_estimators() {
+        let plain = control_ticks(50);
+        assert!(plain.is_finite() && plain != 0.0);
+        let with = odometry_ticks(50, &["rolling", "fused"]).unwrap();
+        assert!(with.is_finite() && with != plain);
+        let e = odometry_ticks(1, &["magic"]).unwrap_err().to_string();
+        assert!(
+            e.contains("\"magic\"") && e.contains("kinodynamic_euler"),
+            "{e}"
+        );
+    }
 }

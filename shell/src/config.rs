@@ -6,7 +6,7 @@ use std::path::Path;
 
 use serde::Deserialize;
 use untether_core::gait::{GaitField, GaitParams};
-use untether_core::odometry::FusedParams;
+use untether_core::odometry::{ESTIMATORS, FusedParams};
 use untether_core::protocol::PdGains;
 use untether_core::safety::SafetyLimits;
 
@@ -42,6 +42,18 @@ pub enum ConfigError {
         high: f64,
         /// What was there.
         value: f64,
+    },
+    /// A name that is not one of the allowed ones.
+    #[error("configuration {origin}: {key}: {value:?} is not one of {allowed}")]
+    UnknownName {
+        /// The file.
+        origin: String,
+        /// The dotted key.
+        key: String,
+        /// What was there.
+        value: String,
+        /// The names allowed, comma-separated.
+        allowed: String,
     },
 }
 
@@ -257,17 +269,24 @@ impl Default for Operator {
     }
 }
 
-/// `[odometry]`: the live estimators' figures for this robot.
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+/// `[odometry]`: the live estimator's figures for this robot, and the estimators
+/// recorded beside it.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Odometry {
     /// The gears' backlash, the whole dead band, degrees (LittleDog's are 1–3°).
     pub backlash_deg: f64,
+    /// The estimators run on the recorder's thread and recorded beside the live
+    /// fused one (of `naive`, `rolling`, `kinodynamic`, `kinodynamic_euler`).
+    pub recorded: Vec<String>,
 }
 
 impl Default for Odometry {
     fn default() -> Self {
-        Odometry { backlash_deg: 2.0 }
+        Odometry {
+            backlash_deg: 2.0,
+            recorded: Vec::new(),
+        }
     }
 }
 
@@ -276,12 +295,30 @@ impl Odometry {
     /// `untether odometry eval --backlash-deg`'s).
     pub const BACKLASH_DEG: [f64; 2] = [0.0, 10.0];
 
+    /// The estimators `recorded` may name: all but the live fused one.
+    pub const RECORDABLE: [&'static str; 4] =
+        [ESTIMATORS[0], ESTIMATORS[1], ESTIMATORS[2], ESTIMATORS[3]];
+
     /// The fused filter's noise model with this robot's backlash.
     pub fn fused(&self) -> FusedParams {
-        FusedParams {
-            backlash_half_band: (self.backlash_deg / 2.0).to_radians(),
-            ..FusedParams::LITTLEDOG
-        }
+        fused_with_backlash(self.backlash_deg)
+    }
+
+    /// The estimators `recorded` names, in [`ESTIMATORS`] order.
+    pub fn recorded_names(&self) -> Vec<&'static str> {
+        ESTIMATORS
+            .iter()
+            .copied()
+            .filter(|n| self.recorded.iter().any(|r| r == n))
+            .collect()
+    }
+}
+
+/// The fused filter's noise model for gears of `backlash_deg` (the whole dead band).
+pub fn fused_with_backlash(backlash_deg: f64) -> FusedParams {
+    FusedParams {
+        backlash_half_band: (backlash_deg / 2.0).to_radians(),
+        ..FusedParams::LITTLEDOG
     }
 }
 
@@ -432,6 +469,20 @@ impl Config {
             low,
             high,
         )?;
+        let recordable = Odometry::RECORDABLE;
+        if let Some(name) = self
+            .odometry
+            .recorded
+            .iter()
+            .find(|n| !recordable.contains(&n.as_str()))
+        {
+            return Err(ConfigError::UnknownName {
+                origin: origin.into(),
+                key: "odometry.recorded".into(),
+                value: name.clone(),
+                allowed: recordable.join(", "),
+            });
+        }
         Ok(())
     }
 
@@ -486,6 +537,22 @@ mod tests {
         let e = refusal("[odometry]\nbacklash_deg = 12\n");
         assert!(
             e.contains("odometry.backlash_deg: must be in [0, 10], got 12"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn the_recorded_estimators_are_named_and_checked() {
+        let config = Config::parse(
+            "[odometry]\nrecorded = [\"rolling\", \"naive\"]\n",
+            "t.toml",
+        )
+        .unwrap();
+        assert_eq!(config.odometry.recorded_names(), ["naive", "rolling"]);
+        assert!(Config::default().odometry.recorded_names().is_empty());
+        let e = refusal("[odometry]\nrecorded = [\"fused\"]\n");
+        assert!(
+            e.contains("odometry.recorded: \"fused\" is not one of naive, rolling, kinodynamic, kinodynamic_euler"),
             "{e}"
         );
     }

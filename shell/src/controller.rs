@@ -179,6 +179,21 @@ impl Controller {
         self.fall.fallen()
     }
 
+    /// The feet the behaviour holds planted at `now`, as the tick at `now` will
+    /// report them: the gait's stance set once a walk is past its blend, all four
+    /// otherwise (standing, the planted-feet exercises, the crouch, a blend).
+    pub fn planned_stance(&self, now: Instant) -> [bool; 4] {
+        match &self.active {
+            Some(Active {
+                running: Running::Walk { gait, .. },
+                since,
+                blend,
+                ..
+            }) if (now - *since).secs() >= *blend => gait.stance(now),
+            _ => [true; 4],
+        }
+    }
+
     fn ik(&self, feet: &[Vector3; 4]) -> Option<[Real; 12]> {
         let mut q = [0.0; 12];
         for leg in Leg::ALL {

@@ -2,21 +2,21 @@
 //!
 //! Built on the allocation-free `untether-core`, this crate holds everything of the
 //! onboard computer that needs an operating system:
-//! - [`config`]: the TOML configuration, every key checked;
-//! - [`controller`]: the behaviours (stand, walk, sway, wiggle, crouch, stop) and
-//!   the safety check of every command, without sockets or a clock;
-//! - [`link`]: the robot link (a `RobotLink` trait, its UDP implementation with the
-//!   version handshake);
+//! - [`runner`]: the 100 Hz loop as a short sequence of named stages, on a
+//!   [`runner::Schedule`] (the wall clock, the robot, or a test's);
+//! - [`tick`]: one tick's work without its I/O (estimate, then control) and the
+//!   record of it that the recorder and the operator's status reply are handed;
+//! - [`estimate`]: the live fused odometry and the history of its poses, which any
+//!   thread can ask for the body pose at an onboard time;
+//! - [`controller`]: the behaviours and the safety check of every command;
+//! - [`link`]: the sources (a [`link::Source`] trait; the robot link and the
+//!   motion-capture subscription over UDP);
 //! - [`operator`]: operator messages over UDP, both ends;
-//! - [`odometry`]: recorded runs replayed through the core's estimators, judged by
-//!   their motion capture;
-//! - [`record`]: the run's MCAP recording;
-//! - [`runner`]: the 100 Hz loop on a monotonic deadline schedule;
-//! - [`plan`]: behaviour sequences from the command line;
-//! - [`bench`](mod@bench): a fixed workload of control ticks for instruction counts.
-//!
-//! Later: camera sources, calibration and vision (OpenCV), mapping, planning,
-//! serial links, recording (MCAP).
+//! - [`record`]: the run's MCAP recording, written off the loop;
+//! - [`config`], [`plan`]: the TOML configuration and behaviour sequences;
+//! - [`odometry`], [`lockstep`]: recorded runs replayed through the core's
+//!   estimators and judged by their motion capture, and lock-step walks to judge;
+//! - [`bench`](mod@bench): a fixed workload of ticks for instruction counts.
 //!
 //! It must not contain the world: `untether-hil` is reached only over sockets, never
 //! imported, exactly as the real robot is. Algorithms that a microcontroller could
@@ -27,6 +27,7 @@
 pub mod bench;
 pub mod config;
 pub mod controller;
+pub mod estimate;
 pub mod link;
 pub mod lockstep;
 pub mod odometry;
@@ -34,6 +35,7 @@ pub mod operator;
 pub mod plan;
 pub mod record;
 pub mod runner;
+pub mod tick;
 
 use untether_core::selftest::{self, Check, Summary};
 

@@ -1,10 +1,12 @@
-//! The robot link: how the onboard computer reaches the robot's low-level computer.
+//! The onboard computer's connections to the world, each behind a small trait.
 //!
-//! [`RobotLink`] is the interface the control loop uses; [`UdpRobotLink`] speaks the
-//! core protocol over UDP, to the HIL now and to a real robot's adapter later. It
-//! starts with the version handshake and refuses to go on, naming both versions,
-//! when the robot speaks another. [`MocapLink`] subscribes to a motion-capture
-//! stream.
+//! A [`Source`] is anything that hands the control loop messages as they arrive,
+//! without waiting: the robot's states, motion-capture frames, and the sources to
+//! come (camera frames, serial sensors). [`RobotLink`] is the robot's source that
+//! also takes commands; [`UdpRobotLink`] speaks the core protocol over UDP, to the
+//! HIL now and to a real robot's adapter later. It starts with the version handshake
+//! and refuses to go on, naming both versions, when the robot speaks another.
+//! [`MocapLink`] subscribes to a motion-capture stream.
 
 use std::io;
 use std::net::{SocketAddr, UdpSocket};
@@ -14,12 +16,16 @@ use untether_core::protocol::{
     self, Command, Hello, MAX_FRAME, Message, MocapFrame, Peer, State, VERSION,
 };
 
-/// What the control loop needs of a robot link.
-pub trait RobotLink {
+/// Something that hands over messages of type `T` as they arrive.
+pub trait Source<T> {
+    /// The next message received, without waiting; `None` if none is waiting.
+    fn try_receive(&mut self) -> io::Result<Option<T>>;
+}
+
+/// What the control loop needs of a robot link: its states, and a way to command it.
+pub trait RobotLink: Source<State> {
     /// Sends a command.
     fn send(&mut self, command: &Command) -> io::Result<()>;
-    /// The next state received, without waiting; `None` if none is waiting.
-    fn try_receive(&mut self) -> io::Result<Option<State>>;
     /// What the link has counted.
     fn counters(&self) -> LinkCounters;
 }
@@ -174,6 +180,10 @@ impl UdpRobotLink {
 }
 
 impl RobotLink for UdpRobotLink {
+    fn counters(&self) -> LinkCounters {
+        self.counters
+    }
+
     fn send(&mut self, command: &Command) -> io::Result<()> {
         let mut buffer = [0u8; MAX_FRAME];
         let frame = protocol::encode(&Message::Command(*command), &mut buffer)
@@ -188,7 +198,9 @@ impl RobotLink for UdpRobotLink {
             Err(e) => Err(e),
         }
     }
+}
 
+impl Source<State> for UdpRobotLink {
     fn try_receive(&mut self) -> io::Result<Option<State>> {
         let mut datagram = [0u8; MAX_FRAME];
         loop {
@@ -206,10 +218,6 @@ impl RobotLink for UdpRobotLink {
                 _ => self.counters.dropped += 1,
             }
         }
-    }
-
-    fn counters(&self) -> LinkCounters {
-        self.counters
     }
 }
 
@@ -272,8 +280,14 @@ impl MocapLink {
         }
     }
 
-    /// The next frame received, without waiting; `None` if none is waiting.
-    pub fn try_receive(&mut self) -> io::Result<Option<MocapFrame>> {
+    /// Frames received, and datagrams dropped as not frames.
+    pub fn counters(&self) -> (u64, u64) {
+        (self.frames, self.dropped)
+    }
+}
+
+impl Source<MocapFrame> for MocapLink {
+    fn try_receive(&mut self) -> io::Result<Option<MocapFrame>> {
         let mut datagram = [0u8; MAX_FRAME];
         loop {
             let len = match self.socket.recv(&mut datagram) {
@@ -301,10 +315,5 @@ impl MocapLink {
                 _ => self.dropped += 1,
             }
         }
-    }
-
-    /// Frames received, and datagrams dropped as not frames.
-    pub fn counters(&self) -> (u64, u64) {
-        (self.frames, self.dropped)
     }
 }

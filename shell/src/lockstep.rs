@@ -12,13 +12,11 @@ use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use untether_core::banner;
-use untether_core::kinematics::LITTLEDOG;
 
 use crate::config::Config;
 use crate::link::{LinkError, MocapLink, UdpRobotLink};
-use crate::odometry::Live;
 use crate::plan::parse_step;
-use crate::record::Recorder;
+use crate::record::{OffLoop, Recorder};
 use crate::runner::{self, Io, Pace};
 
 /// What to walk.
@@ -145,7 +143,7 @@ pub fn walk(walk: &Walk<'_>) -> Result<(), WalkError> {
     let mut recorder = Recorder::create(
         walk.record,
         concat!("untether ", env!("CARGO_PKG_VERSION")),
-        Some(Live::new(LITTLEDOG, config.odometry.fused(), 1)),
+        OffLoop::none(),
     )
     .map_err(|source| WalkError::Io {
         what: "recording",
@@ -153,10 +151,9 @@ pub fn walk(walk: &Walk<'_>) -> Result<(), WalkError> {
     })?;
     let io = Io {
         pace: Pace::Robot,
-        link: &mut link,
-        operator: None,
         mocap: Some(&mut mocap),
         recorder: Some(&mut recorder),
+        ..Io::robot(&mut link)
     };
     let result = runner::run(&config, io, &plan, None, &Arc::new(AtomicBool::new(false)));
     let finished = recorder.finish();

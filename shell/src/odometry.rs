@@ -24,12 +24,14 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use untether_core::kinematics::RobotGeometry;
-use untether_core::odometry::{self, Estimators, FusedParams};
+use untether_core::odometry::{Estimators, FusedParams};
 use untether_core::protocol::{Command, MocapFrame, State};
 use untether_core::{Isometry3, Real, UnitQuaternion, Vector3};
 use untether_recording::channels::{COMMAND, CONTROLLER, MOCAP, STATE};
 use untether_recording::messages::ControllerTick;
 use untether_recording::{ReadError, Recording};
+
+use crate::estimate::mocap_pose;
 
 /// Why a recording could not be evaluated.
 #[derive(Debug, thiserror::Error)]
@@ -174,119 +176,6 @@ impl Replay {
         let s = (at_ns - t0) as Real / (t1 - t0).max(1) as Real;
         mocap_pose(f0).lerp_slerp(&mocap_pose(f1), s)
     }
-}
-
-/// A motion-capture frame's pose, body → world.
-fn mocap_pose(frame: &MocapFrame) -> Isometry3 {
-    let p = frame.position.map(Real::from);
-    Isometry3::from_parts(
-        Vector3::new(p[0], p[1], p[2]).into(),
-        odometry::from_wxyz(frame.orientation),
-    )
-}
-
-/// The estimators running beside a live run (`untether run` records their estimates):
-/// fed the recording's own stream of states, controller ticks, commands and motion
-/// capture in the order the loop handed them over, they see exactly what a replay of
-/// the recording sees: each state with the stance set of the first tick that
-/// answered it (a state no tick answered, with the set in force), and the PD targets
-/// of the command it echoes.
-pub struct Live {
-    geometry: RobotGeometry,
-    fused: FusedParams,
-    body_id: u16,
-    estimators: Option<Estimators>,
-    /// The newest state, until a tick answers it or a newer one arrives.
-    pending: Option<(u64, State)>,
-    stance: [bool; 4],
-    /// The last few commands sent.
-    commands: [Option<Command>; 8],
-    /// The robot's newest motion-capture pose, if any.
-    mocap: Option<Isometry3>,
-}
-
-/// A state's estimates: the state's arrival time (ns), its robot time (µs), and each
-/// estimator's pose in [`ESTIMATORS`] order.
-pub type Estimates = (u64, u64, [Isometry3; ESTIMATORS.len()]);
-
-impl Live {
-    /// Estimators that start at the first state: at the motion capture's pose of
-    /// `body_id` if a frame has arrived by then, else level above the world origin,
-    /// heading along x, at the height the legs hold the body; the fused filter with
-    /// the noise model `fused` (the configuration's, [`crate::config::Odometry::fused`]).
-    pub fn new(geometry: RobotGeometry, fused: FusedParams, body_id: u16) -> Self {
-        Live {
-            geometry,
-            fused,
-            body_id,
-            estimators: None,
-            pending: None,
-            stance: [true; 4],
-            commands: [None; 8],
-            mocap: None,
-        }
-    }
-
-    /// A motion-capture frame arrived.
-    pub fn mocap(&mut self, frame: &MocapFrame) {
-        if frame.body_id == self.body_id {
-            self.mocap = Some(mocap_pose(frame));
-        }
-    }
-
-    /// A command was sent.
-    pub fn command(&mut self, command: &Command) {
-        let slot = command.sequence as usize % self.commands.len();
-        self.commands[slot] = Some(*command);
-    }
-
-    /// A state arrived at `at_ns`: the one before it, if no tick answered it, is
-    /// estimated now with the stance set in force.
-    pub fn state(&mut self, at_ns: u64, state: &State) -> Option<Estimates> {
-        let unanswered = self.pending.replace((at_ns, *state));
-        unanswered.map(|(at, s)| self.estimate(at, &s))
-    }
-
-    /// A controller tick answered the state of `robot_time` with `stance`.
-    pub fn tick(&mut self, robot_time: u64, stance: [bool; 4]) -> Option<Estimates> {
-        let (at, state) = self.pending.filter(|(_, s)| s.robot_time == robot_time)?;
-        self.pending = None;
-        self.stance = stance;
-        Some(self.estimate(at, &state))
-    }
-
-    fn estimate(&mut self, at_ns: u64, state: &State) -> Estimates {
-        let (geometry, fused, mocap) = (self.geometry, self.fused, self.mocap);
-        let estimators = self.estimators.get_or_insert_with(|| {
-            Estimators::new(
-                geometry,
-                mocap.unwrap_or_else(|| level_start(&geometry, state)),
-                fused,
-            )
-        });
-        let slot = state.command_echo as usize % self.commands.len();
-        let command = self.commands[slot]
-            .as_ref()
-            .filter(|c| c.sequence == state.command_echo);
-        estimators.update(state, self.stance, command);
-        (at_ns, state.robot_time, estimators.poses())
-    }
-}
-
-/// Level above the world origin, heading along x, the attitude filter's tilt, at the
-/// height the feet hold the body (the mean over the four, on flat ground).
-fn level_start(geometry: &RobotGeometry, state: &State) -> Isometry3 {
-    let attitude = odometry::imu_orientation(state);
-    let heading =
-        odometry::attitude_alignment(&untether_core::UnitQuaternion::identity(), &attitude);
-    let rotation = heading * attitude;
-    let feet = odometry::feet_in_body(geometry, state);
-    let height = feet
-        .iter()
-        .map(|f| geometry.foot_radius - (rotation * f).z)
-        .sum::<Real>()
-        / feet.len() as Real;
-    Isometry3::from_parts(Vector3::new(0.0, 0.0, height).into(), rotation)
 }
 
 /// What the evaluation found.
@@ -604,43 +493,5 @@ mod tests {
         assert!((mid.rotation.angle() - 0.1).abs() < 1e-6);
         assert_eq!(replay.truth_at(0).translation.vector.x, 0.0);
         assert!((replay.truth_at(9_000).translation.vector.x - 0.1).abs() < 1e-7);
-    }
-
-    /// The live estimators see each state once, in order: answered ones when their
-    /// tick comes, an unanswered one when the next state arrives, a tick for an
-    /// older state not at all; they start at the robot's motion-capture pose.
-    #[test]
-    fn live_estimates_follow_the_recorded_stream() {
-        use untether_core::protocol::{Message, golden};
-        let Message::State(state) = golden::EXAMPLES[2].message else {
-            unreachable!()
-        };
-        let Message::Command(command) = golden::EXAMPLES[1].message else {
-            unreachable!()
-        };
-        let at = |t: u64| {
-            let mut s = state;
-            s.robot_time = t;
-            s.command_echo = command.sequence;
-            s
-        };
-        let mut live = Live::new(
-            untether_core::kinematics::LITTLEDOG,
-            FusedParams::LITTLEDOG,
-            1,
-        );
-        live.mocap(&frame(1.5, 0.3));
-        live.command(&command);
-        let mut seen = Vec::new();
-        seen.extend(live.state(1, &at(10_000)));
-        seen.extend(live.tick(10_000, [true; 4]));
-        seen.extend(live.tick(10_000, [false; 4]));
-        seen.extend(live.state(2, &at(20_000)));
-        seen.extend(live.state(3, &at(30_000)));
-        seen.extend(live.tick(30_000, [true, true, false, true]));
-        let times: Vec<(u64, u64)> = seen.iter().map(|(a, t, _)| (*a, *t)).collect();
-        assert_eq!(times, [(1, 10_000), (2, 20_000), (3, 30_000)]);
-        let first = seen[0].2[1];
-        assert!((first.translation.vector.x - 1.5).abs() < 1e-6, "{first:?}");
     }
 }

@@ -9,7 +9,9 @@ use std::io;
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
-use untether_core::protocol::{self, Error as WireError, MAX_FRAME, Message, Refusal, Status};
+use untether_core::protocol::{
+    self, BodyPose, Error as WireError, MAX_FRAME, Message, Refusal, Status,
+};
 
 /// An operator datagram, read.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -18,6 +20,20 @@ pub enum Request {
     Message(Message),
     /// Refused before it reached the controller.
     Refused(Refusal),
+}
+
+/// A pose as the console prints it: position and its standard deviations, yaw,
+/// and the onboard time it holds for.
+pub fn describe_pose(pose: &BodyPose) -> String {
+    let [x, y, z] = pose.position;
+    let [sx, sy, sz] = pose.position_sigma;
+    let [w, qx, qy, qz] = pose.orientation.map(f64::from);
+    let yaw = (2.0 * (w * qz + qx * qy)).atan2(1.0 - 2.0 * (qy * qy + qz * qz));
+    format!(
+        "pose x {x:.3} y {y:.3} z {z:.3} m (σ {sx:.3} {sy:.3} {sz:.3} m), yaw {:+.1}° at {:.3} s",
+        yaw.to_degrees(),
+        pose.time as f64 * 1e-6
+    )
 }
 
 /// The onboard end.

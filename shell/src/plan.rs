@@ -10,6 +10,7 @@
 use std::time::Duration;
 
 use untether_core::protocol::{Behaviour, Exercise, Gait, Walk};
+use untether_core::time::Instant;
 
 use crate::config::Config;
 
@@ -31,6 +32,74 @@ pub struct PlanStep {
     pub behaviour: Behaviour,
     /// When it ends.
     pub until: Until,
+}
+
+/// What a plan asks for at a tick.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Next {
+    /// Nothing new: the running item goes on.
+    Hold,
+    /// Start this behaviour (the first item, or the next once one ended).
+    Start(Behaviour),
+    /// The last item was timed and has ended: the run is over.
+    Done,
+}
+
+/// A plan being run: which item runs, since when, and the gait cycles it completed.
+#[derive(Clone, Debug)]
+pub struct Sequence<'a> {
+    steps: &'a [PlanStep],
+    step: usize,
+    started: Option<(Instant, u64)>,
+}
+
+impl<'a> Sequence<'a> {
+    /// The plan `steps`, not started.
+    pub fn new(steps: &'a [PlanStep]) -> Self {
+        Sequence {
+            steps,
+            step: 0,
+            started: None,
+        }
+    }
+
+    /// What to do at `now` (the controller's clock).
+    pub fn advance(&mut self, now: Instant) -> Next {
+        let Some(current) = self.steps.get(self.step) else {
+            return Next::Hold;
+        };
+        let ended = match (self.started, current.until) {
+            (None, _) | (Some(_), Until::Switched) => false,
+            (Some((at, _)), Until::Elapsed(d)) => (now - at).secs() >= d.as_secs_f64(),
+            (Some((_, cycles)), Until::Steps(n)) => cycles >= n,
+        };
+        if self.started.is_some() && !ended {
+            return Next::Hold;
+        }
+        if ended {
+            self.step += 1;
+        }
+        match self.steps.get(self.step) {
+            Some(item) => {
+                self.started = Some((now, 0));
+                Next::Start(item.behaviour)
+            }
+            None if current.until != Until::Switched => Next::Done,
+            None => Next::Hold,
+        }
+    }
+
+    /// An operator chose a behaviour: the plan ends, and the run goes on.
+    pub fn abandon(&mut self) {
+        self.step = self.steps.len();
+    }
+
+    /// The running item's gait has completed `cycles` cycles.
+    pub fn walked(&mut self, cycles: u64) {
+        if let Some((_, done)) = &mut self.started {
+            *done = cycles;
+        }
+    }
 }
 
 /// Parses one `--behaviour` argument; the error names the bad part.
@@ -158,6 +227,42 @@ pub fn behaviour(name: &str, p: &Parameters, config: &Config) -> Result<Behaviou
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Items start in order as they end (by time, by gait cycles); a timed last
+    /// item ends the run, an untimed one holds; an operator's choice ends the plan.
+    #[test]
+    fn a_sequence_starts_each_item_as_the_one_before_ends() {
+        let c = Config::default();
+        let steps = [
+            parse_step("stand,for=1", &c).unwrap(),
+            parse_step("walk,steps=2", &c).unwrap(),
+            parse_step("stand,for=0.5", &c).unwrap(),
+        ];
+        let at = Instant::from_millis;
+        let mut plan = Sequence::new(&steps);
+        assert_eq!(plan.advance(at(0)), Next::Start(Behaviour::Stand));
+        assert_eq!(plan.advance(at(990)), Next::Hold);
+        assert!(matches!(
+            plan.advance(at(1000)),
+            Next::Start(Behaviour::Walk(_))
+        ));
+        plan.walked(1);
+        assert_eq!(plan.advance(at(9000)), Next::Hold);
+        plan.walked(2);
+        assert_eq!(plan.advance(at(9010)), Next::Start(Behaviour::Stand));
+        assert_eq!(plan.advance(at(9500)), Next::Hold);
+        assert_eq!(plan.advance(at(9510)), Next::Done);
+
+        let open = [parse_step("stand", &c).unwrap()];
+        let mut plan = Sequence::new(&open);
+        assert_eq!(plan.advance(at(0)), Next::Start(Behaviour::Stand));
+        assert_eq!(plan.advance(at(99_000)), Next::Hold);
+
+        let mut plan = Sequence::new(&steps);
+        plan.advance(at(0));
+        plan.abandon();
+        assert_eq!(plan.advance(at(5000)), Next::Hold);
+    }
 
     #[test]
     fn items_parse_with_defaults_and_errors_name_the_part() {

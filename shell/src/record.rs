@@ -1,12 +1,18 @@
 //! Recording a run to an MCAP file (docs/recording.md lists the channels).
 //!
-//! The control loop hands each message to a [`Recorder`], which only copies it into
-//! a bounded queue: a writer thread turns it into JSON and writes the file, so the
-//! tick never waits for the disk. Should the writer fall behind (a full queue), the
-//! message is dropped and counted, never the control tick delayed; should the disk
+//! The control loop hands the recorder each tick's record whole ([`TickRecord`]),
+//! operator exchanges and log lines; the recorder only moves them into a bounded
+//! queue, and a writer thread turns them into JSON and writes the file, so the tick
+//! never waits for the disk. Should the writer fall behind (a full queue), the
+//! entry is dropped and counted, never the control tick delayed; should the disk
 //! fail, recording ends and the run goes on, and [`Recorder::finish`] reports the
 //! error. The file's chunks are closed once a second, so a run that is killed keeps
 //! all but its last second (the `mcap recover` tool rebuilds the index).
+//!
+//! The live fused estimate comes with each state in the record (`/odometry/fused`).
+//! The other estimators, if the configuration asks for them
+//! (`odometry.recorded`), run on the writer thread, off the loop, on the same
+//! states, stance sets and commands.
 
 use std::fs::File;
 use std::io::{self, BufWriter};
@@ -15,51 +21,31 @@ use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, TrySendError, sync_channel};
 use std::thread::JoinHandle;
 
-use untether_core::gait::GaitSample;
-use untether_core::protocol::{Command, Message, MocapFrame, Refusal, State, Status};
+use untether_core::kinematics::RobotGeometry;
+use untether_core::odometry::{self, FusedParams, Model, Odometry};
+use untether_core::protocol::{Message, Refusal, Status};
+use untether_core::{Isometry3, Real};
 use untether_recording::channels::{
-    COMMAND, CONTROLLER, LOG, MOCAP, MOCAP_TRANSFORM, ODOMETRY, ONBOARD, OPERATOR, STATE,
+    self, COMMAND, CONTROLLER, LOG, MOCAP, MOCAP_TRANSFORM, ONBOARD, OPERATOR, STATE,
 };
 pub use untether_recording::default_path;
 use untether_recording::foxglove::{FrameTransform, Log, Pose, PoseInFrame, Time};
 use untether_recording::messages::{ControllerTick, OperatorExchange};
-use untether_recording::{McapWriter, now_ns};
+use untether_recording::{Channel, McapWriter, now_ns};
 
-use crate::controller::TickReport;
-use crate::odometry::{Estimates, Live};
+use crate::tick::TickRecord;
 
-/// Messages queued for the writer before new ones are dropped (about 3 s of a run).
-const QUEUE: usize = 2048;
+/// Entries queued for the writer before new ones are dropped (about 5 s of ticks).
+const QUEUE: usize = 512;
 
 /// What the loop hands the recorder.
 #[derive(Clone, Debug)]
 pub enum Entry {
-    /// A state as it arrived.
-    State(State),
-    /// A command as it was sent.
-    Command(Command),
-    /// The controller's tick, with the `robot_time` of the state it answered.
-    Controller {
-        /// The controller's clock, µs.
-        time_us: u64,
-        /// The answered state's robot clock, µs.
-        robot_time: u64,
-        /// What the controller reported.
-        report: TickReport,
-    },
-    /// A motion-capture frame as it arrived.
-    Mocap(MocapFrame),
+    /// One tick: its states with their estimates, motion capture, command and the
+    /// controller's view.
+    Tick(Box<TickRecord>),
     /// An operator datagram and its reply.
-    Operator {
-        /// Who sent it.
-        from: SocketAddr,
-        /// What it asked, if it could be read.
-        request: Option<Message>,
-        /// Why it was refused before reaching the controller.
-        refused: Option<Refusal>,
-        /// The reply.
-        reply: Status,
-    },
+    Operator(Box<Exchange>),
     /// A log line.
     Log {
         /// 1 debug … 5 fatal (foxglove.Log).
@@ -75,7 +61,20 @@ pub enum Entry {
     },
 }
 
-/// A message and when it was handed over; `None` closes the file.
+/// An operator datagram and the reply it got.
+#[derive(Clone, Debug)]
+pub struct Exchange {
+    /// Who sent it.
+    pub from: SocketAddr,
+    /// What it asked, if it could be read.
+    pub request: Option<Message>,
+    /// Why it was refused before reaching the controller.
+    pub refused: Option<Refusal>,
+    /// The reply.
+    pub reply: Status,
+}
+
+/// An entry and when it was handed over; `None` closes the file.
 struct Queued {
     at_ns: u64,
     entry: Option<Entry>,
@@ -88,8 +87,40 @@ pub struct Recorded {
     pub path: PathBuf,
     /// Messages written.
     pub messages: u64,
-    /// Messages dropped because the writer was behind or had failed.
+    /// Entries dropped because the writer was behind or had failed.
     pub dropped: u64,
+}
+
+/// The estimators recorded beside the live fused one, run on the writer thread.
+#[derive(Clone, Debug)]
+pub struct OffLoop {
+    /// The robot.
+    pub geometry: RobotGeometry,
+    /// The fused filter's noise model, should `fused` be named again.
+    pub fused: FusedParams,
+    /// Their names ([`odometry::ESTIMATORS`]), each at most once, `fused` not among
+    /// them (it is live).
+    pub names: Vec<&'static str>,
+}
+
+impl OffLoop {
+    /// The estimators the configuration names (`odometry.recorded`), for LittleDog.
+    pub fn configured(odometry: &crate::config::Odometry) -> Self {
+        OffLoop {
+            geometry: untether_core::kinematics::LITTLEDOG,
+            fused: odometry.fused(),
+            names: odometry.recorded_names(),
+        }
+    }
+
+    /// None: the recording holds the live fused estimate only.
+    pub fn none() -> Self {
+        OffLoop {
+            geometry: untether_core::kinematics::LITTLEDOG,
+            fused: FusedParams::LITTLEDOG,
+            names: Vec::new(),
+        }
+    }
 }
 
 /// A run's MCAP recording in progress.
@@ -102,15 +133,13 @@ pub struct Recorder {
 
 impl Recorder {
     /// Creates the file (and its folder) and starts the writer; `library` names the
-    /// program in the file's header. With `odometry`, the writer also runs the
-    /// estimators on the recorded stream and records their estimates (`/odometry/*`),
-    /// off the control loop's thread.
-    pub fn create(path: &Path, library: &str, odometry: Option<Live>) -> io::Result<Recorder> {
+    /// program in the file's header; `off_loop` are the estimators the writer runs.
+    pub fn create(path: &Path, library: &str, off_loop: OffLoop) -> io::Result<Recorder> {
         let mut file = McapWriter::create(path, library, &ONBOARD)?;
         let (sender, receiver) = sync_channel(QUEUE);
         let writer = std::thread::Builder::new()
             .name("recorder".into())
-            .spawn(move || write_queue(&mut file, &receiver, odometry))?;
+            .spawn(move || write_queue(&mut file, &receiver, off_loop))?;
         Ok(Recorder {
             path: path.to_path_buf(),
             sender,
@@ -124,12 +153,12 @@ impl Recorder {
         &self.path
     }
 
-    /// Queues a message, stamped now; drops it (counted) if the writer is behind.
+    /// Queues an entry, stamped now; drops it (counted) if the writer is behind.
     pub fn record(&mut self, entry: Entry) {
         if !queue(&self.sender, entry) {
             if self.dropped == 0 {
                 tracing::warn!(
-                    "recording {}: dropping messages (the writer is behind or failed)",
+                    "recording {}: dropping entries (the writer is behind or failed)",
                     self.path.display()
                 );
             }
@@ -167,7 +196,7 @@ impl Recorder {
 pub struct Sink(SyncSender<Queued>);
 
 impl Sink {
-    /// Queues a message, stamped now; false if it was dropped.
+    /// Queues an entry, stamped now; false if it was dropped.
     pub fn record(&self, entry: Entry) -> bool {
         queue(&self.0, entry)
     }
@@ -185,27 +214,30 @@ fn queue(sender: &SyncSender<Queued>, entry: Entry) -> bool {
 }
 
 /// How often the writer drains the queue. It polls rather than waits: a waiting
-/// receiver would make every message the loop queues a wake-up system call, 500 a
+/// receiver would make every entry the loop queues a wake-up system call, 100 a
 /// second, where polling costs the writer 20 wake-ups and the loop none.
 const DRAIN_EVERY: std::time::Duration = std::time::Duration::from_millis(50);
 
-fn write_queue(
-    file: &mut McapWriter<BufWriter<File>>,
-    queue: &Receiver<Queued>,
-    mut odometry: Option<Live>,
-) -> io::Result<u64> {
+/// The file the writer thread writes.
+type RunFile = McapWriter<BufWriter<File>>;
+
+fn write_queue(file: &mut RunFile, queue: &Receiver<Queued>, off_loop: OffLoop) -> io::Result<u64> {
     let mut last_flush_ns = 0u64;
+    let mut models: Vec<(Channel<PoseInFrame>, Model)> = Vec::new();
     loop {
         match queue.try_recv() {
             Ok(Queued {
                 at_ns,
                 entry: Some(entry),
             }) => {
-                write_entry(file, at_ns, &entry)?;
-                if let Some(live) = &mut odometry
-                    && let Some(estimates) = estimate(live, at_ns, &entry)
-                {
-                    write_estimates(file, &estimates)?;
+                match &entry {
+                    Entry::Tick(tick) => {
+                        if let Some(start) = tick.started {
+                            models = start_models(&off_loop, start);
+                        }
+                        write_tick(file, tick, &mut models)?;
+                    }
+                    Entry::Operator(_) | Entry::Log { .. } => write_entry(file, at_ns, &entry)?,
                 }
                 if at_ns.saturating_sub(last_flush_ns) >= 1_000_000_000 {
                     file.flush()?;
@@ -221,83 +253,94 @@ fn write_queue(
     file.finish()
 }
 
-/// Which feet the behaviour holds planted: the gait's stance set while walking, all
-/// four otherwise (standing, the planted-feet exercises and the crouch).
-fn stance(gait: Option<&GaitSample>) -> [bool; 4] {
-    gait.map_or([true; 4], |g| g.stance)
+/// The off-loop estimators, each with its channel, started at `start`.
+fn start_models(off_loop: &OffLoop, start: Isometry3) -> Vec<(Channel<PoseInFrame>, Model)> {
+    off_loop
+        .names
+        .iter()
+        .filter_map(|name| {
+            let channel = channels::odometry(name)?;
+            let model = Model::named(name, off_loop.geometry, start, off_loop.fused)?;
+            Some((channel, model))
+        })
+        .collect()
 }
 
-/// Feeds the live estimators what they read of an entry; the estimates of a state,
-/// once its stance set is known.
-fn estimate(live: &mut Live, at_ns: u64, entry: &Entry) -> Option<Estimates> {
-    match entry {
-        Entry::State(s) => live.state(at_ns, s),
-        Entry::Command(c) => {
-            live.command(c);
-            None
-        }
-        Entry::Controller {
-            robot_time, report, ..
-        } => live.tick(*robot_time, stance(report.gait.as_ref())),
-        Entry::Mocap(frame) => {
-            live.mocap(frame);
-            None
-        }
-        Entry::Operator { .. } | Entry::Log { .. } => None,
-    }
+/// A pose on the world frame, stamped with a robot time.
+fn world_pose(robot_time: u64, pose: &Isometry3) -> PoseInFrame {
+    let p = pose.translation.vector;
+    let q = pose.rotation.quaternion();
+    PoseInFrame::in_world(
+        robot_time,
+        Pose::from_wxyz(
+            [p.x, p.y, p.z].map(f64::from),
+            [q.w, q.i, q.j, q.k].map(f64::from),
+        ),
+    )
 }
 
-/// Each estimator's pose, logged at the state's arrival.
-fn write_estimates(
-    file: &mut McapWriter<BufWriter<File>>,
-    (at_ns, robot_time, poses): &Estimates,
+/// A tick's messages: its states (each with the live estimate, and the off-loop
+/// ones), its motion capture, its command and the controller's view.
+fn write_tick(
+    file: &mut RunFile,
+    tick: &TickRecord,
+    models: &mut [(Channel<PoseInFrame>, Model)],
 ) -> io::Result<()> {
-    for (channel, pose) in ODOMETRY.iter().zip(poses) {
-        let p = pose.translation.vector;
-        let q = pose.rotation.quaternion();
-        let message = PoseInFrame::in_world(
-            *robot_time,
-            Pose::from_wxyz(
-                [p.x, p.y, p.z].map(f64::from),
-                [q.w, q.i, q.j, q.k].map(f64::from),
-            ),
-        );
-        file.write(channel, *at_ns, &message)?;
+    let fused = channels::odometry("fused").ok_or_else(|| io::Error::other("no fused channel"))?;
+    for read in &tick.states {
+        let e = &read.message;
+        file.write(&STATE, read.unix_ns, &e.state)?;
+        file.write(
+            &fused,
+            read.unix_ns,
+            &world_pose(e.state.robot_time, &e.pose),
+        )?;
+        for (channel, model) in models.iter_mut() {
+            odometry::feed(model, &e.state, e.stance, e.command.as_ref());
+            file.write(
+                channel,
+                read.unix_ns,
+                &world_pose(e.state.robot_time, &model.pose()),
+            )?;
+        }
+    }
+    for read in &tick.mocap {
+        file.write(&MOCAP, read.unix_ns, &read.message)?;
+        file.write(
+            &MOCAP_TRANSFORM,
+            read.unix_ns,
+            &FrameTransform::from_mocap(&read.message),
+        )?;
+    }
+    if let Some(control) = &tick.control {
+        let report = &control.report;
+        let at = control.sent_unix_ns;
+        file.write(&COMMAND, at, &report.command)?;
+        let view = ControllerTick {
+            time_us: tick.time.micros(),
+            robot_time: control.answered,
+            behaviour: report.behaviour,
+            stance: control.stance,
+            phase: report.gait.map(|g| g.phase as Real),
+            cycle: report.gait.map(|g| g.cycle),
+            fallen: report.fallen,
+            rejected: report.rejected.map(|r| format!("{r:?}")),
+        };
+        file.write(&CONTROLLER, at, &view)?;
     }
     Ok(())
 }
 
-fn write_entry(file: &mut McapWriter<BufWriter<File>>, at: u64, entry: &Entry) -> io::Result<()> {
+fn write_entry(file: &mut RunFile, at: u64, entry: &Entry) -> io::Result<()> {
     match entry {
-        Entry::State(s) => file.write(&STATE, at, s),
-        Entry::Command(c) => file.write(&COMMAND, at, c),
-        Entry::Controller {
-            time_us,
-            robot_time,
-            report,
-        } => {
-            let tick = ControllerTick {
-                time_us: *time_us,
-                robot_time: *robot_time,
-                behaviour: report.behaviour,
-                stance: stance(report.gait.as_ref()),
-                phase: report.gait.map(|g| g.phase),
-                cycle: report.gait.map(|g| g.cycle),
-                fallen: report.fallen,
-                rejected: report.rejected.map(|r| format!("{r:?}")),
-            };
-            file.write(&CONTROLLER, at, &tick)
-        }
-        Entry::Mocap(frame) => {
-            file.write(&MOCAP, at, frame)?;
-            file.write(&MOCAP_TRANSFORM, at, &FrameTransform::from_mocap(frame))
-        }
-        Entry::Operator {
-            from,
-            request,
-            refused,
-            reply,
-        } => {
+        Entry::Tick(_) => Ok(()),
+        Entry::Operator(exchange) => {
+            let Exchange {
+                from,
+                request,
+                refused,
+                reply,
+            } = exchange.as_ref();
             let (request_id, behaviour) = match request {
                 Some(Message::Behaviour(b)) => (b.request_id, Some(b.behaviour)),
                 Some(Message::StatusQuery(q)) => (q.request_id, None),
@@ -385,22 +428,27 @@ impl<S: tracing::Subscriber> tracing_subscriber::Layer<S> for LogLayer {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use untether_core::kinematics::LITTLEDOG;
+    use untether_core::protocol::{BehaviourKind, MocapFrame, golden};
+    use untether_core::time::Instant;
 
+    use crate::controller::TickReport;
+    use crate::estimate::Estimation;
+    use crate::tick::{Control, Read, ReadState, Tick};
+
+    /// One tick of every kind of message, an operator exchange and a log line: each
+    /// of the channels holds one message, the state reads back as it was, and the
+    /// off-loop estimators wrote theirs.
     #[test]
     fn a_recording_holds_every_channel_and_reads_back() {
-        use untether_core::protocol::golden;
         let dir = std::env::temp_dir().join(format!("untether-record-{}", std::process::id()));
         let path = dir.join("nested").join("run.mcap");
-        let mut recorder = Recorder::create(
-            &path,
-            "test",
-            Some(Live::new(
-                untether_core::kinematics::LITTLEDOG,
-                untether_core::odometry::FusedParams::LITTLEDOG,
-                1,
-            )),
-        )
-        .unwrap();
+        let off_loop = OffLoop {
+            geometry: LITTLEDOG,
+            fused: FusedParams::LITTLEDOG,
+            names: vec!["naive", "rolling", "kinodynamic", "kinodynamic_euler"],
+        };
+        let mut recorder = Recorder::create(&path, "test", off_loop).unwrap();
         let Message::State(state) = golden::EXAMPLES[2].message else {
             unreachable!()
         };
@@ -413,29 +461,44 @@ mod tests {
         let Message::Status(reply) = golden::EXAMPLES[7].message else {
             unreachable!()
         };
-        recorder.record(Entry::State(state));
-        recorder.record(Entry::Command(command));
-        recorder.record(Entry::Controller {
-            time_us: 10_000,
-            robot_time: state.robot_time,
+        let estimation = Estimation::new(LITTLEDOG, FusedParams::LITTLEDOG, 1);
+        let mut tick = Tick::new(
+            crate::controller::Controller::new(Default::default()),
+            estimation,
+        );
+        let mut record = TickRecord::new(Instant::from_millis(10));
+        record.mocap.push(Read {
+            message: MocapFrame {
+                body_id: 0,
+                ..frame
+            },
+            unix_ns: 5,
+        });
+        let read = ReadState {
+            state,
+            read_at: Instant::from_micros(state.robot_time),
+            unix_ns: 6,
+        };
+        tick.run(&mut record, &[read]);
+        record.control = Some(Control {
             report: TickReport {
                 command,
-                behaviour: untether_core::protocol::BehaviourKind::Stand,
+                behaviour: BehaviourKind::Stand,
                 gait: None,
                 rejected: None,
                 fallen: false,
             },
+            answered: state.robot_time,
+            stance: [true; 4],
+            sent_unix_ns: 7,
         });
-        recorder.record(Entry::Mocap(MocapFrame {
-            body_id: 0,
-            ..frame
-        }));
-        recorder.record(Entry::Operator {
+        recorder.record(Entry::Tick(Box::new(record)));
+        recorder.record(Entry::Operator(Box::new(Exchange {
             from: "127.0.0.1:9".parse().unwrap(),
             request: Some(golden::EXAMPLES[5].message),
             refused: None,
             reply,
-        });
+        })));
         recorder.sink().record(Entry::Log {
             level: 2,
             message: "hello".into(),
@@ -457,6 +520,7 @@ mod tests {
             *seen.entry(channel.topic).or_insert(0) += 1;
             if let Some(back) = message.decode(&STATE) {
                 assert_eq!(back.unwrap(), state);
+                assert_eq!(message.log_time(), 6);
             }
         }
         for c in ONBOARD {

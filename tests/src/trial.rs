@@ -139,18 +139,20 @@ impl Walked {
     }
 }
 
-/// Runs a plan to its end, asking for the status once on the way, and returns the
+/// Runs a plan to its end (`untether run` with the `--behaviour` items `plan` and
+/// the arguments `more`), asking for the status once on the way, and returns the
 /// truth rows from when it began walking (after `settle` seconds of simulated time).
 pub fn plan_run(
     onboard: &Onboard,
     scenario_path: &str,
     name: &str,
     plan: &[&str],
+    more: &[&str],
     seconds: u32,
     settle: f64,
 ) -> Walked {
     let trial = Trial::start(scenario_path, name, seconds);
-    let mut args = Vec::new();
+    let mut args = more.to_vec();
     for item in plan {
         args.extend_from_slice(&["--behaviour", item]);
     }

@@ -17,6 +17,7 @@ fn the_board_build_walks_forty_steps_in_real_time_under_qemu() {
         &scenario("flat.toml"),
         "board",
         &FORTY_STEPS,
+        &[],
         150,
         2.0,
     );

@@ -14,14 +14,23 @@ use untether_tests::{TruthRow, heading_change, read_truth};
 
 #[test]
 fn forty_crawl_steps_of_8_cm_go_3_2_m_straight() {
+    // Every estimator recorded: the fused one live, the others off the loop.
+    let config = temp("forty.toml");
+    std::fs::write(
+        &config,
+        "[odometry]\nrecorded = [\"naive\", \"rolling\", \"kinodynamic\", \"kinodynamic_euler\"]\n",
+    )
+    .unwrap();
     let walked = plan_run(
         &Onboard::Host,
         &scenario("flat.toml"),
         "forty",
         &FORTY_STEPS,
+        &["--config", config.to_str().unwrap()],
         140,
         2.0,
     );
+    let _ = std::fs::remove_file(&config);
     let (ahead, aside, heading) = assert_forty_steps(&walked.rows);
     eprintln!("40 crawl steps: {ahead:.3} m ahead, {aside:.3} m aside, heading {heading:.1}°");
     check_recording(&walked.trial, 40);
@@ -106,15 +115,11 @@ fn check_recording(trial: &Trial, steps: u64) {
     );
     let cycles = walking.iter().filter_map(|c| c["cycle"].as_u64()).max();
     assert_eq!(cycles, Some(steps), "cycles completed while walking");
-    // The estimators ran beside the loop: one estimate each per state, started at
-    // the motion capture's pose, and the fused one ends near the truth.
+    // Every state was estimated, live (fused) or off the loop (the others), started
+    // at the motion capture's pose, and the fused one ends near the truth.
     for channel in untether_recording::channels::ODOMETRY {
         let n = counts[channel.topic];
-        assert!(
-            n + 2 >= states && n <= states,
-            "{n} on {} for {states} states",
-            channel.topic
-        );
+        assert_eq!(n, states, "{n} on {} for {states} states", channel.topic);
     }
     let last_mocap = recording
         .on("/mocap")
@@ -158,6 +163,7 @@ fn the_forty_steps_pass_with_10_percent_loss_and_5_ms_jitter() {
         faulty.to_str().unwrap(),
         "faulty",
         &FORTY_STEPS,
+        &[],
         140,
         2.0,
     );
@@ -175,6 +181,7 @@ fn steering_turns_left_and_right_and_a_trot_stays_up() {
             &scenario("flat.toml"),
             &format!("steer{steer}"),
             &["stand,for=2", &walk, "stand,for=1"],
+            &[],
             80,
             2.0,
         )
@@ -193,6 +200,7 @@ fn steering_turns_left_and_right_and_a_trot_stays_up() {
             "walk,gait=trot,speed=0.1,for=20",
             "stand,for=1",
         ],
+        &[],
         40,
         2.0,
     )

@@ -92,7 +92,7 @@ mod independent {
         if crc32(&frame[..6 + n]) != crc {
             return Err("bad checksum");
         }
-        if frame[2] != 1 && frame[3] != 0x01 {
+        if frame[2] != 2 && frame[3] != 0x01 {
             return Err("unsupported version");
         }
         Ok((frame[3], &frame[6..6 + n]))
@@ -152,7 +152,7 @@ fn an_independent_decoder_reads_the_documents_vectors() {
     let (kind, payload) = open(&doc["hello"]).unwrap();
     assert_eq!(kind, 0x01);
     let mut r = Reader::new(payload);
-    assert_eq!((r.u8(), r.varint(5), r.varint(5)), (1, 0, 0x1234_5678));
+    assert_eq!((r.u8(), r.varint(5), r.varint(5)), (2, 0, 0x1234_5678));
     assert!(r.done());
 
     let (kind, payload) = open(&doc["command"]).unwrap();
@@ -224,6 +224,11 @@ fn an_independent_decoder_reads_the_documents_vectors() {
     assert_eq!(r.varint(5), 2);
     assert_eq!((r.f32(), r.f32()), (0.125, 7.5));
     assert_eq!(r.varint(5), 0x08);
+    // pose: Some, time, position, orientation, position_sigma
+    assert_eq!((r.u8(), r.varint(10)), (1, 12_000_000));
+    assert_eq!(r.f32s::<3>(), [1.5, -0.25, 0.125]);
+    assert_eq!(r.f32s::<4>(), [0.5; 4]);
+    assert_eq!(r.f32s::<3>(), [0.0078125, 0.0078125, 0.001953125]);
     assert!(r.done());
 }
 
@@ -242,5 +247,5 @@ fn the_documents_check_values_hold() {
     // The hello walk-through.
     let hello = &golden::EXAMPLES[0];
     assert!(matches!(hello.message, Message::Hello(_)));
-    assert_eq!(&hello.frame[13..], &0x2419_18fbu32.to_le_bytes());
+    assert_eq!(&hello.frame[13..], &0x8c13_6467u32.to_le_bytes());
 }

@@ -31,7 +31,7 @@ usage: cargo xtask <command>
   board-trial  the board's build walks the thesis's trial under qemu-i386 in real time
   mcu     build and run the Cortex-M self-test firmware under qemu-system-arm
   gate F  check binary F for instructions the board's CPU lacks
-  bench-tick  instructions of one walking control tick of the board's build (callgrind)
+  bench-tick  instructions of one walking tick (estimate and control) of the board's build (callgrind)
   odometry  the odometry figures: 40 crawl steps on flat (seeds 1-5), low friction and 3° backlash";
 
 fn main() -> ExitCode {
@@ -377,8 +377,13 @@ fn mcu(ctx: &Ctx) -> Result<Vec<TargetRun>> {
     mcu_with(ctx, &hosts)
 }
 
-/// Instructions of one control tick of the board's `untether`, by callgrind: the
-/// difference of 1000 walking ticks and none, both after the same warm-up, / 1000.
+/// The most instructions one tick may cost on the board: 0.5 ms of its 10 ms at
+/// 300 MHz and one instruction a cycle.
+const TICK_BUDGET: f64 = 150_000.0;
+
+/// Instructions of one tick of the board's `untether` (estimation and control), by
+/// callgrind: the difference of 1000 walking ticks and none, both after the same
+/// warm-up, / 1000; then what each odometry estimator would add to it.
 fn bench_tick(ctx: &Ctx) -> Result<String> {
     let binary = build_board(ctx)?;
     let count = |ticks: u64, odometry: &str| -> Result<u64> {
@@ -412,10 +417,14 @@ fn bench_tick(ctx: &Ctx) -> Result<String> {
     );
     let per_tick = (thousand - none) as f64 / 1000.0;
     let mut lines = vec![format!(
-        "bench-tick: one walking control tick of the i586 build costs {per_tick:.0} instructions (callgrind); at 300 MHz and one instruction per cycle that is {:.1} µs of the 10 ms period ({:.2} %)",
+        "bench-tick: one walking tick of the i586 build (the live fused estimate, then the controller) costs {per_tick:.0} instructions (callgrind); at 300 MHz and one instruction per cycle that is {:.1} µs of the 10 ms period ({:.2} %)",
         per_tick / 300.0,
         per_tick / 3e6 * 100.0,
     )];
+    ensure!(
+        per_tick <= TICK_BUDGET,
+        "a tick costs {per_tick:.0} instructions, over its budget of {TICK_BUDGET}"
+    );
     let names = untether_core::odometry::ESTIMATORS;
     for name in names.iter().copied().chain(["all"]) {
         let with = count(1000, name)?;
@@ -430,7 +439,7 @@ fn bench_tick(ctx: &Ctx) -> Result<String> {
             name.to_string()
         };
         lines.push(format!(
-            "bench-tick: odometry, {what}: {cost:.0} instructions a tick ({:.1} µs at 300 MHz)",
+            "bench-tick: odometry, {what} besides: {cost:.0} instructions a tick ({:.1} µs at 300 MHz)",
             cost / 300.0
         ));
     }

@@ -105,6 +105,78 @@ impl Estimators {
     }
 }
 
+/// One estimator of [`ESTIMATORS`], chosen by its name.
+#[derive(Clone, Copy, Debug)]
+#[allow(clippy::large_enum_variant)] // one per run, never moved in a loop
+pub enum Model {
+    /// `naive`.
+    Naive(Naive),
+    /// `rolling`.
+    Rolling(Rolling),
+    /// `kinodynamic` and `kinodynamic_euler`.
+    Kinodynamic(Kinodynamic),
+    /// `fused`.
+    Fused(Fused),
+}
+
+impl Model {
+    /// The estimator called `name`, starting at `start` (the fused filter with the
+    /// sensor figures `fused`); `None` for a name not in [`ESTIMATORS`].
+    pub fn named(
+        name: &str,
+        geometry: RobotGeometry,
+        start: Isometry3,
+        fused: FusedParams,
+    ) -> Option<Model> {
+        Some(match name {
+            "naive" => Model::Naive(Naive::new(geometry, start)),
+            "rolling" => Model::Rolling(Rolling::new(geometry, start)),
+            "kinodynamic" => {
+                Model::Kinodynamic(Kinodynamic::new(geometry, start, Scheme::Midpoint))
+            }
+            "kinodynamic_euler" => {
+                Model::Kinodynamic(Kinodynamic::new(geometry, start, Scheme::Euler))
+            }
+            "fused" => Model::Fused(Fused::new(geometry, start, fused)),
+            _ => return None,
+        })
+    }
+
+    fn inner(&mut self) -> &mut dyn Odometry {
+        match self {
+            Model::Naive(m) => m,
+            Model::Rolling(m) => m,
+            Model::Kinodynamic(m) => m,
+            Model::Fused(m) => m,
+        }
+    }
+}
+
+impl Odometry for Model {
+    fn update(&mut self, state: &State, stance: [bool; LEGS], now: Instant) {
+        self.inner().update(state, stance, now);
+    }
+    fn command(&mut self, command: &Command) {
+        self.inner().command(command);
+    }
+    fn pose(&self) -> Isometry3 {
+        match self {
+            Model::Naive(m) => m.pose(),
+            Model::Rolling(m) => m.pose(),
+            Model::Kinodynamic(m) => m.pose(),
+            Model::Fused(m) => m.pose(),
+        }
+    }
+    fn covariance(&self) -> Option<Covariance> {
+        match self {
+            Model::Naive(m) => m.covariance(),
+            Model::Rolling(m) => m.covariance(),
+            Model::Kinodynamic(m) => m.covariance(),
+            Model::Fused(m) => m.covariance(),
+        }
+    }
+}
+
 /// Hands `model` a state as recordings and the loop have it: the command it echoes
 /// (PD targets and gains), if known, then the state with its stance set, stamped with
 /// the robot's clock.

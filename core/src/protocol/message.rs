@@ -328,6 +328,21 @@ pub enum Outcome {
     Refused(Refusal),
 }
 
+/// The onboard computer's estimate of the body pose (the fused odometry), as of one
+/// robot state.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+pub struct BodyPose {
+    /// The onboard clock of the state it was estimated from, µs.
+    pub time: u64,
+    /// Body position in the world frame, m.
+    pub position: [f32; 3],
+    /// Body orientation, quaternion `[w, x, y, z]`, body → world.
+    pub orientation: [f32; 4],
+    /// One standard deviation of the position along world x, y and z, m.
+    pub position_sigma: [f32; 3],
+}
+
 /// Onboard → operator: the reply to every operator message.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
@@ -350,6 +365,8 @@ pub struct Status {
     pub battery_voltage: f32,
     /// Faults the robot reports.
     pub faults: Faults,
+    /// The body pose estimate, once the first robot state has been estimated.
+    pub pose: Option<BodyPose>,
 }
 
 /// Any message of the protocol.
@@ -412,7 +429,12 @@ impl Message {
                 Behaviour::Sway(e) | Behaviour::Wiggle(e) => all(&[e.amplitude, e.period]),
                 Behaviour::Stand | Behaviour::Crouch | Behaviour::Stop => true,
             },
-            Message::Status(s) => all(&[s.loop_rate, s.jitter, s.link_loss, s.battery_voltage]),
+            Message::Status(s) => {
+                all(&[s.loop_rate, s.jitter, s.link_loss, s.battery_voltage])
+                    && s.pose.is_none_or(|p| {
+                        all(&p.position) && all(&p.orientation) && all(&p.position_sigma)
+                    })
+            }
         }
     }
 }

@@ -7,7 +7,7 @@
 //! ```text
 //! offset  size  field
 //! 0       2     magic 0x55 0x54 ("UT")
-//! 2       1     protocol version (VERSION = 1)
+//! 2       1     protocol version (VERSION = 2)
 //! 3       1     message kind (Kind); bit 7 is reserved for authenticated frames
 //! 4       2     payload length n, little-endian, at most MAX_PAYLOAD
 //! 6       n     payload: the message's postcard encoding
@@ -36,7 +36,7 @@
 //! link goes on. Kinds with bit 7 set are the authenticated form (a MAC and replay
 //! counter after the payload, in the manner of MAVLink 2 signing) of the kind in bits
 //! 0–6; a receiver that does not verify them reports [`Error::Unauthenticated`]. New
-//! messages take new kind codes within version 1; a version bump is reserved for a
+//! messages take new kind codes within a version; a version bump is reserved for a
 //! change of an existing layout.
 
 pub mod cobs;
@@ -48,7 +48,7 @@ pub use crc::crc32;
 pub use message::*;
 
 /// The protocol version this code speaks.
-pub const VERSION: u8 = 1;
+pub const VERSION: u8 = 2;
 /// The first two bytes of every frame: "UT".
 pub const MAGIC: [u8; 2] = [0x55, 0x54];
 /// Bytes before the payload.

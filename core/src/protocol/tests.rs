@@ -54,7 +54,7 @@ fn trailing_and_oversized_input_is_refused() {
     assert_eq!(decode(&[0x55; MAX_FRAME + 1]), Err(Error::Oversized));
     // A length field beyond MAX_PAYLOAD, in a datagram that is long enough.
     let mut big = vec![0u8; MAX_FRAME];
-    big[..6].copy_from_slice(&[0x55, 0x54, 0x01, 0x02, 0x01, 0x02]);
+    big[..6].copy_from_slice(&[0x55, 0x54, VERSION, 0x02, 0x01, 0x02]);
     assert_eq!(decode(&big), Err(Error::Oversized));
 }
 
@@ -65,7 +65,7 @@ fn header_errors_are_named() {
     assert_eq!(decode(&refit_crc(magic)), Err(Error::BadMagic));
 
     let mut version = golden("command");
-    version[2] = 2;
+    version[2] = VERSION + 1;
     assert_eq!(decode(&refit_crc(version)), Err(Error::UnsupportedVersion));
 
     let mut kind = golden("estop");

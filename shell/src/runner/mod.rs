@@ -1,0 +1,285 @@
+//! The 100 Hz control loop: a short sequence of named stages a tick.
+//!
+//! 1. *wait* for the tick ([`schedule`]: the wall clock, the robot, or a test's);
+//! 2. *read* every source (the robot's states, motion capture) into the tick's record;
+//! 3. *plan*: start the command line's next behaviour when one ends;
+//! 4. *take* operator requests (a request switches the behaviour this tick);
+//! 5. *estimate and control* ([`Tick`]): the fused filter takes every state read,
+//!    then the controller decides the command, which is sent;
+//! 6. *answer* the operators with a status that carries the pose;
+//! 7. *hand on* the record to the recorder, and count the tick ([`stats`]).
+//!
+//! A source is anything that implements [`Source`]; a new one is read in stage 2
+//! and lands in the record without touching the other stages.
+
+pub mod schedule;
+pub mod stats;
+
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use untether_core::kinematics::LITTLEDOG;
+use untether_core::protocol::{Message, MocapFrame, Outcome, Refusal, Status};
+use untether_core::time::Instant;
+use untether_recording::now_ns;
+
+pub use schedule::{OnboardClock, Pace, ROBOT_WAIT, Schedule, Wake};
+pub use stats::RunSummary;
+use stats::{Marks, Stats};
+
+use crate::config::Config;
+use crate::controller::Controller;
+use crate::estimate::{Estimation, PoseHistory};
+use crate::link::{RobotLink, Source};
+use crate::operator::{OperatorServer, Request};
+use crate::plan::{Next, PlanStep, Sequence};
+use crate::record::{Entry, Exchange, Recorder};
+use crate::tick::{Read, ReadState, Tick, TickRecord};
+
+/// The control period.
+pub const PERIOD: Duration = Duration::from_millis(10);
+
+/// What the loop talks to: the robot, and optionally operators, a motion-capture
+/// stream and a recording of it all; what clocks it; and where its poses go.
+pub struct Io<'a> {
+    /// What clocks the loop.
+    pub pace: Pace,
+    /// The robot.
+    pub link: &'a mut dyn RobotLink,
+    /// Where operator messages arrive.
+    pub operator: Option<&'a mut OperatorServer>,
+    /// A motion-capture stream (recorded; the estimate starts at its pose of the
+    /// robot).
+    pub mocap: Option<&'a mut dyn Source<MocapFrame>>,
+    /// The robot's motion-capture body.
+    pub mocap_body: u16,
+    /// Where the run is recorded.
+    pub recorder: Option<&'a mut Recorder>,
+    /// The history the estimated poses go to (clone it first to read it from
+    /// another thread).
+    pub poses: PoseHistory,
+}
+
+impl<'a> Io<'a> {
+    /// The robot alone, on the wall clock.
+    pub fn robot(link: &'a mut dyn RobotLink) -> Self {
+        Io {
+            pace: Pace::Wall,
+            link,
+            operator: None,
+            mocap: None,
+            mocap_body: 1,
+            recorder: None,
+            poses: PoseHistory::default(),
+        }
+    }
+}
+
+/// An operator datagram taken this tick, to be answered at its end.
+struct Asked {
+    from: SocketAddr,
+    request: Request,
+    request_id: u32,
+    outcome: Outcome,
+}
+
+/// Runs the loop until `stop` is set, `duration` passes, or the plan's last timed
+/// item ends.
+pub fn run(
+    config: &Config,
+    io: Io<'_>,
+    plan: &[PlanStep],
+    duration: Option<Duration>,
+    stop: &Arc<AtomicBool>,
+) -> std::io::Result<RunSummary> {
+    let Io {
+        pace,
+        link,
+        mut operator,
+        mut mocap,
+        mocap_body,
+        mut recorder,
+        poses,
+    } = io;
+    let estimation =
+        Estimation::with_history(LITTLEDOG, config.odometry.fused(), mocap_body, poses);
+    let mut tick = Tick::new(Controller::new(config.clone()), estimation);
+    let mut schedule = Schedule::new(pace, duration);
+    let mut sequence = Sequence::new(plan);
+    let mut stats = Stats::new(link.counters());
+    let mut states: Vec<ReadState> = Vec::new();
+    loop {
+        states.clear();
+        let clock = schedule.clock();
+        let Some(wake) = schedule.wait(|| read_states(link, &clock, &mut states))? else {
+            break;
+        };
+        stats.woke(&wake);
+        // The tick's CPU time is read twice (a system call each); where it went, by
+        // the wall clock from `woke` (the vDSO's, no system call), only matters when
+        // it overran.
+        let work = cpu_time::ThreadTime::now();
+        let mut record = TickRecord::new(wake.now);
+        // What a robot-paced wait read is kept, whatever ends the run now.
+        let last = |tick: &mut Tick, mut record: TickRecord, states: &[ReadState]| {
+            let in_force = tick.stance_in_force();
+            tick.estimate(&mut record, states, in_force);
+            record
+        };
+        if stop.load(Ordering::Relaxed) {
+            hand_on(recorder.as_deref_mut(), last(&mut tick, record, &states));
+            break;
+        }
+        let mut marks = Marks {
+            receive: wake.woke.elapsed(),
+            ..Marks::default()
+        };
+        read_states(link, &clock, &mut states)?;
+        if let Some(source) = mocap.as_deref_mut() {
+            while let Some(frame) = source.try_receive()? {
+                record.mocap.push(Read {
+                    message: frame,
+                    unix_ns: now_ns(),
+                });
+            }
+        }
+
+        match sequence.advance(wake.now) {
+            Next::Start(behaviour) => {
+                let outcome = tick.controller().request(&behaviour, wake.now);
+                tracing::info!(?behaviour, ?outcome, "plan");
+            }
+            Next::Done => {
+                hand_on(recorder.as_deref_mut(), last(&mut tick, record, &states));
+                break;
+            }
+            Next::Hold => {}
+        }
+
+        marks.operator = wake.woke.elapsed();
+        let mut asked = Vec::new();
+        if let Some(server) = operator.as_deref_mut() {
+            while let Some((from, request)) = server.poll()? {
+                asked.push(take_request(
+                    from,
+                    request,
+                    &mut tick,
+                    &mut sequence,
+                    wake.now,
+                ));
+            }
+        }
+
+        marks.control = wake.woke.elapsed();
+        if let Some(control) = tick.run(&mut record, &states) {
+            link.send(&control.report.command)?;
+            if let Some(c) = &mut record.control {
+                c.sent_unix_ns = now_ns();
+            }
+            if let Some(why) = control.report.rejected {
+                tracing::warn!(?why, "command refused by the safety check; stopping");
+            }
+            if let Some(sample) = control.report.gait {
+                sequence.walked(sample.cycle);
+            }
+        }
+        let pose = tick.estimation().newest().map(|e| e.body_pose());
+        if let Some(server) = operator.as_deref_mut() {
+            for a in asked {
+                let status = stats.status(
+                    a.request_id,
+                    a.outcome,
+                    tick.controller_state(),
+                    tick.newest_state(),
+                    link.counters(),
+                    pose,
+                );
+                server.reply(a.from, &status)?;
+                if let Some(r) = recorder.as_deref_mut() {
+                    r.record(exchange(a.from, a.request, status));
+                }
+            }
+        }
+        hand_on(recorder.as_deref_mut(), record);
+
+        marks.status = wake.woke.elapsed();
+        stats.counted(&wake, &schedule, &tick, link.counters());
+        stats.timed(&wake, work.elapsed(), &marks);
+    }
+    Ok(stats.summary())
+}
+
+/// Hands the tick's record to the recorder, if the run is recorded.
+fn hand_on(recorder: Option<&mut Recorder>, record: TickRecord) {
+    if let Some(r) = recorder {
+        r.record(Entry::Tick(Box::new(record)));
+    }
+}
+
+/// Reads every state waiting on the robot link into `states`; true if any is there.
+fn read_states(
+    link: &mut dyn RobotLink,
+    clock: &OnboardClock,
+    states: &mut Vec<ReadState>,
+) -> std::io::Result<bool> {
+    while let Some(state) = link.try_receive()? {
+        states.push(ReadState {
+            state,
+            read_at: clock.read(&state),
+            unix_ns: now_ns(),
+        });
+    }
+    Ok(!states.is_empty())
+}
+
+/// Carries out an operator's request at `now`: a behaviour request goes to the
+/// controller (and, accepted, ends the plan); a status query is simply answered.
+fn take_request(
+    from: SocketAddr,
+    request: Request,
+    tick: &mut Tick,
+    sequence: &mut Sequence<'_>,
+    now: Instant,
+) -> Asked {
+    let (request_id, outcome) = match &request {
+        Request::Message(Message::Behaviour(b)) => {
+            let outcome = tick.controller().request(&b.behaviour, now);
+            tracing::info!(behaviour = ?b.behaviour, ?outcome, %from, "operator");
+            if outcome == Outcome::Accepted {
+                sequence.abandon();
+            }
+            (b.request_id, outcome)
+        }
+        Request::Message(Message::StatusQuery(q)) => (q.request_id, Outcome::Accepted),
+        Request::Message(_) => (0, Outcome::Refused(Refusal::UnexpectedKind)),
+        Request::Refused(why) => {
+            tracing::warn!(%from, ?why, "operator message refused");
+            (0, Outcome::Refused(*why))
+        }
+    };
+    Asked {
+        from,
+        request,
+        request_id,
+        outcome,
+    }
+}
+
+/// An operator exchange, as the recorder takes it.
+fn exchange(from: SocketAddr, request: Request, reply: Status) -> Entry {
+    let (request, refused) = match request {
+        Request::Message(m) => (Some(m), None),
+        Request::Refused(why) => (None, Some(why)),
+    };
+    Entry::Operator(Box::new(Exchange {
+        from,
+        request,
+        refused,
+        reply,
+    }))
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,183 @@
+//! One tick of the onboard stack without its I/O ([`Tick`]: estimate every state
+//! read, then control), and the record of it ([`TickRecord`]): what the sources
+//! read, the estimate of each state, the controller's command. The runner builds the
+//! record stage by stage and hands it on whole, to the recorder and the operator's
+//! status reply; nothing downstream joins messages again by time or sequence.
+
+use untether_core::Isometry3;
+use untether_core::protocol::{MocapFrame, State};
+use untether_core::time::Instant;
+
+use crate::controller::{Controller, TickReport};
+use crate::estimate::{Estimated, Estimation};
+
+/// A message and when it was read: the wall clock (Unix ns, the recording's log
+/// time) and the onboard clock.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Read<T> {
+    /// The message.
+    pub message: T,
+    /// When it was read, Unix ns.
+    pub unix_ns: u64,
+}
+
+/// What the controller decided in a tick it commanded the robot.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Control {
+    /// The report: the command, behaviour, gait sample, refusal, fall.
+    pub report: TickReport,
+    /// The `robot_time` of the state it answered (the newest).
+    pub answered: u64,
+    /// The feet held planted for that state, as the estimate took them.
+    pub stance: [bool; 4],
+    /// When the command was sent, Unix ns.
+    pub sent_unix_ns: u64,
+}
+
+/// One tick.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TickRecord {
+    /// The controller's clock: one period per tick run.
+    pub time: Instant,
+    /// Every robot state read this tick, in order, as the estimation stage took it,
+    /// with when it was read (Unix ns).
+    pub states: Vec<Read<Estimated>>,
+    /// Motion-capture frames read this tick.
+    pub mocap: Vec<Read<MocapFrame>>,
+    /// Where the estimate started, in the tick it started.
+    pub started: Option<Isometry3>,
+    /// What the controller decided, once a behaviour runs and a state has arrived.
+    pub control: Option<Control>,
+}
+
+impl TickRecord {
+    /// An empty record of the tick at `time`.
+    pub fn new(time: Instant) -> Self {
+        TickRecord {
+            time,
+            states: Vec::new(),
+            mocap: Vec::new(),
+            started: None,
+            control: None,
+        }
+    }
+
+    /// The newest state read this tick.
+    pub fn newest_state(&self) -> Option<&State> {
+        self.states.last().map(|s| &s.message.state)
+    }
+}
+
+/// A state as a source read it, before it is estimated.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ReadState {
+    /// The state.
+    pub state: State,
+    /// When it was read, on the onboard clock.
+    pub read_at: Instant,
+    /// When it was read, Unix ns.
+    pub unix_ns: u64,
+}
+
+/// The onboard stack's work in a tick: the estimation stage, then the controller.
+pub struct Tick {
+    estimation: Estimation,
+    controller: Controller,
+    /// The stance set the last estimated state was taken with.
+    in_force: [bool; 4],
+    newest: Option<State>,
+}
+
+impl Tick {
+    /// The stages, none of which has run.
+    pub fn new(controller: Controller, estimation: Estimation) -> Self {
+        Tick {
+            estimation,
+            controller,
+            in_force: [true; 4],
+            newest: None,
+        }
+    }
+
+    /// The controller, to hand it requests.
+    pub fn controller(&mut self) -> &mut Controller {
+        &mut self.controller
+    }
+
+    /// The controller, to read it.
+    pub fn controller_state(&self) -> &Controller {
+        &self.controller
+    }
+
+    /// The estimation stage.
+    pub fn estimation(&self) -> &Estimation {
+        &self.estimation
+    }
+
+    /// The newest state read so far (this tick's or an earlier one's).
+    pub fn newest_state(&self) -> Option<&State> {
+        self.newest.as_ref()
+    }
+
+    /// Runs the tick on what the sources read: [`Tick::estimate`], then
+    /// [`Tick::control`].
+    pub fn run(&mut self, record: &mut TickRecord, states: &[ReadState]) -> Option<Control> {
+        let planned = self.controller.planned_stance(record.time);
+        self.estimate(record, states, planned);
+        self.control(record, planned)
+    }
+
+    /// The estimation stage: the frames in `record.mocap` and every state read
+    /// (`states`, in order) go to the estimator, and each state's estimate into
+    /// `record`. The newest state is taken with `planned`, the stance set the
+    /// behaviour holds for this tick ([`Controller::planned_stance`]), the others
+    /// with the one in force when they arrived.
+    pub fn estimate(&mut self, record: &mut TickRecord, states: &[ReadState], planned: [bool; 4]) {
+        for frame in &record.mocap {
+            self.estimation.mocap(&frame.message);
+        }
+        let started = self.estimation.start().is_some();
+        for (k, read) in states.iter().enumerate() {
+            let stance = if k + 1 == states.len() {
+                planned
+            } else {
+                self.in_force
+            };
+            let estimated = self.estimation.state(&read.state, read.read_at, stance);
+            record.states.push(Read {
+                message: estimated,
+                unix_ns: read.unix_ns,
+            });
+        }
+        if let Some(last) = states.last() {
+            self.in_force = planned;
+            self.newest = Some(last.state);
+        }
+        if !started {
+            record.started = self.estimation.start();
+        }
+    }
+
+    /// The stance set in force: the one the last state was estimated with (what a
+    /// tick that will not control takes its states with).
+    pub fn stance_in_force(&self) -> [bool; 4] {
+        self.in_force
+    }
+
+    /// The control stage: the controller's decision on the newest state, written
+    /// into `record` with `planned`, the stance set its state was estimated with;
+    /// the command to send, once a behaviour runs.
+    pub fn control(&mut self, record: &mut TickRecord, planned: [bool; 4]) -> Option<Control> {
+        let state = self.newest?;
+        let report = self.controller.tick(record.time, &state)?;
+        self.estimation.command(&report.command);
+        let control = Control {
+            report,
+            answered: state.robot_time,
+            stance: planned,
+            sent_unix_ns: 0,
+        };
+        record.control = Some(control);
+        Some(control)
+    }
+}
