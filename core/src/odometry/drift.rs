@@ -145,8 +145,8 @@ mod tests {
 
     /// A robot standing on its feet (the odometry tests' pose).
     fn standing() -> State {
-        let (body, feet) = crate::odometry::tests::standing();
-        crate::odometry::tests::state_for(&body, &feet)
+        let (body, feet) = crate::odometry::testing::standing();
+        crate::odometry::testing::state_for(&body, &feet)
     }
 
     fn at(ms: u64) -> Instant {
