@@ -286,8 +286,7 @@ fn the_fused_filter_takes_a_gear_changing_sides_for_no_motion() {
 /// A standing robot whose front-left foot creeps forward at 2 cm/s for 2 s (too
 /// slowly for the χ² gate to see at any one sample): the filter's creep
 /// weighting, which compares each foot's averaged innovation with the other
-/// planted feet's, lets the body follow it less than half as far as without it
-/// (a third as far with the earlier 0.2 s average and 7 mm/s scale).
+/// planted feet's, lets the body follow it less than half as far as without it.
 #[test]
 fn the_fused_filter_discounts_a_creeping_foot() {
     let (start, feet) = standing();

@@ -1,0 +1,226 @@
+//! The gaits on their own: stability, reachability, rolling feet, steering,
+//! parameter changes.
+
+use super::*;
+use crate::kinematics::LITTLEDOG;
+
+#[test]
+fn exercises_keep_the_feet_reachable_and_start_from_the_stance() {
+    let gait = Gait::new(GaitKind::Crawl, GaitParams::CRAWL, LITTLEDOG, Instant::ZERO).unwrap();
+    let stand = Leg::ALL.map(|l| gait.home(l));
+    assert_eq!(exercise::sway(&stand, 0.0, 0.03, 2.0), stand);
+    for i in 0..800 {
+        let t = i as Real * 0.01;
+        for feet in [
+            exercise::sway(&stand, t, 0.03, 2.0),
+            exercise::wiggle(&stand, t, 1.0, 4.0),
+        ] {
+            for leg in Leg::ALL {
+                assert!(
+                    LITTLEDOG.leg(leg).inverse(feet[leg.index()]).is_ok(),
+                    "{leg:?} at {t}"
+                );
+            }
+        }
+    }
+    // The wiggle really tilts: some foot rises relative to the body by > 1 cm.
+    let w = exercise::wiggle(&stand, 3.1, 1.0, 4.0);
+    assert!(w.iter().zip(&stand).any(|(a, b)| (a.z - b.z).abs() > 0.01));
+}
+
+fn samples(kind: GaitKind, params: GaitParams) -> impl Iterator<Item = GaitSample> {
+    let mut gait = Gait::new(kind, params, LITTLEDOG, Instant::ZERO).unwrap();
+    let ticks = (params.period * 100.0 * 3.0) as u64;
+    (0..ticks).map(move |i| gait.sample(Instant::from_millis(10 * i)))
+}
+
+#[test]
+fn the_crawl_keeps_three_feet_down_and_the_body_over_them() {
+    let mut worst: Real = 1.0;
+    for steering in [0.0, 0.5, -1.0] {
+        let params = GaitParams {
+            steering,
+            ..GaitParams::CRAWL
+        };
+        for s in samples(GaitKind::Crawl, params) {
+            assert!(s.stance_count() >= 3, "{s:?}");
+            worst = worst.min(support_margin(&s.feet, &s.stance));
+        }
+    }
+    eprintln!("worst stability margin {worst:.4} m");
+    assert!(worst > 0.01, "stability margin {worst} m");
+}
+
+/// The stance set asked for ahead of a sample is the one the sample reports,
+/// across cycle boundaries, parameter changes and a slower period.
+#[test]
+fn the_stance_ahead_of_a_sample_is_the_samples() {
+    for (kind, params) in [
+        (GaitKind::Crawl, GaitParams::CRAWL),
+        (GaitKind::Trot, GaitParams::TROT),
+    ] {
+        let mut gait = Gait::new(kind, params, LITTLEDOG, Instant::from_millis(500)).unwrap();
+        for i in 0..(params.period * 400.0) as u64 {
+            let now = Instant::from_millis(7 * i);
+            if i % 97 == 0 {
+                let changed = GaitParams {
+                    steering: if i % 2 == 0 { 0.5 } else { -0.3 },
+                    period: params.period * if i % 3 == 0 { 1.25 } else { 1.0 },
+                    ..params
+                };
+                gait.set_params(changed).unwrap();
+            }
+            let ahead = gait.stance(now);
+            assert_eq!(ahead, gait.sample(now).stance, "{kind:?} at {now:?}");
+        }
+    }
+}
+
+#[test]
+fn the_trot_swings_diagonal_pairs() {
+    for s in samples(GaitKind::Trot, GaitParams::TROT) {
+        assert_eq!(s.stance[0], s.stance[3], "FL and HR together");
+        assert_eq!(s.stance[1], s.stance[2], "FR and HL together");
+        assert!(s.stance_count() >= 2);
+    }
+}
+
+#[test]
+fn every_target_of_both_gaits_is_reachable() {
+    for (kind, params) in [
+        (GaitKind::Crawl, GaitParams::CRAWL),
+        (GaitKind::Trot, GaitParams::TROT),
+    ] {
+        for steering in [-1.0, 0.0, 1.0] {
+            let params = GaitParams { steering, ..params };
+            let mut gait = Gait::new(kind, params, LITTLEDOG, Instant::ZERO).unwrap();
+            for i in 0..(params.period * 200.0) as u64 {
+                gait.joint_targets(Instant::from_millis(10 * i)).unwrap();
+            }
+        }
+    }
+}
+
+#[test]
+fn planted_feet_move_back_one_step_per_cycle_and_targets_are_continuous() {
+    let params = GaitParams::CRAWL;
+    let mut gait = Gait::new(GaitKind::Crawl, params, LITTLEDOG, Instant::ZERO).unwrap();
+    let mut last = gait.sample(Instant::ZERO);
+    let mut largest_jump: Real = 0.0;
+    for i in 1..(params.period * 1000.0) as u64 {
+        let s = gait.sample(Instant::from_millis(i));
+        for leg in 0..4 {
+            largest_jump = largest_jump.max((s.feet[leg] - last.feet[leg]).norm());
+        }
+        last = s;
+    }
+    // A foot moves at most ~10 cm in a swing of 0.36 s: under 1 mm per ms.
+    assert!(largest_jump < 1e-3, "{largest_jump}");
+    assert_eq!(gait.sample(Instant::from_millis(2400)).cycle, 1);
+}
+
+#[test]
+fn planted_feet_roll_so_their_contact_points_keep_their_distances() {
+    // Each planted foot's point of contact is its centre less what the foot has
+    // rolled from home (r times the shin's pitch forward, the hip's roll sideways).
+    // Rigid ground under a rigid body: while two feet stay planted, their contact
+    // points keep their distance, for either gait and any steering. The centres
+    // do not: the shins turn at different rates.
+    let r = LITTLEDOG.foot_radius;
+    let home = |gait: &Gait, leg: Leg| LITTLEDOG.leg(leg).inverse(gait.home(leg)).unwrap();
+    let contact = |leg: Leg, h: [Real; 3], centre: Vector3| {
+        let q = LITTLEDOG.leg(leg).inverse(centre).unwrap();
+        centre - Vector3::new(r * (q[1] + q[2] - h[1] - h[2]), -r * (q[0] - h[0]), 0.0)
+    };
+    let (mut contacts_moved, mut centres_moved): (Real, Real) = (0.0, 0.0);
+    for (kind, params) in [
+        (GaitKind::Crawl, GaitParams::CRAWL),
+        (GaitKind::Trot, GaitParams::TROT),
+    ] {
+        for steering in [0.0, 0.7, -1.0] {
+            let params = GaitParams { steering, ..params };
+            let mut gait = Gait::new(kind, params, LITTLEDOG, Instant::ZERO).unwrap();
+            let h = Leg::ALL.map(|leg| home(&gait, leg));
+            // For each pair planted together: their distances when it began.
+            let mut since: [[Option<(Real, Real)>; 4]; 4] = [[None; 4]; 4];
+            for tick in 0..(params.period * 300.0) as u64 {
+                let s = gait.sample(Instant::from_millis(10 * tick));
+                for a in Leg::ALL {
+                    for b in Leg::ALL {
+                        let (i, j) = (a.index(), b.index());
+                        if !(s.stance[i] && s.stance[j]) || i >= j {
+                            since[i][j] = None;
+                            continue;
+                        }
+                        let c = (contact(a, h[i], s.feet[i]) - contact(b, h[j], s.feet[j])).norm();
+                        let f = (s.feet[i] - s.feet[j]).norm();
+                        let (c0, f0) = *since[i][j].get_or_insert((c, f));
+                        contacts_moved = contacts_moved.max((c - c0).abs());
+                        centres_moved = centres_moved.max((f - f0).abs());
+                    }
+                }
+            }
+        }
+    }
+    eprintln!(
+        "planted pairs: contact points {:.1} µm, centres {:.2} mm",
+        contacts_moved * 1e6,
+        centres_moved * 1e3
+    );
+    assert!(
+        contacts_moved < 2e-5,
+        "contact points moved {contacts_moved} m"
+    );
+    assert!(
+        centres_moved > 1e-3,
+        "the feet do not roll: {centres_moved} m"
+    );
+}
+
+#[test]
+fn steering_turns_the_stance_feet() {
+    // A planted foot turns clockwise in the body frame when the body turns left.
+    let fl = Leg::FrontLeft.index();
+    let angle = |v: Vector3| crate::math::atan2(v.y, v.x);
+    let turn = |steering| {
+        let params = GaitParams {
+            steering,
+            ..GaitParams::CRAWL
+        };
+        let mut gait = Gait::new(GaitKind::Crawl, params, LITTLEDOG, Instant::ZERO).unwrap();
+        let a = gait.sample(Instant::from_millis(1300));
+        let b = gait.sample(Instant::from_millis(1500));
+        assert!(a.stance[fl] && b.stance[fl]);
+        angle(b.feet[fl]) - angle(a.feet[fl])
+    };
+    assert!(turn(1.0) < turn(0.0) && turn(0.0) < turn(-1.0));
+}
+
+#[test]
+fn bad_parameters_are_named_and_new_ones_wait_for_the_cycle() {
+    let bad = GaitParams {
+        steering: 1.5,
+        ..GaitParams::CRAWL
+    };
+    assert_eq!(
+        Gait::new(GaitKind::Crawl, bad, LITTLEDOG, Instant::ZERO).unwrap_err(),
+        GaitError::OutOfRange {
+            field: GaitField::Steering
+        }
+    );
+    let nan = GaitParams {
+        period: Real::NAN,
+        ..GaitParams::CRAWL
+    };
+    assert!(nan.validate().is_err());
+    let mut gait = Gait::new(GaitKind::Crawl, GaitParams::CRAWL, LITTLEDOG, Instant::ZERO).unwrap();
+    let faster = GaitParams {
+        period: 1.2,
+        ..GaitParams::CRAWL
+    };
+    gait.set_params(faster).unwrap();
+    gait.sample(Instant::from_millis(1000));
+    assert_eq!(gait.params().period, 2.4);
+    gait.sample(Instant::from_millis(2500));
+    assert_eq!(gait.params().period, 1.2);
+}
