@@ -289,7 +289,6 @@ fn run(args: &RunArgs) -> Result<ExitCode> {
         .iter()
         .map(|b| parse_step(b, &config))
         .collect::<Result<Vec<_>, _>>()
-        .map_err(anyhow::Error::msg)
         .context("--behaviour")?;
     let duration = match args.duration {
         Some(d) if d.is_finite() && d > 0.0 => Some(Duration::from_secs_f64(d)),
@@ -533,8 +532,7 @@ fn ctl(
     // The console does not read the robot's configuration: defaults are LittleDog's.
     let behaviour = name
         .map(|n| plan::behaviour(n, &parameters, &Config::default()))
-        .transpose()
-        .map_err(anyhow::Error::msg)?;
+        .transpose()?;
     let message = match behaviour {
         Some(behaviour) => Message::Behaviour(BehaviourRequest {
             request_id,

@@ -27,16 +27,35 @@ pub enum ScenarioError {
         /// What is wrong, and where.
         message: String,
     },
-    /// A value is outside its allowed range.
-    #[error("scenario {origin}: {key}: {problem}")]
+    /// Values outside their allowed ranges: every one of them, in file order.
+    #[error("scenario {origin}: {}", list(problems))]
     Invalid {
         /// The file, or "text".
         origin: String,
-        /// The key, as a dotted path (`sensors.gyro.noise`, `box[2].size`).
-        key: String,
-        /// The allowed range and the value found.
-        problem: String,
+        /// What is wrong, key by key.
+        problems: Vec<Problem>,
     },
+}
+
+/// One value outside its allowed range.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Problem {
+    /// The key, as a dotted path (`sensors.gyro.noise`, `box[2].size`).
+    pub key: String,
+    /// The allowed range and the value found.
+    pub problem: String,
+}
+
+/// `key: problem`, one, or all of them counted and joined by `; `.
+fn list(problems: &[Problem]) -> String {
+    let each: Vec<String> = problems
+        .iter()
+        .map(|p| format!("{}: {}", p.key, p.problem))
+        .collect();
+    match each.len() {
+        1 => each[0].clone(),
+        n => format!("{n} problems: {}", each.join("; ")),
+    }
 }
 
 /// A whole scenario. Every section and key is optional; defaults are LittleDog's
@@ -551,16 +570,15 @@ impl Scenario {
         })?;
         scenario
             .validate()
-            .map_err(|(key, problem)| ScenarioError::Invalid {
+            .map_err(|problems| ScenarioError::Invalid {
                 origin: origin.into(),
-                key,
-                problem,
+                problems,
             })?;
         Ok(scenario)
     }
 
-    /// The first value outside its range, as (key, problem).
-    pub fn validate(&self) -> Result<(), (String, String)> {
+    /// Every value outside its range.
+    pub fn validate(&self) -> Result<(), Vec<Problem>> {
         let mut c = Checker {
             problems: Vec::new(),
         };
@@ -707,9 +725,14 @@ impl Scenario {
         c.at_least("mocap.position_noise", self.mocap.position_noise, 0.0);
         c.at_least("mocap.angle_noise_deg", self.mocap.angle_noise_deg, 0.0);
         c.probability("mocap.dropout", self.mocap.dropout);
-        match c.problems.into_iter().next() {
-            Some(problem) => Err(problem),
-            None => Ok(()),
+        if c.problems.is_empty() {
+            Ok(())
+        } else {
+            Err(c
+                .problems
+                .into_iter()
+                .map(|(key, problem)| Problem { key, problem })
+                .collect())
         }
     }
 }
@@ -757,6 +780,21 @@ mod tests {
         );
         let e = refused("[sensors.encoder]\nbacklash_deg = [3.0, 1.0]\n");
         assert!(e.contains("sensors.encoder.backlash_deg"), "{e}");
+    }
+
+    #[test]
+    fn every_problem_is_reported_at_once() {
+        let e = refused(
+            "[ground]\nfriction = -0.1\n[link.from_robot]\nloss = 1.5\n[mocap]\ndropout = 2.0\n",
+        );
+        assert!(
+            e.starts_with(
+                "scenario test.toml: 3 problems: ground.friction: must be ≥ 0, got -0.1; "
+            ),
+            "{e}"
+        );
+        assert!(e.contains("link.from_robot.loss: must be in [0, 1]"), "{e}");
+        assert!(e.contains("mocap.dropout"), "{e}");
     }
 }
 

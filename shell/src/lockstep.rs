@@ -53,7 +53,7 @@ pub enum WalkError {
     },
     /// The plan (built here) was refused: a bug, reported rather than hidden.
     #[error("the walk's plan: {0}")]
-    Plan(String),
+    Plan(#[from] crate::plan::PlanError),
     /// The robot link failed.
     #[error("robot link: {0}")]
     Link(#[from] LinkError),
@@ -132,8 +132,7 @@ pub fn walk(walk: &Walk<'_>) -> Result<(), WalkError> {
     ]
     .iter()
     .map(|item| parse_step(item, &config))
-    .collect::<Result<Vec<_>, _>>()
-    .map_err(WalkError::Plan)?;
+    .collect::<Result<Vec<_>, _>>()?;
     let session = std::process::id();
     let mut link = UdpRobotLink::connect(robot, Duration::from_secs(5), session)?;
     let mut mocap = MocapLink::subscribe(mocap, session).map_err(|source| WalkError::Io {

@@ -102,54 +102,109 @@ impl<'a> Sequence<'a> {
     }
 }
 
+/// What is wrong with a behaviour item; every message names the part at fault.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum PlanError {
+    /// A part after the name is not `key=value`.
+    #[error("{item:?}: expected key=value, got {part:?}")]
+    NotKeyValue {
+        /// The whole item.
+        item: String,
+        /// The part.
+        part: String,
+    },
+    /// A key the item's behaviour does not take.
+    #[error("{item:?}: unknown key {key:?}")]
+    UnknownKey {
+        /// The whole item.
+        item: String,
+        /// The key.
+        key: String,
+    },
+    /// A value that is not what its key takes.
+    #[error("{item:?}: {key} must be {expected}, got {value:?}")]
+    BadValue {
+        /// The whole item.
+        item: String,
+        /// The key.
+        key: &'static str,
+        /// What it takes.
+        expected: &'static str,
+        /// What was there.
+        value: String,
+    },
+    /// `steps=` on a behaviour that has no gait cycles.
+    #[error("{item:?}: steps= is for walk only")]
+    StepsNotWalking {
+        /// The whole item.
+        item: String,
+    },
+    /// A behaviour name that is not one of them.
+    #[error("{item:?}: unknown behaviour {name:?} (stand, walk, sway, wiggle, crouch, stop)")]
+    UnknownBehaviour {
+        /// The whole item, or the name alone.
+        item: String,
+        /// The name.
+        name: String,
+    },
+}
+
 /// Parses one `--behaviour` argument; the error names the bad part.
-pub fn parse_step(text: &str, config: &Config) -> Result<PlanStep, String> {
+pub fn parse_step(text: &str, config: &Config) -> Result<PlanStep, PlanError> {
     let mut parts = text.split(',');
     let name = parts.next().unwrap_or_default().trim();
     let mut until = Until::Switched;
     let mut gait = Gait::Crawl;
     let (mut speed, mut steer, mut amplitude, mut period) = (None, 0.0f32, None, None);
+    let bad = |key: &'static str, expected: &'static str, value: &str| PlanError::BadValue {
+        item: text.into(),
+        key,
+        expected,
+        value: value.into(),
+    };
     for part in parts {
-        let (key, value) = part
-            .split_once('=')
-            .ok_or_else(|| format!("{text:?}: expected key=value, got {part:?}"))?;
-        let number = || {
+        let (key, value) = part.split_once('=').ok_or_else(|| PlanError::NotKeyValue {
+            item: text.into(),
+            part: part.into(),
+        })?;
+        let number = |key: &'static str| {
             value
                 .parse::<f64>()
                 .ok()
                 .filter(|v| v.is_finite())
-                .ok_or_else(|| format!("{text:?}: {key} must be a number, got {value:?}"))
+                .ok_or_else(|| bad(key, "a number", value))
         };
         match key {
             "for" => {
-                let s = number()?;
+                let s = number("for")?;
                 if s <= 0.0 {
-                    return Err(format!("{text:?}: for must be > 0 s, got {s}"));
+                    return Err(bad("for", "more than 0 s", value));
                 }
                 until = Until::Elapsed(Duration::from_secs_f64(s));
             }
             "steps" => {
-                let n = value.parse::<u64>().map_err(|_| {
-                    format!("{text:?}: steps must be a whole number, got {value:?}")
-                })?;
+                let n = value
+                    .parse::<u64>()
+                    .map_err(|_| bad("steps", "a whole number", value))?;
                 until = Until::Steps(n);
             }
             "gait" => {
                 gait = match value {
                     "crawl" => Gait::Crawl,
                     "trot" => Gait::Trot,
-                    _ => {
-                        return Err(format!(
-                            "{text:?}: gait must be crawl or trot, got {value:?}"
-                        ));
-                    }
+                    _ => return Err(bad("gait", "crawl or trot", value)),
                 }
             }
-            "speed" => speed = Some(number()? as f32),
-            "steer" => steer = number()? as f32,
-            "amplitude" => amplitude = Some(number()? as f32),
-            "period" => period = Some(number()? as f32),
-            _ => return Err(format!("{text:?}: unknown key {key:?}")),
+            "speed" => speed = Some(number("speed")? as f32),
+            "steer" => steer = number("steer")? as f32,
+            "amplitude" => amplitude = Some(number("amplitude")? as f32),
+            "period" => period = Some(number("period")? as f32),
+            _ => {
+                return Err(PlanError::UnknownKey {
+                    item: text.into(),
+                    key: key.into(),
+                });
+            }
         }
     }
     let parameters = Parameters {
@@ -159,9 +214,15 @@ pub fn parse_step(text: &str, config: &Config) -> Result<PlanStep, String> {
         amplitude,
         period,
     };
-    let behaviour = behaviour(name, &parameters, config).map_err(|e| format!("{text:?}: {e}"))?;
+    let behaviour = behaviour(name, &parameters, config).map_err(|e| match e {
+        PlanError::UnknownBehaviour { name, .. } => PlanError::UnknownBehaviour {
+            item: text.into(),
+            name,
+        },
+        other => other,
+    })?;
     if matches!(until, Until::Steps(_)) && !matches!(behaviour, Behaviour::Walk(_)) {
-        return Err(format!("{text:?}: steps= is for walk only"));
+        return Err(PlanError::StepsNotWalking { item: text.into() });
     }
     Ok(PlanStep { behaviour, until })
 }
@@ -183,7 +244,7 @@ pub struct Parameters {
 
 /// The behaviour `name` (stand, walk, sway, wiggle, crouch, stop) with these
 /// parameters, defaults from `config`.
-pub fn behaviour(name: &str, p: &Parameters, config: &Config) -> Result<Behaviour, String> {
+pub fn behaviour(name: &str, p: &Parameters, config: &Config) -> Result<Behaviour, PlanError> {
     Ok(match name {
         "stand" => Behaviour::Stand,
         "crouch" => Behaviour::Crouch,
@@ -217,9 +278,10 @@ pub fn behaviour(name: &str, p: &Parameters, config: &Config) -> Result<Behaviou
             }
         }
         other => {
-            return Err(format!(
-                "unknown behaviour {other:?} (stand, walk, sway, wiggle, crouch, stop)"
-            ));
+            return Err(PlanError::UnknownBehaviour {
+                item: other.into(),
+                name: other.into(),
+            });
         }
     })
 }
@@ -278,25 +340,13 @@ mod tests {
             parse_step("stand,for=2", &c).unwrap().until,
             Until::Elapsed(Duration::from_secs(2))
         );
-        assert!(
-            parse_step("fly", &c)
-                .unwrap_err()
-                .contains("unknown behaviour \"fly\"")
-        );
-        assert!(
-            parse_step("walk,gait=gallop", &c)
-                .unwrap_err()
-                .contains("crawl or trot")
-        );
-        assert!(
-            parse_step("stand,steps=3", &c)
-                .unwrap_err()
-                .contains("walk only")
-        );
-        assert!(
-            parse_step("walk,speed=fast", &c)
-                .unwrap_err()
-                .contains("speed must be a number")
-        );
+        let refusal = |item: &str| parse_step(item, &c).unwrap_err().to_string();
+        assert!(refusal("fly").contains("unknown behaviour \"fly\""));
+        assert!(refusal("walk,gait=gallop").contains("gait must be crawl or trot"));
+        assert!(refusal("stand,steps=3").contains("walk only"));
+        assert!(refusal("walk,speed=fast").contains("speed must be a number"));
+        assert!(refusal("stand,for=-1").contains("for must be more than 0 s"));
+        assert!(refusal("stand,for").contains("expected key=value, got \"for\""));
+        assert!(refusal("walk,colour=red").contains("unknown key \"colour\""));
     }
 }
