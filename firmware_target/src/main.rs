@@ -1,31 +1,27 @@
 //! `untether`: the onboard computer's program.
 //!
-//! Command line and composition only: the work is done in `untether-shell` and
-//! `untether-core`.
+//! The command line only: each subcommand maps its arguments onto `untether-shell`
+//! (a run is `untether_shell::session`), which does the work with `untether-core`.
 #![forbid(unsafe_code)]
 
 use std::io::Write;
 use std::net::{SocketAddr, ToSocketAddrs};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
-use tracing_subscriber::layer::SubscriberExt;
-use tracing_subscriber::util::SubscriberInitExt;
 use untether_core::kinematics::LITTLEDOG;
 use untether_core::odometry::FusedParams;
 use untether_core::protocol::{BehaviourRequest, Gait, Message, Outcome, StatusQuery};
 use untether_shell::config::{self, Config};
-use untether_shell::link::{MocapLink, RobotLink, UdpRobotLink};
 use untether_shell::odometry;
-use untether_shell::operator::{self, OperatorServer};
+use untether_shell::operator::{self};
 use untether_shell::plan::{self, Parameters, parse_step};
-use untether_shell::record::{self, LogLayer, Recorder};
-use untether_shell::runner::{self, Io};
+use untether_shell::record::{self};
+use untether_shell::runner::Pace;
+use untether_shell::session::{self, RunOptions};
 
 /// untether: onboard software for a LittleDog-class quadruped.
 #[derive(Parser)]
@@ -295,111 +291,32 @@ fn run(args: &RunArgs) -> Result<ExitCode> {
         Some(d) => bail!("--duration: must be a positive number of seconds, got {d}"),
         None => None,
     };
-    let robot = resolve(&args.robot, "--robot")?;
-    let mocap = args
-        .mocap
-        .as_deref()
-        .map(|m| resolve(m, "--mocap"))
-        .transpose()?;
-    let record = (!args.no_record).then(|| {
-        args.record
-            .clone()
-            .unwrap_or_else(|| record::default_path(""))
-    });
-    let mut recorder = record
-        .as_deref()
-        .map(|path| {
-            Recorder::create(
-                path,
-                concat!("untether ", env!("CARGO_PKG_VERSION")),
-                record::OffLoop::configured(&config.odometry),
-            )
-            .context("--record")
-        })
-        .transpose()?;
-    tracing_subscriber::registry()
-        .with(
-            tracing_subscriber::fmt::layer()
-                .with_writer(std::io::stderr)
-                .with_target(false),
-        )
-        .with(recorder.as_ref().map(|r| LogLayer::new(r.sink())))
-        .init();
-    let mut operator_config = config.operator;
-    if let Some(port) = args.operator_port {
-        operator_config.port = port;
-    }
-    let mut server = OperatorServer::bind(SocketAddr::from(([127, 0, 0, 1], operator_config.port)))
-        .context("cannot open the operator port")?;
-    let session = std::process::id();
-    let mut link = UdpRobotLink::connect(
-        robot,
-        Duration::from_secs_f64(config.link.handshake_timeout),
-        session,
-    )?;
-    let mut mocap = mocap
-        .map(|m| MocapLink::subscribe(m, session).context("--mocap"))
-        .transpose()?;
-    println!(
-        "untether {}: robot {robot} (protocol {}), operator listens on udp {}, mocap {}, recording {}",
-        env!("CARGO_PKG_VERSION"),
-        untether_core::protocol::VERSION,
-        server.local_addr()?,
-        args.mocap.as_deref().unwrap_or("off"),
-        recorder
-            .as_ref()
-            .map_or("off".to_string(), |r| r.path().display().to_string()),
-    );
-    // Ctrl-C or a SIGTERM ends the loop, so the recording is closed properly; the
-    // robot's watchdog then crouches it, as it does when the computer goes away.
-    let stop = Arc::new(AtomicBool::new(false));
-    let on_signal = stop.clone();
-    ctrlc::set_handler(move || on_signal.store(true, Ordering::Relaxed))
-        .context("cannot install the Ctrl-C handler")?;
-    let io = Io {
-        pace: match args.pace {
-            PaceArg::Wall => runner::Pace::Wall,
-            PaceArg::Robot => runner::Pace::Robot,
-        },
-        operator: Some(&mut server),
-        mocap: mocap
-            .as_mut()
-            .map(|m| m as &mut dyn untether_shell::link::Source<_>),
+    let finished = session::run(RunOptions {
+        robot: resolve(&args.robot, "--robot")?,
+        config,
+        plan,
+        operator_port: args.operator_port,
+        duration,
+        mocap: args
+            .mocap
+            .as_deref()
+            .map(|m| resolve(m, "--mocap"))
+            .transpose()?,
         mocap_body: args.mocap_body,
-        recorder: recorder.as_mut(),
-        ..Io::robot(&mut link)
-    };
-    let result = runner::run(&config, io, &plan, duration, &stop);
-    // The recording is closed whatever ended the run.
-    let recorded = recorder.map(Recorder::finish).transpose();
-    let summary = result?;
-    let l = link.counters();
-    let percent = |n: u64| 100.0 * n as f64 / summary.ticks.max(1) as f64;
-    println!(
-        "untether: {} ticks, {} overruns ({:.2} %; own work per tick {} µs mean, {} µs worst), {} stalls ({:.2} %), {} slots skipped by late wake-ups, worst jitter {} µs; states {} ({} missing, {} stale), commands {}, safety refusals {}; ended in {:?}",
-        summary.ticks,
-        summary.overruns,
-        percent(summary.overruns),
-        summary.total_work_us / summary.ticks.max(1),
-        summary.worst_work_us,
-        summary.stalls,
-        percent(summary.stalls),
-        summary.skipped,
-        summary.worst_jitter_us,
-        l.states,
-        l.missing,
-        l.stale,
-        l.commands,
-        summary.violations,
-        summary.behaviour
-    );
-    if let Some(recorded) = recorded.context("recording")? {
-        println!(
-            "untether: recorded {} messages to {} ({} dropped)",
-            recorded.messages,
-            recorded.path.display(),
-            recorded.dropped
-        );
+        record: (!args.no_record).then(|| {
+            args.record
+                .clone()
+                .unwrap_or_else(|| record::default_path(""))
+        }),
+        pace: match args.pace {
+            PaceArg::Wall => Pace::Wall,
+            PaceArg::Robot => Pace::Robot,
+        },
+        library: concat!("untether ", env!("CARGO_PKG_VERSION")),
+    })?;
+    println!("{}", finished.summary_line());
+    if let Some(line) = finished.recording_line() {
+        println!("{line}");
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -426,37 +343,12 @@ fn odometry_eval(args: &EvalArgs) -> Result<ExitCode> {
         None => odometry::PLOTTING.then(|| log.with_extension("png")),
     };
     if let Some(plot) = &plot {
-        let title = format!(
-            "position error, {} crawl steps, {:.2} m: {}",
-            evaluation.steps,
-            evaluation.distance_m,
-            log.file_name()
-                .map_or(String::new(), |n| n.to_string_lossy().into_owned())
-        );
-        odometry::plot(&evaluation, plot, &title)?;
+        odometry::plot(&evaluation, plot, &evaluation.plot_title(&log))?;
     }
-    let plotted = plot.map_or("none".to_string(), |p| p.display().to_string());
     if args.json {
         println!("{}", evaluation.to_json());
     } else {
-        println!(
-            "odometry eval {}: {} steps, {:.3} m travelled by the motion capture; final position error (plot {}):",
-            log.display(),
-            evaluation.steps,
-            evaluation.distance_m,
-            plotted
-        );
-        let drift = evaluation.drift_percent();
-        for (i, name) in odometry::ESTIMATORS.iter().enumerate() {
-            println!(
-                "  {name:<18} {:.3} m ({:.2} % of the distance), heading {:+.2}°",
-                evaluation.final_error_m[i], drift[i], evaluation.final_heading_deg[i]
-            );
-        }
-        println!(
-            "  the attitude filter's yaw drift, measured standing still: {:+.3}°/min",
-            evaluation.attitude_drift.to_degrees() * 60.0
-        );
+        print!("{}", evaluation.report(&log, plot.as_deref()));
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -541,20 +433,7 @@ fn ctl(
         None => Message::StatusQuery(StatusQuery { request_id }),
     };
     let status = operator::request(to, &message, Duration::from_secs(2))?;
-    println!(
-        "{:?}: behaviour {:?}, loop {} Hz, jitter {} µs, overruns {}, link loss {:.1} %, battery {:.2} V, faults {:#x}, {}",
-        status.outcome,
-        status.behaviour,
-        status.loop_rate,
-        status.jitter,
-        status.overruns,
-        100.0 * status.link_loss,
-        status.battery_voltage,
-        status.faults.0,
-        status
-            .pose
-            .map_or("pose unknown".to_string(), |p| operator::describe_pose(&p)),
-    );
+    println!("{}", operator::describe_status(&status));
     Ok(if status.outcome == Outcome::Accepted {
         ExitCode::SUCCESS
     } else {

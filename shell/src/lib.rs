@@ -13,6 +13,7 @@
 //!   motion-capture subscription over UDP);
 //! - [`operator`]: operator messages over UDP, both ends;
 //! - [`record`]: the run's MCAP recording, written off the loop;
+//! - [`session`]: one `untether run` as the program composes it;
 //! - [`config`], [`plan`]: the TOML configuration and behaviour sequences;
 //! - [`odometry`], [`lockstep`]: recorded runs replayed through the core's
 //!   estimators and judged by their motion capture, and lock-step walks to judge;
@@ -35,6 +36,7 @@ pub mod operator;
 pub mod plan;
 pub mod record;
 pub mod runner;
+pub mod session;
 pub mod tick;
 
 use untether_core::selftest::{self, Check, Summary};

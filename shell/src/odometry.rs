@@ -208,6 +208,45 @@ impl Evaluation {
             .map(|e| 100.0 * e / self.distance_m.max(f64::MIN_POSITIVE))
     }
 
+    /// The plot's title for the recording `log`.
+    pub fn plot_title(&self, log: &Path) -> String {
+        format!(
+            "position error, {} crawl steps, {:.2} m: {}",
+            self.steps,
+            self.distance_m,
+            log.file_name()
+                .map_or(String::new(), |n| n.to_string_lossy().into_owned())
+        )
+    }
+
+    /// The text `untether odometry eval` prints of the recording `log`: the walk,
+    /// each estimator's final position and heading error, and the attitude filter's
+    /// drift the fused filter measured; `plot` is where its figure went.
+    pub fn report(&self, log: &Path, plot: Option<&Path>) -> String {
+        use std::fmt::Write;
+        let mut text = format!(
+            "odometry eval {}: {} steps, {:.3} m travelled by the motion capture; final position error (plot {}):\n",
+            log.display(),
+            self.steps,
+            self.distance_m,
+            plot.map_or("none".to_string(), |p| p.display().to_string())
+        );
+        let drift = self.drift_percent();
+        for (i, name) in ESTIMATORS.iter().enumerate() {
+            let _ = writeln!(
+                text,
+                "  {name:<18} {:.3} m ({:.2} % of the distance), heading {:+.2}°",
+                self.final_error_m[i], drift[i], self.final_heading_deg[i]
+            );
+        }
+        let _ = writeln!(
+            text,
+            "  the attitude filter's yaw drift, measured standing still: {:+.3}°/min",
+            self.attitude_drift.to_degrees() * 60.0
+        );
+        text
+    }
+
     /// The one JSON object `untether odometry eval --json` prints.
     pub fn to_json(&self) -> serde_json::Value {
         let keyed = |values: [f64; ESTIMATORS.len()]| {

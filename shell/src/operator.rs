@@ -22,6 +22,25 @@ pub enum Request {
     Refused(Refusal),
 }
 
+/// A status reply as the console prints it: the outcome, the behaviour, the loop's
+/// last second, the link, the battery, the robot's faults, and the pose.
+pub fn describe_status(status: &Status) -> String {
+    format!(
+        "{:?}: behaviour {:?}, loop {} Hz, jitter {} µs, overruns {}, link loss {:.1} %, battery {:.2} V, faults {:#x}, {}",
+        status.outcome,
+        status.behaviour,
+        status.loop_rate,
+        status.jitter,
+        status.overruns,
+        100.0 * status.link_loss,
+        status.battery_voltage,
+        status.faults.0,
+        status
+            .pose
+            .map_or("pose unknown".to_string(), |p| describe_pose(&p)),
+    )
+}
+
 /// A pose as the console prints it: position and its standard deviations, yaw,
 /// and the onboard time it holds for.
 pub fn describe_pose(pose: &BodyPose) -> String {

@@ -14,14 +14,11 @@ use crate::{Process, TruthRow, heading_change, read_truth};
 pub enum Onboard {
     /// The workspace's host build.
     Host,
-    /// The board's i586 build at this path, under `qemu-i386 -cpu pentium2`.
+    /// The board's i586 build at this path, under the emulator
+    /// `UNTETHER_BOARD_RUNNER` names with its arguments (`cargo xtask board-trial`
+    /// sets both: `qemu-i386 -cpu pentium2 -L /usr/i686-linux-gnu`).
     Board(PathBuf),
 }
-
-/// How the board's build is run: a Pentium II (the closest qemu has to the GX1 that
-/// runs no i686-only instruction of ours: the objdump gate checks), Debian's i386
-/// libraries.
-pub const QEMU_I386: [&str; 4] = ["-cpu", "pentium2", "-L", "/usr/i686-linux-gnu"];
 
 /// A file in the temporary folder, named for this test process.
 pub fn temp(name: &str) -> PathBuf {
@@ -110,8 +107,12 @@ impl Trial {
         match onboard {
             Onboard::Host => Process::start("untether", &all),
             Onboard::Board(binary) => {
-                let mut command = std::process::Command::new("qemu-i386");
-                command.args(QEMU_I386).arg(binary).args(&all);
+                let runner = std::env::var("UNTETHER_BOARD_RUNNER")
+                    .expect("UNTETHER_BOARD_RUNNER names the board's emulator and its arguments");
+                let mut words = runner.split_whitespace();
+                let mut command =
+                    std::process::Command::new(words.next().expect("an emulator to run"));
+                command.args(words).arg(binary).args(&all);
                 Process::spawn(command)
             }
         }
