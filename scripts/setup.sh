@@ -6,10 +6,14 @@
 #           valgrind (counts the board build's instructions per tick).
 #   Rust:   the toolchain rust-toolchain.toml pins, with rustfmt, clippy and the
 #           board's and the microcontrollers' targets.
+#   npm:    Foxglove's published message schemas (@foxglove/schemas, pinned), which
+#           the recording tests check our foxglove.* messages against; they are
+#           written as one JSON file to the cache folder below, outside the clone.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 packages=(make binutils gcc-i686-linux-gnu libc6-dev-i386-cross qemu-user qemu-system-arm valgrind)
+command -v npm >/dev/null 2>&1 || packages+=(nodejs npm)
 missing=()
 for p in "${packages[@]}"; do
     if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
@@ -47,3 +51,23 @@ for t in "${targets[@]}"; do
     fi
 done
 echo "setup: Rust $toolchain with rustfmt, clippy and ${targets[*]}"
+
+# Foxglove's JSON Schemas, one object keyed by schema name, for the recording tests.
+foxglove_version=2.1.0
+cache="${UNTETHER_CACHE:-${XDG_CACHE_HOME:-$HOME/.cache}/untether}"
+schemas="$cache/foxglove-schemas.json"
+if [ ! -s "$schemas" ] || [ "$(cat "$schemas.version" 2>/dev/null)" != "$foxglove_version" ]; then
+    echo "setup: fetching @foxglove/schemas@$foxglove_version (npm) into $cache"
+    mkdir -p "$cache/npm"
+    npm install --silent --no-audit --no-fund --prefix "$cache/npm" "@foxglove/schemas@$foxglove_version" >/dev/null
+    NODE_PATH="$cache/npm/node_modules" node -e '
+        const all = require("@foxglove/schemas/jsonschema");
+        const byName = {};
+        for (const s of Object.values(all)) byName[s.title] = s;
+        require("fs").writeFileSync(process.argv[1], JSON.stringify(byName));
+    ' "$schemas.tmp"
+    mv "$schemas.tmp" "$schemas"
+    echo "$foxglove_version" >"$schemas.version"
+fi
+echo "setup: Foxglove's schemas $foxglove_version in $schemas"
+

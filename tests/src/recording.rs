@@ -98,3 +98,41 @@ pub fn check(schema: &Value, value: &Value, at: &str) -> Result<(), String> {
         None => Ok(()),
     }
 }
+
+/// Foxglove's own JSON Schemas, by name (`foxglove.PoseInFrame`, ...), as
+/// `scripts/setup.sh` fetched them (`@foxglove/schemas`) into the cache folder:
+/// `$UNTETHER_CACHE`, else `$XDG_CACHE_HOME/untether`, else `~/.cache/untether`.
+pub fn foxglove_schemas() -> BTreeMap<String, Value> {
+    let cache = std::env::var_os("UNTETHER_CACHE")
+        .map(std::path::PathBuf::from)
+        .or_else(|| std::env::var_os("XDG_CACHE_HOME").map(|d| Path::new(&d).join("untether")))
+        .or_else(|| std::env::var_os("HOME").map(|d| Path::new(&d).join(".cache/untether")))
+        .expect("a cache folder (HOME is not set)");
+    let path = cache.join("foxglove-schemas.json");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| {
+        panic!(
+            "{}: {e}: Foxglove's schemas are fetched by scripts/setup.sh (make ci runs it)",
+            path.display()
+        )
+    });
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// Checks every `foxglove.*` message of `recording` against Foxglove's own schema of
+/// its name; returns the first problem, and how many were checked.
+pub fn check_foxglove(recording: &Recording) -> Result<usize, String> {
+    let official = foxglove_schemas();
+    let mut checked = 0;
+    for m in recording
+        .messages
+        .iter()
+        .filter(|m| m.schema_name.starts_with("foxglove."))
+    {
+        let schema = official
+            .get(&m.schema_name)
+            .ok_or_else(|| format!("{}: Foxglove has no schema {}", m.topic, m.schema_name))?;
+        check(schema, &m.value, &m.topic)?;
+        checked += 1;
+    }
+    Ok(checked)
+}

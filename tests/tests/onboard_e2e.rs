@@ -85,6 +85,9 @@ fn check_recording(trial: &Trial, steps: u64) {
     if let Err(why) = recording.check_schemas() {
         panic!("{why}");
     }
+    if let Err(why) = untether_tests::recording::check_foxglove(&recording) {
+        panic!("{why}");
+    }
     let (states, commands) = (counts["/robot/state"], counts["/robot/command"]);
     assert!(
         commands > 9000 && states + 100 > commands,

@@ -63,6 +63,57 @@ fn protocol_messages_conform_to_their_channels_schemas() {
     conforms(&LOG, &log);
 }
 
+/// What we write as `foxglove.*` also fits Foxglove's own published schema of that
+/// name (`@foxglove/schemas`), so Foxglove's panels read it.
+#[test]
+fn foxglove_messages_fit_foxglove_s_own_schemas() {
+    let official = untether_tests::recording::foxglove_schemas();
+    let fits = |name: &str, value: Value| {
+        let schema = official
+            .get(name)
+            .unwrap_or_else(|| panic!("Foxglove has no {name}"));
+        if let Err(why) = check(schema, &value, name) {
+            panic!("{why}");
+        }
+    };
+    let Message::Mocap(frame) = golden::EXAMPLES[3].message else {
+        unreachable!()
+    };
+    let transform = FrameTransform::from_mocap(&frame);
+    fits(
+        "foxglove.FrameTransform",
+        serde_json::to_value(&transform).unwrap(),
+    );
+    let pose = untether_recording::foxglove::PoseInFrame::in_world(
+        1_500_000,
+        untether_recording::foxglove::Pose::from_wxyz([1.0, 2.0, 0.15], [1.0, 0.0, 0.0, 0.0]),
+    );
+    fits("foxglove.PoseInFrame", serde_json::to_value(&pose).unwrap());
+    for level in 1..=5 {
+        let log = Log {
+            timestamp: Time::from_micros(1),
+            level,
+            message: "hello".into(),
+            name: "untether".into(),
+            file: "x.rs".into(),
+            line: 3,
+        };
+        fits("foxglove.Log", serde_json::to_value(&log).unwrap());
+    }
+    // Every foxglove.* channel either program registers is one Foxglove defines.
+    for channel in untether_recording::channels::ONBOARD
+        .iter()
+        .chain(&untether_recording::channels::HIL)
+        .filter(|c| c.schema_name.starts_with("foxglove."))
+    {
+        assert!(
+            official.contains_key(channel.schema_name),
+            "{}",
+            channel.topic
+        );
+    }
+}
+
 #[test]
 fn the_schemas_refuse_what_their_types_do_not_allow() {
     let schema = STATE.schema();
@@ -147,6 +198,9 @@ fn a_hil_run_records_every_channel_with_its_ground_truth() {
     if let Err(why) = recording.check_schemas() {
         panic!("{why}");
     }
+    let foxglove =
+        untether_tests::recording::check_foxglove(&recording).unwrap_or_else(|why| panic!("{why}"));
+    assert!(foxglove >= 400, "{foxglove} foxglove messages");
     assert_eq!(counts["/truth"], 200, "one truth per tick of 2 s");
     assert_eq!(counts["/truth/pose"], 200);
     assert_eq!(counts["/robot/state"], 200);
