@@ -122,16 +122,29 @@ pub fn foxglove_schemas() -> BTreeMap<String, Value> {
 /// its name; returns the first problem, and how many were checked.
 pub fn check_foxglove(recording: &Recording) -> Result<usize, String> {
     let official = foxglove_schemas();
+    let mut validators = BTreeMap::new();
     let mut checked = 0;
     for m in recording
         .messages
         .iter()
         .filter(|m| m.schema_name.starts_with("foxglove."))
     {
-        let schema = official
-            .get(&m.schema_name)
-            .ok_or_else(|| format!("{}: Foxglove has no schema {}", m.topic, m.schema_name))?;
-        check(schema, &m.value, &m.topic)?;
+        if !validators.contains_key(&m.schema_name) {
+            let schema = official
+                .get(&m.schema_name)
+                .ok_or_else(|| format!("{}: Foxglove has no schema {}", m.topic, m.schema_name))?;
+            let validator = jsonschema::validator_for(schema).map_err(|e| {
+                format!("{}: Foxglove's schema does not compile: {e}", m.schema_name)
+            })?;
+            validators.insert(m.schema_name.clone(), validator);
+        }
+        if let Some(e) = validators[&m.schema_name].iter_errors(&m.value).next() {
+            return Err(format!(
+                "{}: {e} at {} (Foxglove's schema)",
+                m.topic,
+                e.instance_path()
+            ));
+        }
         checked += 1;
     }
     Ok(checked)
