@@ -26,7 +26,8 @@ use untether_core::odometry::{self, FusedParams, Model, Odometry};
 use untether_core::protocol::{Message, Refusal, Status};
 use untether_core::{Isometry3, Real};
 use untether_recording::channels::{
-    self, COMMAND, CONTROLLER, LOG, MOCAP, MOCAP_TRANSFORM, ONBOARD, OPERATOR, STATE,
+    self, COMMAND, CONTROLLER, FUSED_ODOMETRY, LOG, MOCAP, MOCAP_TRANSFORM, ONBOARD, OPERATOR,
+    STATE,
 };
 pub use untether_recording::default_path;
 use untether_recording::foxglove::{FrameTransform, Log, Pose, PoseInFrame, Time};
@@ -230,15 +231,7 @@ fn write_queue(file: &mut RunFile, queue: &Receiver<Queued>, off_loop: OffLoop) 
                 at_ns,
                 entry: Some(entry),
             }) => {
-                match &entry {
-                    Entry::Tick(tick) => {
-                        if let Some(start) = tick.started {
-                            models = start_models(&off_loop, start);
-                        }
-                        write_tick(file, tick, &mut models)?;
-                    }
-                    Entry::Operator(_) | Entry::Log { .. } => write_entry(file, at_ns, &entry)?,
-                }
+                write_entry(file, at_ns, &entry, &off_loop, &mut models)?;
                 if at_ns.saturating_sub(last_flush_ns) >= 1_000_000_000 {
                     file.flush()?;
                     last_flush_ns = at_ns;
@@ -286,12 +279,11 @@ fn write_tick(
     tick: &TickRecord,
     models: &mut [(Channel<PoseInFrame>, Model)],
 ) -> io::Result<()> {
-    let fused = channels::odometry("fused").ok_or_else(|| io::Error::other("no fused channel"))?;
     for read in &tick.states {
         let e = &read.message;
         file.write(&STATE, read.unix_ns, &e.state)?;
         file.write(
-            &fused,
+            &FUSED_ODOMETRY,
             read.unix_ns,
             &world_pose(e.state.robot_time, &e.pose),
         )?;
@@ -331,9 +323,22 @@ fn write_tick(
     Ok(())
 }
 
-fn write_entry(file: &mut RunFile, at: u64, entry: &Entry) -> io::Result<()> {
+/// An entry's messages; a tick that started the estimate starts the off-loop
+/// estimators (`models`) at its pose.
+fn write_entry(
+    file: &mut RunFile,
+    at: u64,
+    entry: &Entry,
+    off_loop: &OffLoop,
+    models: &mut Vec<(Channel<PoseInFrame>, Model)>,
+) -> io::Result<()> {
     match entry {
-        Entry::Tick(_) => Ok(()),
+        Entry::Tick(tick) => {
+            if let Some(start) = tick.started {
+                *models = start_models(off_loop, start);
+            }
+            write_tick(file, tick, models)
+        }
         Entry::Operator(exchange) => {
             let Exchange {
                 from,

@@ -39,6 +39,9 @@ pub const ODOMETRY: [Channel<PoseInFrame>; ESTIMATORS.len()] = {
         pose("/odometry/fused"),
     ]
 };
+/// The live fused estimate's channel (the last of [`ODOMETRY`]).
+pub const FUSED_ODOMETRY: Channel<PoseInFrame> = ODOMETRY[ESTIMATORS.len() - 1];
+
 /// The HIL's true body pose, for Foxglove's 3-D panel.
 pub const TRUTH_POSE: Channel<PoseInFrame> = Channel::new("/truth/pose", "foxglove.PoseInFrame");
 /// The HIL's ground truth of each tick.
@@ -88,6 +91,7 @@ mod tests {
             assert_eq!(channel.topic, format!("/odometry/{name}"));
         }
         assert_eq!(odometry("fused").map(|c| c.topic), Some("/odometry/fused"));
+        assert_eq!(FUSED_ODOMETRY.topic, "/odometry/fused");
         assert!(odometry("nonsense").is_none());
     }
 

@@ -185,17 +185,9 @@ pub fn run(
                 sequence.walked(sample.cycle);
             }
         }
-        let pose = tick.estimation().newest().map(|e| e.body_pose());
         if let Some(server) = operator.as_deref_mut() {
             for a in asked {
-                let status = stats.status(
-                    a.request_id,
-                    a.outcome,
-                    tick.controller_state(),
-                    tick.newest_state(),
-                    link.counters(),
-                    pose,
-                );
+                let status = stats.status(a.request_id, a.outcome, &tick, link.counters());
                 server.reply(a.from, &status)?;
                 if let Some(r) = recorder.as_deref_mut() {
                     r.record(exchange(a.from, a.request, status));

@@ -9,11 +9,10 @@
 
 use std::time::Duration;
 
-use untether_core::protocol::{BehaviourKind, BodyPose, Faults, Outcome, State, Status};
+use untether_core::protocol::{BehaviourKind, BodyPose, Faults, Outcome, Status};
 
 use super::PERIOD;
 use super::schedule::{Schedule, Wake, micros};
-use crate::controller::Controller;
 use crate::link::LinkCounters;
 use crate::tick::Tick;
 
@@ -187,22 +186,21 @@ impl Stats {
         &self,
         request_id: u32,
         outcome: Outcome,
-        controller: &Controller,
-        state: Option<&State>,
+        tick: &Tick,
         link: LinkCounters,
-        pose: Option<BodyPose>,
     ) -> Status {
+        let state = tick.newest_state();
         Status {
             request_id,
             outcome,
-            behaviour: controller.behaviour(),
+            behaviour: tick.controller_state().behaviour(),
             loop_rate: self.last_window.ticks as f32,
             jitter: self.last_window.worst_jitter_us as f32,
             overruns: self.summary.overruns.min(u64::from(u32::MAX)) as u32,
             link_loss: self.last_window.loss(link) as f32,
             battery_voltage: state.map_or(0.0, |s| s.battery_voltage),
             faults: state.map_or(Faults::NONE, |s| s.faults),
-            pose,
+            pose: tick.estimation().newest().map(|e| e.body_pose()),
         }
     }
 }

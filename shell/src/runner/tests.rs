@@ -38,6 +38,17 @@ impl Source<State> for MockLink {
     }
 }
 
+/// A standing robot's link, and the commands it will have been sent.
+fn standing_robot() -> (MockLink, Arc<Mutex<Vec<Command>>>) {
+    let commands = Arc::new(Mutex::new(Vec::new()));
+    let link = MockLink {
+        state: standing_state(),
+        fresh: false,
+        commands: commands.clone(),
+    };
+    (link, commands)
+}
+
 fn standing_state() -> State {
     let Message::State(mut state) = golden::EXAMPLES[2].message else {
         unreachable!()
@@ -52,12 +63,7 @@ fn standing_state() -> State {
 /// and the run ends with a pose.
 #[test]
 fn a_run_without_a_recorder_estimates_every_state() {
-    let commands = Arc::new(Mutex::new(Vec::new()));
-    let mut link = MockLink {
-        state: standing_state(),
-        fresh: false,
-        commands: commands.clone(),
-    };
+    let (mut link, commands) = standing_robot();
     let poses = PoseHistory::default();
     let io = Io {
         pace: Pace::Stepped,
@@ -87,12 +93,7 @@ fn a_run_without_a_recorder_estimates_every_state() {
 
 #[test]
 fn an_operator_request_takes_effect_within_two_ticks() {
-    let commands = Arc::new(Mutex::new(Vec::new()));
-    let mut link = MockLink {
-        state: standing_state(),
-        fresh: false,
-        commands: commands.clone(),
-    };
+    let (mut link, commands) = standing_robot();
     let mut server = OperatorServer::bind("127.0.0.1:0".parse().unwrap()).unwrap();
     let to = server.local_addr().unwrap();
     let plan = [crate::plan::parse_step("stand", &Config::default()).unwrap()];

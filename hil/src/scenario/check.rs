@@ -1,0 +1,211 @@
+//! A scenario's ranges: every value checked, every problem reported under its key.
+
+use super::{Problem, Scenario};
+
+/// Collects range problems, each under its dotted key.
+struct Checker {
+    problems: Vec<(String, String)>,
+}
+
+impl Checker {
+    fn finite(&mut self, key: &str, values: &[f64]) -> bool {
+        if values.iter().all(|v| v.is_finite()) {
+            true
+        } else {
+            self.problems
+                .push((key.into(), format!("must be finite, got {values:?}")));
+            false
+        }
+    }
+
+    fn at_least(&mut self, key: &str, value: f64, min: f64) {
+        if self.finite(key, &[value]) && value < min {
+            self.problems
+                .push((key.into(), format!("must be ≥ {min}, got {value}")));
+        }
+    }
+
+    fn above(&mut self, key: &str, value: f64, min: f64) {
+        if self.finite(key, &[value]) && value <= min {
+            self.problems
+                .push((key.into(), format!("must be > {min}, got {value}")));
+        }
+    }
+
+    fn probability(&mut self, key: &str, value: f64) {
+        if self.finite(key, &[value]) && !(0.0..=1.0).contains(&value) {
+            self.problems
+                .push((key.into(), format!("must be in [0, 1], got {value}")));
+        }
+    }
+
+    fn positive_all(&mut self, key: &str, values: &[f64]) {
+        if self.finite(key, values) && values.iter().any(|v| *v <= 0.0) {
+            self.problems.push((
+                key.into(),
+                format!("every entry must be > 0, got {values:?}"),
+            ));
+        }
+    }
+}
+
+impl Scenario {
+    /// Every value outside its range.
+    pub fn validate(&self) -> Result<(), Vec<Problem>> {
+        let mut c = Checker {
+            problems: Vec::new(),
+        };
+        c.at_least("ground.friction", self.ground.friction, 0.0);
+        for (i, p) in self.patch.iter().enumerate() {
+            c.finite(&format!("patch[{i}].center"), &p.center);
+            c.positive_all(&format!("patch[{i}].size"), &p.size);
+            c.finite(&format!("patch[{i}].yaw"), &[p.yaw]);
+        }
+        for (i, l) in self.line.iter().enumerate() {
+            if l.points.len() < 2 {
+                c.problems.push((
+                    format!("line[{i}].points"),
+                    format!("needs at least 2 points, got {}", l.points.len()),
+                ));
+            }
+            for p in &l.points {
+                c.finite(&format!("line[{i}].points"), p);
+            }
+            c.above(&format!("line[{i}].width"), l.width, 0.0);
+        }
+        for (i, b) in self.boxes.iter().enumerate() {
+            c.finite(&format!("box[{i}].center"), &b.center);
+            c.positive_all(&format!("box[{i}].size"), &b.size);
+            c.finite(&format!("box[{i}].yaw"), &[b.yaw]);
+        }
+        if let Some(board) = &self.chessboard {
+            if board.inner_corners.iter().any(|&n| n < 2) {
+                c.problems.push((
+                    "chessboard.inner_corners".into(),
+                    format!("needs at least 2 × 2, got {:?}", board.inner_corners),
+                ));
+            }
+            c.above("chessboard.square", board.square, 0.0);
+            c.finite("chessboard.position", &board.position);
+            c.finite("chessboard.rpy", &board.rpy);
+            if board.body_id == self.mocap.robot_body_id {
+                c.problems.push((
+                    "chessboard.body_id".into(),
+                    format!("{} is the robot's mocap.robot_body_id", board.body_id),
+                ));
+            }
+        }
+        c.finite("robot.start", &self.robot.start);
+        c.finite("robot.yaw", &[self.robot.yaw]);
+        if c.finite("robot.joint_angles", &self.robot.joint_angles) {
+            let g = untether_core::kinematics::LITTLEDOG;
+            for (i, q) in self.robot.joint_angles.iter().enumerate() {
+                let limits = g.legs[i / 3].limits[i % 3];
+                if !limits.contains(*q) {
+                    c.problems.push((
+                        format!("robot.joint_angles[{i}]"),
+                        format!(
+                            "must be in [{}, {}] rad, got {q}",
+                            limits.lower, limits.upper
+                        ),
+                    ));
+                }
+            }
+        }
+        c.above("motors.torque_limit", self.motors.torque_limit, 0.0);
+        c.at_least("motors.armature", self.motors.armature, 0.0);
+        let s = &self.sensors;
+        c.above(
+            "sensors.encoder.resolution_deg",
+            s.encoder.resolution_deg,
+            0.0,
+        );
+        let [lo, hi] = s.encoder.backlash_deg;
+        if c.finite("sensors.encoder.backlash_deg", &[lo, hi]) && !(0.0 <= lo && lo <= hi) {
+            c.problems.push((
+                "sensors.encoder.backlash_deg".into(),
+                format!("must be [low, high] with 0 ≤ low ≤ high, got [{lo}, {hi}]"),
+            ));
+        }
+        c.probability(
+            "sensors.encoder.missed_count_rate",
+            s.encoder.missed_count_rate,
+        );
+        c.at_least("sensors.gyro.noise", s.gyro.noise, 0.0);
+        c.at_least("sensors.gyro.bias", s.gyro.bias, 0.0);
+        c.at_least("sensors.gyro.random_walk", s.gyro.random_walk, 0.0);
+        c.at_least("sensors.accelerometer.noise", s.accelerometer.noise, 0.0);
+        c.at_least("sensors.accelerometer.bias", s.accelerometer.bias, 0.0);
+        c.at_least(
+            "sensors.attitude.yaw_drift_deg_per_min",
+            s.attitude.yaw_drift_deg_per_min,
+            0.0,
+        );
+        c.at_least(
+            "sensors.attitude.tilt_noise_deg",
+            s.attitude.tilt_noise_deg,
+            0.0,
+        );
+        c.at_least(
+            "sensors.foot_force.noise_fraction_of_weight",
+            s.foot_force.noise_fraction_of_weight,
+            0.0,
+        );
+        c.at_least(
+            "sensors.foot_force.drift_n_per_min",
+            s.foot_force.drift_n_per_min,
+            0.0,
+        );
+        c.above("sensors.ir.max_range", s.ir.max_range, 0.0);
+        c.at_least("sensors.ir.noise", s.ir.noise, 0.0);
+        let b = &s.battery;
+        c.above("sensors.battery.empty_voltage", b.empty_voltage, 0.0);
+        if c.finite("sensors.battery.full_voltage", &[b.full_voltage])
+            && b.full_voltage <= b.empty_voltage
+        {
+            c.problems.push((
+                "sensors.battery.full_voltage".into(),
+                format!(
+                    "must be > sensors.battery.empty_voltage ({}), got {}",
+                    b.empty_voltage, b.full_voltage
+                ),
+            ));
+        }
+        c.above("sensors.battery.capacity_wh", b.capacity_wh, 0.0);
+        c.at_least("sensors.battery.idle_power_w", b.idle_power_w, 0.0);
+        c.above("link.watchdog_ms", self.link.watchdog_ms, 0.0);
+        for (name, f) in [
+            ("link.to_robot", &self.link.to_robot),
+            ("link.from_robot", &self.link.from_robot),
+        ] {
+            c.probability(&format!("{name}.loss"), f.loss);
+            c.at_least(&format!("{name}.delay_ms"), f.delay_ms, 0.0);
+            c.at_least(&format!("{name}.jitter_ms"), f.jitter_ms, 0.0);
+            c.probability(&format!("{name}.duplicate"), f.duplicate);
+            c.probability(&format!("{name}.reorder"), f.reorder);
+            c.probability(&format!("{name}.corrupt"), f.corrupt);
+        }
+        c.above("mocap.rate_hz", self.mocap.rate_hz, 0.0);
+        if self.mocap.rate_hz.is_finite() && self.mocap.rate_hz > 1000.0 {
+            c.problems.push((
+                "mocap.rate_hz".into(),
+                format!(
+                    "must be ≤ 1000 (the physics rate), got {}",
+                    self.mocap.rate_hz
+                ),
+            ));
+        }
+        c.at_least("mocap.position_noise", self.mocap.position_noise, 0.0);
+        c.at_least("mocap.angle_noise_deg", self.mocap.angle_noise_deg, 0.0);
+        c.probability("mocap.dropout", self.mocap.dropout);
+        if c.problems.is_empty() {
+            Ok(())
+        } else {
+            Err(c
+                .problems
+                .into_iter()
+                .map(|(key, problem)| Problem { key, problem })
+                .collect())
+        }
+    }
+}

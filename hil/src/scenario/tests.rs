@@ -1,0 +1,96 @@
+//! Scenario files refused by key, and the shipped ones and the documented defaults.
+
+mod errors {
+    use super::super::*;
+
+    fn refused(text: &str) -> String {
+        Scenario::parse(text, "test.toml").unwrap_err().to_string()
+    }
+
+    #[test]
+    fn an_empty_scenario_is_the_default() {
+        assert_eq!(Scenario::parse("", "empty").unwrap(), Scenario::default());
+    }
+
+    #[test]
+    fn unknown_keys_and_wrong_types_are_named() {
+        let e = refused("[ground]\nfrction = 0.3\n");
+        assert!(e.contains("frction"), "{e}");
+        let e = refused("[sensors.gyro]\nnoise = \"loud\"\n");
+        assert!(e.contains("noise") && e.contains("line 2"), "{e}");
+        let e = refused("[[box]]\ncenter = [1.0, 0.0]\n");
+        assert!(e.contains("size"), "{e}");
+    }
+
+    #[test]
+    fn values_out_of_range_are_named_with_the_range() {
+        let e = refused("[ground]\nfriction = -0.1\n");
+        assert_eq!(
+            e,
+            "scenario test.toml: ground.friction: must be ≥ 0, got -0.1"
+        );
+        let e = refused("[link.from_robot]\nloss = 1.5\n");
+        assert!(e.contains("link.from_robot.loss: must be in [0, 1]"), "{e}");
+        let e = refused("[[box]]\ncenter = [1.0, 0.0]\nsize = [0.1, 0.0, 0.1]\n");
+        assert!(e.contains("box[0].size"), "{e}");
+        let e = refused(
+            "[robot]\njoint_angles = [0, 0.6, -1.2, 0, 0.6, -1.2, 0, -0.6, 1.2, 0, -0.6, 9.0]\n",
+        );
+        assert!(
+            e.contains("robot.joint_angles[11]: must be in [-1, 3.1] rad"),
+            "{e}"
+        );
+        let e = refused("[sensors.encoder]\nbacklash_deg = [3.0, 1.0]\n");
+        assert!(e.contains("sensors.encoder.backlash_deg"), "{e}");
+    }
+
+    #[test]
+    fn every_problem_is_reported_at_once() {
+        let e = refused(
+            "[ground]\nfriction = -0.1\n[link.from_robot]\nloss = 1.5\n[mocap]\ndropout = 2.0\n",
+        );
+        assert!(
+            e.starts_with(
+                "scenario test.toml: 3 problems: ground.friction: must be ≥ 0, got -0.1; "
+            ),
+            "{e}"
+        );
+        assert!(e.contains("link.from_robot.loss: must be in [0, 1]"), "{e}");
+        assert!(e.contains("mocap.dropout"), "{e}");
+    }
+}
+
+mod shipped {
+    use super::super::*;
+
+    #[test]
+    fn the_documented_defaults_are_the_defaults() {
+        let doc = include_str!("../../../docs/scenarios.md");
+        let start = doc
+            .find("<!-- scenario: defaults -->\n```toml\n")
+            .expect("marker");
+        let body = &doc[start..];
+        let body = &body[body.find("```toml\n").unwrap_or(0) + 8..];
+        let text = &body[..body.find("```").expect("closing fence")];
+        assert_eq!(
+            Scenario::parse(text, "docs/scenarios.md").unwrap(),
+            Scenario::default()
+        );
+    }
+
+    #[test]
+    fn every_shipped_scenario_loads() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+        let mut names = Vec::new();
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            let s = Scenario::load(&path).unwrap_or_else(|e| panic!("{e}"));
+            names.push(s.name);
+        }
+        names.sort();
+        assert_eq!(
+            names,
+            ["backlash-3deg", "boxes", "flat", "low-friction", "patches"]
+        );
+    }
+}
