@@ -14,7 +14,9 @@
 //!   the limp-safe crouch (targets blended from where the joints are to
 //!   [`CROUCH_ANGLES`] over [`CROUCH_SECONDS`], then held with soft gains). A later
 //!   valid command takes control again.
-//! - An emergency stop crouches likewise and latches until a new session's Hello.
+//! - An emergency stop crouches likewise and latches until a deliberate release
+//!   (a `Release` from the peer that commands the robot): commands are taken but not
+//!   obeyed meanwhile.
 
 use untether_core::kinematics::RobotGeometry;
 use untether_core::protocol::{Command, Faults, JOINTS};
@@ -179,9 +181,15 @@ impl LowLevel {
         self.start_crouch(now, q);
     }
 
-    /// A new session began (a Hello from the onboard computer): release an estop.
-    pub fn new_session(&mut self) {
+    /// A deliberate release: the latched estop ends; the crouch holds until the
+    /// next valid command.
+    pub fn release(&mut self) {
         self.estop = false;
+    }
+
+    /// Whether an estop is latched.
+    pub fn estopped(&self) -> bool {
+        self.estop
     }
 
     fn start_crouch(&mut self, now: f64, q: [f64; 12]) {
@@ -355,14 +363,14 @@ mod tests {
     }
 
     #[test]
-    fn an_estop_latches_until_a_new_session() {
+    fn an_estop_latches_until_a_release() {
         let start = STAND.map(f64::from);
         let mut ll = LowLevel::new(LITTLEDOG, 1.5, 0.1, start);
         ll.estop(1.0, start);
         ll.command(&command(STAND), 1.5).unwrap();
         assert!(matches!(ll.mode(), Mode::Crouching { .. }));
         assert!(ll.faults().contains(Faults::ESTOP));
-        ll.new_session();
+        ll.release();
         ll.command(&command(STAND), 2.0).unwrap();
         assert_eq!(ll.mode(), Mode::Commanded);
     }

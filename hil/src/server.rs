@@ -1,16 +1,22 @@
 //! The HIL on the network: the robot link and the motion-capture stream over UDP.
 //!
 //! - **Robot link.** The HIL listens on its robot port. The onboard computer sends a
-//!   `Hello`; the HIL answers with its own and from then on sends every 10 ms state
-//!   to the address the Hello came from. Commands are applied when they arrive (the
-//!   low-level computer checks them, runs the watchdog and the PD loops); a command
-//!   whose sequence number is not above the last one applied in the session is a
-//!   duplicate or arrived out of order and is dropped, counted. Datagrams that do not
-//!   decode are dropped and counted by their error; nothing on the link panics the HIL.
+//!   `Hello`; the HIL answers with its own and, if the Hello's `protocol_version` is
+//!   its own, from then on sends every 10 ms state to the address the Hello came
+//!   from (of another version, the answer lets the peer name both versions, and
+//!   nothing more follows). One peer commands the robot at a time: a Hello from
+//!   another address is refused while the peer is heard from within [`PEER_TIMEOUT`].
+//!   Commands are applied when they arrive (the low-level computer checks them, runs
+//!   the watchdog and the PD loops); a command whose sequence number is not above the
+//!   last one applied in the session is a duplicate or arrived out of order and is
+//!   dropped, counted. An `Estop` is taken from anyone; its `Release` only from the
+//!   peer. Datagrams that do not decode are dropped and counted by the reason
+//!   docs/protocol.md names; nothing on the link panics the HIL.
 //! - **Faults.** Every datagram in either direction passes a seeded
 //!   [`FaultInjector`] (scenario `[link.to_robot]`, `[link.from_robot]`).
 //! - **Motion capture.** The HIL listens on its mocap port; any datagram there (a
-//!   Hello, say) subscribes its sender to the 120 Hz stream of `MocapFrame`s.
+//!   Hello, say) subscribes its sender to the 120 Hz stream of `MocapFrame`s, up to
+//!   [`MAX_SUBSCRIBERS`] of them; more are refused and counted.
 //! - **Clocks.** In [`Pace::Realtime`] a tick is 10 ms of wall time. In
 //!   [`Pace::Lockstep`] simulated time advances only as the onboard computer keeps up:
 //!   after each state the HIL waits for the next command (or for
@@ -23,7 +29,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use untether_core::protocol::{self, Command, Error as WireError, MAX_FRAME, Message};
+use untether_core::protocol::{self, Command, MAX_FRAME, Message, Refused, VERSION};
 
 use crate::faults::{FaultCounters, FaultInjector};
 use crate::record::Recorder;
@@ -42,21 +48,28 @@ pub enum Pace {
 /// In lock-step, how long the HIL waits for a command before it advances anyway.
 pub const LOCKSTEP_WAIT: Duration = Duration::from_millis(200);
 
+/// How long the commanding peer may be silent before another may say Hello, µs of
+/// the link clock.
+pub const PEER_TIMEOUT: u64 = 1_000_000;
+
+/// The most motion-capture subscribers served at once.
+pub const MAX_SUBSCRIBERS: usize = 8;
+
 /// What the link saw, counted.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct LinkCounters {
     /// Datagrams received on the robot port (after faults).
     pub received: u64,
-    /// Dropped: not a frame (truncated, bad magic, bad CRC, oversized, trailing bytes).
-    pub bad_frames: u64,
-    /// Dropped: a frame of another protocol version.
-    pub wrong_version: u64,
-    /// Dropped: an unknown or authenticated kind.
-    pub unknown_kind: u64,
-    /// Dropped: a payload that does not decode, or holds NaN.
-    pub bad_payload: u64,
-    /// Dropped: a valid message the robot does not take (a status query, say).
+    /// Dropped, by the reason docs/protocol.md names.
+    pub refused: Refused,
+    /// Dropped: a valid message the robot does not take (a status query, a command
+    /// or release from a peer that does not command the robot).
     pub unexpected: u64,
+    /// Hellos refused: of another protocol version, or from a second peer while the
+    /// first is heard from.
+    pub hellos_refused: u64,
+    /// Motion-capture subscriptions refused (the list is full).
+    pub subscribers_refused: u64,
     /// Dropped: a command with a sequence number not above the last applied.
     pub stale_commands: u64,
     /// Hellos answered.
@@ -67,6 +80,8 @@ pub struct LinkCounters {
     pub commands_rejected: u64,
     /// Emergency stops taken.
     pub estops: u64,
+    /// Emergency stops released.
+    pub releases: u64,
     /// States offered to the link.
     pub states_sent: u64,
     /// Motion-capture frames sent (per subscriber).
@@ -113,6 +128,8 @@ pub struct Server {
     robot: UdpSocket,
     mocap: UdpSocket,
     peer: Option<SocketAddr>,
+    /// When the peer was last heard from, µs of the link clock.
+    peer_heard: u64,
     subscribers: Vec<SocketAddr>,
     to_robot: FaultInjector<SocketAddr>,
     from_robot: FaultInjector<SocketAddr>,
@@ -141,6 +158,7 @@ impl Server {
             robot,
             mocap,
             peer: None,
+            peer_heard: 0,
             subscribers: Vec::new(),
             to_robot: FaultInjector::new(&faults.to_robot, config.seed, "link.to_robot"),
             from_robot: FaultInjector::new(&faults.from_robot, config.seed, "link.from_robot"),
@@ -320,8 +338,13 @@ impl Server {
     fn accept_subscribers(&mut self) {
         let mut buffer = [0u8; 64];
         while let Ok((_, from)) = self.mocap.recv_from(&mut buffer) {
-            if !self.subscribers.contains(&from) {
+            if self.subscribers.contains(&from) {
+                continue;
+            }
+            if self.subscribers.len() < MAX_SUBSCRIBERS {
                 self.subscribers.push(from);
+            } else {
+                self.counters.subscribers_refused += 1;
             }
         }
     }
@@ -344,28 +367,39 @@ impl Server {
         let message = match protocol::decode(datagram) {
             Ok(m) => m,
             Err(e) => {
-                let counter = match e {
-                    WireError::UnsupportedVersion => &mut self.counters.wrong_version,
-                    WireError::UnknownKind | WireError::Unauthenticated => {
-                        &mut self.counters.unknown_kind
-                    }
-                    WireError::BadPayload
-                    | WireError::PayloadTrailingBytes
-                    | WireError::NonFinite => &mut self.counters.bad_payload,
-                    _ => &mut self.counters.bad_frames,
-                };
-                *counter += 1;
+                self.counters.refused.count(e);
                 return Ok(());
             }
         };
+        let now = self.link_now(started);
+        let from_peer = self.peer == Some(from);
+        if from_peer {
+            self.peer_heard = now;
+        }
         match &message {
-            Message::Hello(_) => {
+            Message::Hello(h) => {
+                let other_peer_active = !from_peer
+                    && self.peer.is_some()
+                    && now.saturating_sub(self.peer_heard) < PEER_TIMEOUT;
+                if other_peer_active {
+                    self.counters.hellos_refused += 1;
+                    return Ok(());
+                }
+                if h.protocol_version != VERSION {
+                    // Answered, so the peer can name both versions; nothing follows.
+                    self.counters.hellos_refused += 1;
+                    if let Reception::Answer(hello) = self.sim.receive(&message) {
+                        self.answer(hello, from, started);
+                    }
+                    return Ok(());
+                }
                 self.peer = Some(from);
+                self.peer_heard = now;
                 self.last_sequence = None;
                 self.counters.hellos += 1;
             }
             Message::Command(c) => {
-                if self.peer != Some(from) {
+                if !from_peer {
                     // Only the peer that said Hello commands the robot.
                     self.counters.unexpected += 1;
                     return Ok(());
@@ -376,7 +410,9 @@ impl Server {
                 }
                 self.last_sequence = Some(c.sequence);
             }
+            // Anyone may stop the robot; only the peer may release it.
             Message::Estop(_) => {}
+            Message::Release(_) if from_peer => {}
             _ => {
                 self.counters.unexpected += 1;
                 return Ok(());
@@ -387,19 +423,22 @@ impl Server {
             self.applied.push((self.sim.time_us(), *c));
         }
         match reception {
-            Reception::Answer(hello) => {
-                let mut buffer = [0u8; MAX_FRAME];
-                if let Ok(frame) = protocol::encode(&Message::Hello(hello), &mut buffer) {
-                    let now = self.link_now(started);
-                    self.from_robot.send(now, frame, from);
-                }
-            }
+            Reception::Answer(hello) => self.answer(hello, from, started),
             Reception::Accepted => self.counters.commands_accepted += 1,
             Reception::Rejected(_) => self.counters.commands_rejected += 1,
             Reception::Stopped => self.counters.estops += 1,
+            Reception::Released => self.counters.releases += 1,
             Reception::Ignored => self.counters.unexpected += 1,
         }
         Ok(())
+    }
+
+    fn answer(&mut self, hello: untether_core::protocol::Hello, to: SocketAddr, started: Instant) {
+        let mut buffer = [0u8; MAX_FRAME];
+        if let Ok(frame) = protocol::encode(&Message::Hello(hello), &mut buffer) {
+            let now = self.link_now(started);
+            self.from_robot.send(now, frame, to);
+        }
     }
 
     /// Sends the tick's state (through the faults) and its motion-capture frames.

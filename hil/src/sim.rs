@@ -70,8 +70,17 @@ pub enum Reception {
     Rejected(Rejection),
     /// An emergency stop was taken.
     Stopped,
+    /// A latched emergency stop was released.
+    Released,
     /// Not a message for the robot: ignored.
     Ignored,
+}
+
+/// A session number drawn at random at start (not from the seed: a restarted HIL
+/// with the same seed is a new session, and its peer must see that).
+fn random_session() -> u32 {
+    use std::hash::{BuildHasher, RandomState};
+    RandomState::new().hash_one(std::time::SystemTime::now()) as u32
 }
 
 /// The emulated robot and its world.
@@ -122,7 +131,6 @@ impl Simulation {
         let sensors = SensorSuite::new(&scenario.sensors, seed, model.total_mass() * GRAVITY);
         let mut clock = Rng::stream(seed, "robot.clock");
         let clock_offset_us = 1_000_000 + (clock.next_u64() % 1_000_000_000);
-        let session = clock.next_u64() as u32;
         let mut tracked = Vec::new();
         if let Some(board) = &scenario.chessboard {
             let [roll, pitch, yaw] = board.rpy;
@@ -140,7 +148,7 @@ impl Simulation {
             sensors,
             mocap: MocapEmulator::new(&scenario.mocap, seed),
             clock_offset_us,
-            session,
+            session: random_session(),
             state_sequence: 0,
             tracked,
         }
@@ -159,14 +167,11 @@ impl Simulation {
     pub fn receive(&mut self, message: &Message) -> Reception {
         let now = self.now();
         match message {
-            Message::Hello(_) => {
-                self.lowlevel.new_session();
-                Reception::Answer(Hello {
-                    protocol_version: VERSION,
-                    peer: Peer::Robot,
-                    session: self.session,
-                })
-            }
+            Message::Hello(_) => Reception::Answer(Hello {
+                protocol_version: VERSION,
+                peer: Peer::Robot,
+                session: self.session,
+            }),
             Message::Command(command) => match self.lowlevel.command(command, now) {
                 Ok(()) => Reception::Accepted,
                 Err(why) => Reception::Rejected(why),
@@ -174,6 +179,10 @@ impl Simulation {
             Message::Estop(_) => {
                 self.lowlevel.estop(now, self.physics.joint_angles());
                 Reception::Stopped
+            }
+            Message::Release(_) => {
+                self.lowlevel.release();
+                Reception::Released
             }
             _ => Reception::Ignored,
         }

@@ -78,12 +78,13 @@ fn walking_ticks(ticks: u64, models: &mut [Model]) -> f64 {
             read_at: Instant::from_micros(state.robot_time),
             unix_ns: 0,
         };
-        if let Some(control) = tick.run(&mut record, &[read]) {
-            state.command_echo = control.report.command.sequence;
+        if let Some(control) = tick.run(&mut record, &[read])
+            && let Some(command) = &control.report.command
+        {
+            state.command_echo = command.sequence;
             if k < warm_up {
                 continue;
             }
-            let command = &control.report.command;
             checksum += command.targets.iter().map(|&t| f64::from(t)).sum::<f64>();
             checksum += record
                 .states

@@ -5,10 +5,13 @@
 use std::path::Path;
 
 use serde::Deserialize;
-use untether_core::gait::{GaitField, GaitParams};
+use untether_core::Vector3;
+use untether_core::gait::{Gait as UntetherGait, GaitField, GaitKind, GaitParams, exercise};
+use untether_core::kinematics::{LITTLEDOG, Leg};
 use untether_core::odometry::{ESTIMATORS, FusedParams};
 use untether_core::protocol::PdGains;
 use untether_core::safety::SafetyLimits;
+use untether_core::time::Instant;
 
 /// Why a configuration was refused.
 #[derive(Debug, thiserror::Error)]
@@ -42,6 +45,24 @@ pub enum ConfigError {
         high: f64,
         /// What was there.
         value: f64,
+    },
+    /// Two values that each lie in range but cannot hold together: the robot could
+    /// not do what the configuration asks of it (a stop slower than the speed check
+    /// allows, say).
+    #[error("configuration {origin}: {key} = {value} contradicts {other} = {other_value}: {why}")]
+    Contradiction {
+        /// The file.
+        origin: String,
+        /// The dotted key.
+        key: String,
+        /// Its value.
+        value: f64,
+        /// The key it contradicts.
+        other: String,
+        /// That key's value.
+        other_value: f64,
+        /// What would go wrong.
+        why: String,
     },
     /// A name that is not one of the allowed ones.
     #[error("configuration {origin}: {key}: {value:?} is not one of {allowed}")]
@@ -469,6 +490,7 @@ impl Config {
             low,
             high,
         )?;
+        self.consistent(origin)?;
         let recordable = Odometry::RECORDABLE;
         if let Some(name) = self
             .odometry
@@ -486,6 +508,70 @@ impl Config {
         Ok(())
     }
 
+    /// Values that lie in range but contradict each other: the stop must pass the
+    /// speed check it is held to, and so must every behaviour at its configured
+    /// parameters (a configuration under which the robot cannot walk or stop is
+    /// refused at load, not discovered on the robot).
+    fn consistent(&self, origin: &str) -> Result<(), ConfigError> {
+        let max = self.safety.max_joint_velocity;
+        let contradiction = |key: &str, value: f64, why: String| ConfigError::Contradiction {
+            origin: origin.into(),
+            key: key.into(),
+            value,
+            other: "safety.max_joint_velocity".into(),
+            other_value: max,
+            why,
+        };
+        if self.safety.stop_joint_velocity > max {
+            return Err(contradiction(
+                "safety.stop_joint_velocity",
+                self.safety.stop_joint_velocity,
+                "a stop moves joints at stop_joint_velocity, which the speed check would refuse every tick".into(),
+            ));
+        }
+        for (name, gait, kind) in [
+            ("crawl", &self.crawl, GaitKind::Crawl),
+            ("trot", &self.trot, GaitKind::Trot),
+        ] {
+            let peak = gait_peak_speed(kind, gait.params(0.0));
+            if peak > max {
+                return Err(contradiction(
+                    &format!("{name}.period"),
+                    gait.period,
+                    format!("the {name} at its configured step moves a joint at {peak:.2} rad/s"),
+                ));
+            }
+        }
+        let stand = Leg::ALL.map(|l| {
+            UntetherGait::new(
+                GaitKind::Crawl,
+                self.crawl.params(0.0),
+                LITTLEDOG,
+                Instant::ZERO,
+            )
+            .map_or(Vector3::zeros(), |g| g.home(l))
+        });
+        for (name, e, feet) in [
+            ("sway", &self.sway, exercise::sway as Exercising),
+            ("wiggle", &self.wiggle, exercise::wiggle as Exercising),
+        ] {
+            let peak = peak_speed(e.period, |t| {
+                let feet = feet(&stand, t, e.amplitude, e.period);
+                joints(&feet)
+            });
+            if peak > max {
+                return Err(contradiction(
+                    &format!("{name}.period"),
+                    e.period,
+                    format!(
+                        "the {name} at its configured amplitude moves a joint at {peak:.2} rad/s"
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// The safety limits as the core takes them.
     pub fn safety_limits(&self) -> SafetyLimits {
         SafetyLimits {
@@ -494,6 +580,49 @@ impl Config {
             stop_joint_velocity: self.safety.stop_joint_velocity,
         }
     }
+}
+
+/// An exercise's feet at `t`: [`exercise::sway`], [`exercise::wiggle`].
+type Exercising = fn(&[Vector3; 4], f64, f64, f64) -> [Vector3; 4];
+
+/// LittleDog's joint angles for body-frame feet, if every foot is reachable.
+fn joints(feet: &[Vector3; 4]) -> Option<[f64; 12]> {
+    let mut q = [0.0; 12];
+    for leg in Leg::ALL {
+        let a = LITTLEDOG.leg(leg).inverse(feet[leg.index()]).ok()?;
+        q[leg.index() * 3..leg.index() * 3 + 3].copy_from_slice(&a);
+    }
+    Some(q)
+}
+
+/// The fastest any joint moves over one `period` of `posture`, sampled at the
+/// control rate (as the speed check sees it), rad/s; an unreachable posture counts
+/// as no motion (the behaviour's own check refuses it).
+fn peak_speed(period: f64, mut posture: impl FnMut(f64) -> Option<[f64; 12]>) -> f64 {
+    const DT: f64 = 0.01;
+    let mut peak: f64 = 0.0;
+    let mut previous = posture(0.0);
+    for k in 1..=(period / DT).ceil() as usize {
+        let now = posture(k as f64 * DT);
+        if let (Some(a), Some(b)) = (previous, now) {
+            for (x, y) in a.iter().zip(&b) {
+                peak = peak.max((y - x).abs() / DT);
+            }
+        }
+        previous = now;
+    }
+    peak
+}
+
+/// The fastest a joint moves over a gait's second cycle (past its start).
+fn gait_peak_speed(kind: GaitKind, params: GaitParams) -> f64 {
+    let Ok(mut gait) = UntetherGait::new(kind, params, LITTLEDOG, Instant::ZERO) else {
+        return 0.0;
+    };
+    peak_speed(params.period, |t| {
+        let at = Instant::from_micros(((params.period + t) * 1e6) as i64 as u64);
+        gait.joint_targets(at).ok().map(|(q, _)| q)
+    })
 }
 
 #[cfg(test)]
@@ -523,6 +652,31 @@ mod tests {
         );
         let e = refusal("[safety]\nfal_tilt = 1\n");
         assert!(e.contains("fal_tilt"), "{e}");
+    }
+
+    #[test]
+    fn values_that_contradict_each_other_are_refused_naming_both_keys() {
+        let e = refusal("[safety]\nmax_joint_velocity = 0.1\nstop_joint_velocity = 10\n");
+        assert!(
+            e.starts_with("configuration t.toml: safety.stop_joint_velocity = 10 contradicts safety.max_joint_velocity = 0.1"),
+            "{e}"
+        );
+        // A speed limit the configured walk cannot keep.
+        let e = refusal("[safety]\nmax_joint_velocity = 1\nstop_joint_velocity = 1\n");
+        assert!(
+            e.contains("crawl.period = ")
+                && e.contains("contradicts safety.max_joint_velocity = 1"),
+            "{e}"
+        );
+        // The defaults hold together, with room.
+        let c = Config::default();
+        let crawl = gait_peak_speed(GaitKind::Crawl, c.crawl.params(0.0));
+        let trot = gait_peak_speed(GaitKind::Trot, c.trot.params(0.0));
+        assert!(
+            crawl > 0.5 && crawl < c.safety.max_joint_velocity,
+            "{crawl}"
+        );
+        assert!(trot > 0.5 && trot < c.safety.max_joint_velocity, "{trot}");
     }
 
     #[test]

@@ -1,28 +1,54 @@
 //! The behaviours and the decision of what to command each tick.
 //!
 //! [`Controller`] is the onboard computer's logic without its sockets or clock: the
-//! 100 Hz loop hands it each tick's time and the newest robot state, and operator
-//! requests as they come; it answers with the command to send. Every behaviour
-//! starts by blending from the joint targets in force (or the measured joints) to its
-//! first posture no faster than the stop velocity, so a switch never jerks the legs.
-//! Every outgoing command passes the core's safety check; a command that fails is not
-//! sent, is reported, and the robot stops. A detected fall stops the robot too, and
-//! only `stop` or `crouch` is accepted until the fall is cleared.
+//! 100 Hz loop hands it each tick's time and the robot state read in that tick (if
+//! one was), and operator requests as they come; it answers with the command to send,
+//! if any. What it guarantees:
+//!
+//! - **Nothing is commanded before a posture is measured.** A behaviour requested
+//!   before the first robot state waits for it; every behaviour blends from the
+//!   joint targets in force, or the measured joints when none are, to its first
+//!   posture no faster than the stop velocity.
+//! - **Every command passes the core's safety check**, the first one included
+//!   (against the measured posture a period before). A refused command never leaves
+//!   the computer: the last good command is held, or, when none was sent, nothing
+//!   is; the refusal is reported and the robot stops.
+//! - **A stale robot state is noticed**: with no fresh state for [`STATE_HOLD`] the
+//!   behaviour stops advancing and the last command is held; for [`STATE_STOP`], the
+//!   robot is sent to the crouch. Fresh states within that time resume the behaviour
+//!   with a new blend. No behaviour but `stop` and `crouch` starts while the state is
+//!   stale.
+//! - **The robot's faults are obeyed**: a latched estop ends commanding until an
+//!   operator's release; a command the robot rejected stops the robot; the robot's
+//!   own crouch (its watchdog) is followed from the measured joints; a low battery
+//!   lets a walk finish its cycle, then crouches, and refuses walks.
+//! - **A fall stops the robot** and latches; only `stop` and `crouch` are taken until
+//!   an operator's release clears it, which it does only once the robot is upright.
+//!
+//! Whenever the controller switches behaviour by itself it says why ([`Event`]).
 
 use untether_core::gait::{Gait, GaitKind, GaitSample, exercise};
 use untether_core::kinematics::{LITTLEDOG, Leg, RobotGeometry};
 use untether_core::protocol::{
-    Behaviour, BehaviourKind, Command, Exercise, Gait as WireGait, Outcome, PdGains, Refusal,
-    State, Walk,
+    Behaviour, BehaviourKind, Command, Exercise, Faults, Gait as WireGait, Outcome, PdGains,
+    Refusal, State, Walk,
 };
-use untether_core::safety::{CROUCH, FallDetector, SafetyLimits, Violation, check_targets};
-use untether_core::time::Instant;
+use untether_core::safety::{CROUCH, FallDetector, SafetyLimits, Violation, check_targets, tilt};
+use untether_core::time::{Duration, Instant};
 use untether_core::{Real, Vector3};
 
 use crate::config::Config;
 
 /// Samples a tilt must persist for before a fall is declared (50 ms).
 const FALL_CONFIRM_TICKS: u32 = 5;
+
+/// The control period the first command is checked over, s.
+const PERIOD_S: Real = 0.01;
+
+/// With no fresh robot state for this long, the behaviour holds its last command.
+pub const STATE_HOLD: Duration = Duration::from_millis(50);
+/// With no fresh robot state for this long, the robot is sent to the crouch.
+pub const STATE_STOP: Duration = Duration::from_millis(250);
 
 #[derive(Clone, Debug)]
 enum Running {
@@ -37,6 +63,20 @@ enum Running {
     Wiggle(Exercise),
     Crouch,
     Stop,
+}
+
+impl Running {
+    /// The request that starts this behaviour again.
+    fn behaviour(&self) -> Behaviour {
+        match self {
+            Running::Stand => Behaviour::Stand,
+            Running::Walk { request, .. } => Behaviour::Walk(*request),
+            Running::Sway(e) => Behaviour::Sway(*e),
+            Running::Wiggle(e) => Behaviour::Wiggle(*e),
+            Running::Crouch => Behaviour::Crouch,
+            Running::Stop => Behaviour::Stop,
+        }
+    }
 }
 
 #[derive(Clone, Debug)]
@@ -57,11 +97,44 @@ pub enum Rejected {
     NoPosture,
 }
 
+/// Why the controller changed what it does by itself this tick.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Event {
+    /// A fall was detected: stopping.
+    Fell,
+    /// This tick's targets were refused ([`TickReport::rejected`]): stopping.
+    Refused,
+    /// No fresh robot state for [`STATE_HOLD`]: holding the last command.
+    StateStale,
+    /// No fresh robot state for [`STATE_STOP`]: stopping.
+    StateLost,
+    /// Fresh states again after a hold: the behaviour resumes, blended.
+    StateResumed,
+    /// The robot reports it rejected a command: stopping.
+    RobotRejected,
+    /// The robot went to its own crouch (its watchdog fired): stopping from where
+    /// its joints are.
+    RobotCrouched,
+    /// The robot's emergency stop is latched: commanding ends until a release.
+    RobotEstop,
+    /// The battery is low: crouching (a walk finishes its cycle first).
+    LowBattery,
+}
+
+impl Event {
+    /// Whether the event ends what was running (the plan is abandoned).
+    pub fn stops(self) -> bool {
+        !matches!(self, Event::StateStale | Event::StateResumed)
+    }
+}
+
 /// What one tick decided.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TickReport {
-    /// The command to send.
-    pub command: Command,
+    /// The command to send, if any: none before a posture is measured, while an
+    /// estop is latched, or when this tick's targets were refused and no good
+    /// command was ever sent.
+    pub command: Option<Command>,
     /// The behaviour running.
     pub behaviour: BehaviourKind,
     /// The gait's sample, while walking (past the blend).
@@ -71,6 +144,8 @@ pub struct TickReport {
     pub rejected: Option<Rejected>,
     /// Whether a fall is latched.
     pub fallen: bool,
+    /// Why the controller changed what it does by itself this tick.
+    pub event: Option<Event>,
 }
 
 /// The onboard computer's behaviours.
@@ -79,12 +154,27 @@ pub struct Controller {
     geometry: RobotGeometry,
     limits: SafetyLimits,
     active: Option<Active>,
+    /// A behaviour requested before any posture was measured, and when.
+    pending: Option<Behaviour>,
+    /// The last command's targets (each passed the safety check).
     targets: Option<[Real; 12]>,
     last_tick: Option<Instant>,
     fall: FallDetector,
     sequence: u32,
     violations: u64,
     measured: Option<[Real; 12]>,
+    /// The newest state's orientation (for the upright check of a release).
+    orientation: Option<[f32; 4]>,
+    /// When the last fresh state came.
+    fresh_at: Option<Instant>,
+    /// Whether the behaviour holds for a stale state.
+    holding: bool,
+    /// The newest state's faults.
+    faults: Faults,
+    /// An operator's estop, latched until a release.
+    estop: bool,
+    /// A low battery asked for the crouch once the walk's cycle `.0` ends.
+    crouch_after_cycle: Option<u64>,
     /// Body-frame feet of the standing posture (the crawl's home stance).
     stand: [Vector3; 4],
 }
@@ -156,17 +246,28 @@ impl Controller {
             geometry,
             limits,
             active: None,
+            pending: None,
             targets: None,
             last_tick: None,
             sequence: 0,
             violations: 0,
             measured: None,
+            orientation: None,
+            fresh_at: None,
+            holding: false,
+            faults: Faults::NONE,
+            estop: false,
+            crouch_after_cycle: None,
         }
     }
 
-    /// The behaviour running.
+    /// The behaviour running (or waiting for the first measured posture).
     pub fn behaviour(&self) -> BehaviourKind {
-        self.active.as_ref().map_or(BehaviourKind::Idle, |a| a.kind)
+        match (&self.active, &self.pending) {
+            (Some(a), _) => a.kind,
+            (None, Some(b)) => b.kind(),
+            (None, None) => BehaviourKind::Idle,
+        }
     }
 
     /// Commands refused by the safety check so far.
@@ -179,6 +280,16 @@ impl Controller {
         self.fall.fallen()
     }
 
+    /// How old the newest fresh state is at `now` (`None` before the first).
+    pub fn state_age(&self, now: Instant) -> Option<Duration> {
+        self.fresh_at.map(|at| now - at)
+    }
+
+    /// Whether an emergency stop is latched: the operator's, or the robot's own.
+    pub fn estopped(&self) -> bool {
+        self.estop || self.faults.contains(Faults::ESTOP)
+    }
+
     /// The feet the behaviour holds planted at `now`, as the tick at `now` will
     /// report them: the gait's stance set once a walk is past its blend, all four
     /// otherwise (standing, the planted-feet exercises, the crouch, a blend).
@@ -189,7 +300,7 @@ impl Controller {
                 since,
                 blend,
                 ..
-            }) if (now - *since).secs() >= *blend => gait.stance(now),
+            }) if !self.holding && (now - *since).secs() >= *blend => gait.stance(now),
             _ => [true; 4],
         }
     }
@@ -203,25 +314,105 @@ impl Controller {
         Some(q)
     }
 
-    /// Checks and starts a behaviour at `now`.
-    pub fn request(&mut self, behaviour: &Behaviour, now: Instant) -> Outcome {
+    /// The operator's emergency stop: commanding ends at once (the caller sends the
+    /// robot its Estop) and stays ended until [`Controller::release`].
+    pub fn estop(&mut self) {
+        self.estop = true;
+        self.idle();
+    }
+
+    /// The operator's release: ends a latched estop, and clears a latched fall if
+    /// the newest state shows the robot upright. `NotNow` (and the fall stays) if it
+    /// is not. Nothing new starts until a behaviour is requested.
+    pub fn release(&mut self) -> Outcome {
+        self.estop = false;
+        if self.fall.fallen() {
+            match self.orientation {
+                Some(q) if tilt(q) <= self.limits.fall_tilt => self.fall.reset(),
+                _ => return Outcome::Refused(Refusal::NotNow),
+            }
+        }
+        Outcome::Accepted
+    }
+
+    /// The robot restarted (a new session): what it holds is no longer what was
+    /// commanded, so the controller forgets its targets and runs nothing; the next
+    /// behaviour blends from the robot's measured joints.
+    pub fn robot_restarted(&mut self) {
+        self.idle();
+        self.measured = None;
+        self.fresh_at = None;
+    }
+
+    fn idle(&mut self) {
+        self.active = None;
+        self.pending = None;
+        self.targets = None;
+        self.holding = false;
+        self.crouch_after_cycle = None;
+    }
+
+    /// Why a behaviour may not start now, if it may not.
+    fn not_now(&self, behaviour: &Behaviour, now: Instant) -> bool {
         let stopping = matches!(behaviour, Behaviour::Stop | Behaviour::Crouch);
-        if self.fall.fallen() && !stopping {
+        let stale = self
+            .fresh_at
+            .is_some_and(|at| (now - at).secs() >= STATE_HOLD.secs());
+        self.estopped()
+            || (!stopping && (self.fall.fallen() || stale))
+            || (matches!(behaviour, Behaviour::Walk(_))
+                && self.faults.contains(Faults::LOW_BATTERY))
+    }
+
+    /// Checks and starts a behaviour at `now`; requested before the first robot
+    /// state, it starts with that state.
+    pub fn request(&mut self, behaviour: &Behaviour, now: Instant) -> Outcome {
+        if self.not_now(behaviour, now) {
             return Outcome::Refused(Refusal::NotNow);
         }
+        let Some(from) = self.targets.or(self.measured) else {
+            // Checked against the crouch, so a request that can never start is
+            // refused now; it starts from the posture the first state brings.
+            return match self.prepare(behaviour, now, CROUCH) {
+                Ok(_) => {
+                    self.pending = Some(*behaviour);
+                    Outcome::Accepted
+                }
+                Err(refusal) => Outcome::Refused(refusal),
+            };
+        };
+        match self.prepare(behaviour, now, from) {
+            Ok(Some(active)) => {
+                self.active = Some(active);
+                self.holding = false;
+                Outcome::Accepted
+            }
+            Ok(None) => Outcome::Accepted,
+            Err(refusal) => Outcome::Refused(refusal),
+        }
+    }
+
+    /// The behaviour, ready to start at `now` from `from`; `None` if it changed the
+    /// running walk's parameters instead.
+    fn prepare(
+        &mut self,
+        behaviour: &Behaviour,
+        now: Instant,
+        from: [Real; 12],
+    ) -> Result<Option<Active>, Refusal> {
         let running = match *behaviour {
             Behaviour::Stand => Running::Stand,
             Behaviour::Crouch => Running::Crouch,
             Behaviour::Stop => Running::Stop,
             Behaviour::Sway(e) => {
                 if !(e.amplitude > 0.0 && e.amplitude <= 0.04 && (0.5..=20.0).contains(&e.period)) {
-                    return Outcome::Refused(Refusal::OutOfRange);
+                    return Err(Refusal::OutOfRange);
                 }
                 Running::Sway(e)
             }
             Behaviour::Wiggle(e) => {
                 if !(e.amplitude > 0.0 && e.amplitude <= 1.0 && (1.0..=60.0).contains(&e.period)) {
-                    return Outcome::Refused(Refusal::OutOfRange);
+                    return Err(Refusal::OutOfRange);
                 }
                 Running::Wiggle(e)
             }
@@ -233,21 +424,22 @@ impl Controller {
                 let mut params = section.params(f64::from(w.steering));
                 params.step_length = f64::from(w.speed) * params.period;
                 if params.validate().is_err() || w.speed < 0.0 {
-                    return Outcome::Refused(Refusal::OutOfRange);
+                    return Err(Refusal::OutOfRange);
                 }
                 // Already walking this gait: new speed and steering from the next cycle.
-                if let Some(Active {
-                    running: Running::Walk { gait, request, .. },
-                    ..
-                }) = &mut self.active
+                if !self.holding
+                    && let Some(Active {
+                        running: Running::Walk { gait, request, .. },
+                        ..
+                    }) = &mut self.active
                     && gait.kind() == kind
                 {
                     return match gait.set_params(params) {
                         Ok(()) => {
                             *request = w;
-                            Outcome::Accepted
+                            Ok(None)
                         }
-                        Err(_) => Outcome::Refused(Refusal::OutOfRange),
+                        Err(_) => Err(Refusal::OutOfRange),
                     };
                 }
                 match Gait::new(kind, params, self.geometry, now) {
@@ -256,11 +448,10 @@ impl Controller {
                         request: w,
                         heading: None,
                     },
-                    Err(_) => return Outcome::Refused(Refusal::OutOfRange),
+                    Err(_) => return Err(Refusal::OutOfRange),
                 }
             }
         };
-        let from = self.targets.or(self.measured).unwrap_or(CROUCH);
         let mut active = Active {
             running,
             kind: behaviour.kind(),
@@ -269,7 +460,7 @@ impl Controller {
             blend: 0.0,
         };
         let Some((first, _)) = self.posture(&mut active, now, true) else {
-            return Outcome::Refused(Refusal::OutOfRange);
+            return Err(Refusal::OutOfRange);
         };
         let largest = from
             .iter()
@@ -278,18 +469,25 @@ impl Controller {
             .fold(0.0, Real::max);
         active.blend =
             (core::f64::consts::FRAC_PI_2 * largest / self.limits.stop_joint_velocity).max(0.5);
-        active.since = now;
         // The gait starts when the blend ends.
         if let Running::Walk { gait, .. } = &mut active.running
-            && let Some(start) = now.checked_add(untether_core::time::Duration::from_micros(
-                (active.blend * 1e6) as i64,
-            ))
+            && let Some(start) = now.checked_add(Duration::from_micros((active.blend * 1e6) as i64))
             && let Ok(g) = Gait::new(gait.kind(), gait.params(), self.geometry, start)
         {
             **gait = g;
         }
-        self.active = Some(active);
-        Outcome::Accepted
+        Ok(Some(active))
+    }
+
+    /// Switches to `behaviour` by itself, for `event`.
+    fn switch(&mut self, behaviour: Behaviour, now: Instant, event: Event) -> Option<Event> {
+        let from = self.targets.or(self.measured).unwrap_or(CROUCH);
+        if let Ok(Some(active)) = self.prepare(&behaviour, now, from) {
+            self.active = Some(active);
+            self.holding = false;
+            self.crouch_after_cycle = None;
+        }
+        Some(event)
     }
 
     /// The behaviour's posture at `now` (past the blend), or its first posture; a
@@ -338,23 +536,95 @@ impl Controller {
         }
     }
 
-    /// Decides the tick at `now` given the newest robot state. `None` until a
-    /// behaviour has been requested: the robot then holds its own posture.
-    pub fn tick(&mut self, now: Instant, state: &State) -> Option<TickReport> {
+    /// Takes a fresh state's joints, attitude and faults; the event of a fault or
+    /// fall it reacts to.
+    fn take_state(&mut self, now: Instant, state: &State) -> Option<Event> {
         self.measured = Some(state.joint_angles.map(f64::from));
+        self.orientation = Some(state.orientation);
+        self.fresh_at = Some(now);
+        let before = self.faults;
+        self.faults = state.faults;
+        let rose = |f: Faults| state.faults.contains(f) && !before.contains(f);
+        if rose(Faults::ESTOP) {
+            self.idle();
+            return Some(Event::RobotEstop);
+        }
+        let stopping = matches!(
+            self.behaviour(),
+            BehaviourKind::Stop | BehaviourKind::Crouch | BehaviourKind::Idle
+        );
         let fell_now = !self.fall.fallen() && self.fall.update(state.orientation);
-        if fell_now
-            && !matches!(
-                self.behaviour(),
-                BehaviourKind::Stop | BehaviourKind::Crouch
-            )
+        if fell_now && !stopping {
+            return self.switch(Behaviour::Stop, now, Event::Fell);
+        }
+        if rose(Faults::COMMAND_REJECTED) && self.active.is_some() {
+            return self.switch(Behaviour::Stop, now, Event::RobotRejected);
+        }
+        if rose(Faults::LIMP) && !state.faults.contains(Faults::ESTOP) && self.active.is_some() {
+            // The robot crouches by itself: what it holds is not our targets.
+            self.targets = None;
+            return self.switch(Behaviour::Stop, now, Event::RobotCrouched);
+        }
+        if rose(Faults::LOW_BATTERY) && !stopping {
+            if let Some(Active {
+                running: Running::Walk { gait, .. },
+                ..
+            }) = &mut self.active
+            {
+                self.crouch_after_cycle = Some(gait.sample(now).cycle);
+                return Some(Event::LowBattery);
+            }
+            return self.switch(Behaviour::Crouch, now, Event::LowBattery);
+        }
+        if self.holding {
+            // Started again from the held targets (a walk with a new gait).
+            if let Some(a) = &self.active {
+                let again = a.running.behaviour();
+                let from = self.targets.or(self.measured).unwrap_or(CROUCH);
+                if let Ok(Some(active)) = self.prepare(&again, now, from) {
+                    self.active = Some(active);
+                }
+            }
+            self.holding = false;
+            return Some(Event::StateResumed);
+        }
+        None
+    }
+
+    /// Decides the tick at `now`, given the robot state read this tick (`None` if
+    /// none came). `None` while there is nothing to command.
+    pub fn tick(&mut self, now: Instant, fresh: Option<&State>) -> Option<TickReport> {
+        let mut event = match fresh {
+            Some(state) => self.take_state(now, state),
+            None => None,
+        };
+        self.measured?;
+        if self.estopped() {
+            self.idle();
+            self.last_tick = Some(now);
+            return event.map(|e| self.report(None, None, None, Some(e)));
+        }
+        if let Some(b) = self.pending.take() {
+            let _ = self.request(&b, now);
+        }
+        let stale = self.fresh_at.map_or(Duration::ZERO, |at| now - at);
+        let dt = self.last_tick.map(|t| (now - t).secs());
+        self.last_tick = Some(now);
+        if stale.secs() >= STATE_STOP.secs() && self.behaviour() != BehaviourKind::Stop {
+            event = event.or(self.switch(Behaviour::Stop, now, Event::StateLost));
+        } else if stale.secs() >= STATE_HOLD.secs()
+            && !self.holding
+            && !matches!(self.behaviour(), BehaviourKind::Stop | BehaviourKind::Idle)
         {
-            self.request(&Behaviour::Stop, now);
+            self.holding = true;
+            event = event.or(Some(Event::StateStale));
+        }
+        if self.holding {
+            let command = self.targets.map(|q| self.command(now, q));
+            return Some(self.report(command, None, None, event));
         }
         let mut active = self.active.take()?;
         let elapsed = (now - active.since).secs();
-        let dt = self.last_tick.map(|t| (now - t).secs());
-        self.last_tick = Some(now);
         let mut sample = None;
         let targets = if elapsed < active.blend {
             let first = self.posture(&mut active, now, true);
@@ -363,11 +633,14 @@ impl Controller {
                 std::array::from_fn(|i| active.from[i] + (to[i] - active.from[i]) * s)
             })
         } else {
-            if let Running::Walk {
-                gait,
-                request,
-                heading,
-            } = &mut active.running
+            if let (
+                Running::Walk {
+                    gait,
+                    request,
+                    heading,
+                },
+                Some(state),
+            ) = (&mut active.running, fresh)
             {
                 hold_heading(gait, request, heading, state, dt.unwrap_or(0.0));
             }
@@ -382,54 +655,79 @@ impl Controller {
         };
         let kind = active.kind;
         self.active = Some(active);
-        let mut violation = None;
+        // The first command is checked against the posture measured a period before.
+        let previous = match (self.targets.as_ref(), dt) {
+            (Some(q), Some(dt)) => Some((q, dt)),
+            (Some(q), None) => Some((q, PERIOD_S)),
+            (None, _) => self.measured.as_ref().map(|q| (q, PERIOD_S)),
+        };
+        let mut rejected = None;
         let chosen = match targets {
-            Some(q) => {
-                let previous = self.targets.as_ref().zip(dt);
-                match check_targets(&self.geometry, &self.limits, &q, previous) {
-                    Ok(()) => q,
-                    Err(v) => {
-                        violation = Some(Rejected::Safety(v));
-                        self.targets.unwrap_or(q)
-                    }
+            Some(q) => match check_targets(&self.geometry, &self.limits, &q, previous) {
+                Ok(()) => Some(q),
+                Err(v) => {
+                    rejected = Some(Rejected::Safety(v));
+                    self.targets
                 }
-            }
+            },
             None => {
-                violation = Some(Rejected::NoPosture);
-                self.targets.or(self.measured).unwrap_or(CROUCH)
+                rejected = Some(Rejected::NoPosture);
+                self.targets
             }
         };
-        if violation.is_some() {
+        if rejected.is_some() {
             self.violations += 1;
             if !matches!(kind, BehaviourKind::Stop) {
-                self.targets = Some(chosen);
-                self.request(&Behaviour::Stop, now);
+                self.targets = chosen;
+                event = event.or(self.switch(Behaviour::Stop, now, Event::Refused));
             }
         }
-        self.targets = Some(chosen);
+        if let (Some(cycle), Some(s)) = (self.crouch_after_cycle, sample)
+            && s.cycle > cycle
+        {
+            self.targets = chosen.or(self.targets);
+            event = event.or(self.switch(Behaviour::Crouch, now, Event::LowBattery));
+        }
+        self.targets = chosen;
+        let command = chosen.map(|q| self.command(now, q));
+        Some(self.report(command, sample, rejected, event))
+    }
+
+    fn command(&mut self, now: Instant, targets: [Real; 12]) -> Command {
         self.sequence = self.sequence.wrapping_add(1);
-        let behaviour = self.behaviour();
-        Some(TickReport {
-            command: Command {
-                sequence: self.sequence,
-                sent_at: now.micros(),
-                targets: chosen.map(|v| v as f32),
-                gains: [self.gains(behaviour); 12],
-            },
-            behaviour,
-            gait: sample,
-            rejected: violation,
+        Command {
+            sequence: self.sequence,
+            sent_at: now.micros(),
+            targets: targets.map(|v| v as f32),
+            gains: [self.gains(self.behaviour()); 12],
+        }
+    }
+
+    fn report(
+        &self,
+        command: Option<Command>,
+        gait: Option<GaitSample>,
+        rejected: Option<Rejected>,
+        event: Option<Event>,
+    ) -> TickReport {
+        TickReport {
+            command,
+            behaviour: self.behaviour(),
+            gait,
+            rejected,
             fallen: self.fall.fallen(),
-        })
+            event,
+        }
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use untether_core::protocol::{Faults, golden};
+    use untether_core::protocol::{Message, golden};
     use untether_core::safety::joint_distance;
 
+    /// The golden state: standing, upright, no faults.
     fn state() -> State {
         match golden::EXAMPLES[2].message {
             Message::State(mut s) => {
@@ -439,7 +737,6 @@ mod tests {
             _ => unreachable!(),
         }
     }
-    use untether_core::protocol::Message;
 
     fn at(ms: u64) -> Instant {
         Instant::from_millis(ms)
@@ -453,11 +750,33 @@ mod tests {
         })
     }
 
+    fn targets(report: &TickReport) -> [Real; 12] {
+        report.command.expect("a command").targets.map(f64::from)
+    }
+
+    fn measured(s: &State) -> [Real; 12] {
+        s.joint_angles.map(f64::from)
+    }
+
+    /// Ticks from `from` ms for `ms` ms, one fresh state each; the last report.
+    fn run(c: &mut Controller, s: &State, from: u64, ms: u64) -> TickReport {
+        run_idle(c, s, from, ms).expect("a report")
+    }
+
+    /// As [`run`], for a controller that may have nothing to command.
+    fn run_idle(c: &mut Controller, s: &State, from: u64, ms: u64) -> Option<TickReport> {
+        let mut last = None;
+        for t in (from..from + ms).step_by(10) {
+            last = c.tick(at(t), Some(s));
+        }
+        last
+    }
+
     #[test]
     fn idle_until_asked_then_each_behaviour_switches_at_once_and_stop_reaches_the_crouch() {
         let mut c = Controller::new(Config::default());
         let s = state();
-        assert!(c.tick(at(0), &s).is_none());
+        assert!(c.tick(at(0), Some(&s)).is_none());
         let behaviours = [
             Behaviour::Stand,
             walk(0.0, 0.033),
@@ -474,19 +793,20 @@ mod tests {
         let mut t = 10;
         for b in behaviours {
             assert_eq!(c.request(&b, at(t)), Outcome::Accepted);
-            let report = c.tick(at(t), &s).unwrap();
+            let report = c.tick(at(t), Some(&s)).unwrap();
             assert_eq!(report.behaviour, b.kind(), "switched on the next tick");
             for _ in 0..300 {
                 t += 10;
-                let r = c.tick(at(t), &s).unwrap();
+                let r = c.tick(at(t), Some(&s)).unwrap();
                 assert_eq!(r.rejected, None, "{b:?}");
+                assert_eq!(r.event, None, "{b:?}");
             }
             // And stop from there.
             assert_eq!(c.request(&Behaviour::Stop, at(t)), Outcome::Accepted);
             let mut last = [0.0; 12];
             for _ in 0..400 {
                 t += 10;
-                last = c.tick(at(t), &s).unwrap().command.targets.map(f64::from);
+                last = targets(&c.tick(at(t), Some(&s)).unwrap());
             }
             assert!(
                 joint_distance(&last, &CROUCH) < 1e-5,
@@ -523,24 +843,220 @@ mod tests {
     }
 
     #[test]
-    fn a_fall_stops_the_robot_and_only_stop_or_crouch_is_taken() {
+    fn a_behaviour_asked_for_before_the_first_state_starts_from_the_measured_posture() {
+        for b in [Behaviour::Stop, Behaviour::Crouch, Behaviour::Stand] {
+            let mut c = Controller::new(Config::default());
+            assert_eq!(c.request(&b, at(0)), Outcome::Accepted);
+            assert!(c.tick(at(0), None).is_none(), "nothing before a state");
+            let s = state();
+            let first = c.tick(at(10), Some(&s)).unwrap();
+            assert!(
+                joint_distance(&targets(&first), &measured(&s)) < 1e-6,
+                "{b:?}: the first command is the robot's own posture"
+            );
+            assert_eq!(first.rejected, None);
+        }
+    }
+
+    #[test]
+    fn a_refused_command_never_leaves_even_when_none_was_sent_before() {
+        let mut c = Controller::new(Config::default());
+        let mut s = state();
+        // An encoder reading past the knee's limit: the blend's first targets (the
+        // measured posture) fail the check.
+        s.joint_angles[2] = -3.5;
+        c.request(&Behaviour::Stand, at(0));
+        let report = c.tick(at(0), Some(&s)).unwrap();
+        assert!(matches!(
+            report.rejected,
+            Some(Rejected::Safety(Violation::OutsideLimits { .. }))
+        ));
+        assert_eq!(report.command, None, "nothing checked, nothing sent");
+        for t in 1..50 {
+            let r = c.tick(at(10 * t), Some(&s)).unwrap();
+            assert_eq!(r.command, None, "tick {t}");
+        }
+        // Once a good command went out, a refused tick holds it.
+        let mut c = Controller::new(Config::default());
+        let s = state();
+        c.request(&Behaviour::Stand, at(0));
+        let good = targets(&run(&mut c, &s, 0, 100));
+        c.limits.max_joint_velocity = 1e-6;
+        c.request(&Behaviour::Crouch, at(100));
+        let r = run(&mut c, &s, 100, 20);
+        assert!(r.rejected.is_some());
+        assert!(joint_distance(&targets(&r), &good) < 0.1);
+    }
+
+    #[test]
+    fn a_fall_stops_the_robot_and_only_a_release_when_upright_clears_it() {
         let mut c = Controller::new(Config::default());
         let mut s = state();
         c.request(&walk(0.0, 0.033), at(0));
-        c.tick(at(0), &s).unwrap();
+        c.tick(at(0), Some(&s)).unwrap();
         // On its side: 90° roll.
         let h = std::f32::consts::FRAC_PI_4;
         s.orientation = [h.cos(), h.sin(), 0.0, 0.0];
+        let mut events = Vec::new();
         let mut fallen = false;
         for k in 1..=10 {
-            fallen = c.tick(at(10 * k), &s).unwrap().fallen;
+            let r = c.tick(at(10 * k), Some(&s)).unwrap();
+            fallen = r.fallen;
+            events.extend(r.event);
         }
         assert!(fallen);
+        assert_eq!(events, [Event::Fell]);
         assert_eq!(c.behaviour(), BehaviourKind::Stop);
         assert_eq!(
             c.request(&Behaviour::Stand, at(200)),
             Outcome::Refused(Refusal::NotNow)
         );
         assert_eq!(c.request(&Behaviour::Crouch, at(200)), Outcome::Accepted);
+        // Still on its side: the release is refused and the fall stays.
+        assert_eq!(c.release(), Outcome::Refused(Refusal::NotNow));
+        assert!(c.fallen());
+        s.orientation = [1.0, 0.0, 0.0, 0.0];
+        run(&mut c, &s, 210, 20);
+        assert_eq!(c.release(), Outcome::Accepted);
+        assert!(!c.fallen());
+        assert_eq!(c.request(&Behaviour::Stand, at(230)), Outcome::Accepted);
+    }
+
+    #[test]
+    fn a_stale_state_holds_then_stops_and_fresh_states_resume_with_a_blend() {
+        let mut c = Controller::new(Config::default());
+        let s = state();
+        c.request(&walk(0.0, 0.033), at(0));
+        run(&mut c, &s, 0, 2000);
+        // No state from 2000 ms on.
+        let mut held = None;
+        let mut before = [0.0; 12];
+        for t in (2000..2040).step_by(10) {
+            let r = c.tick(at(t), None).unwrap();
+            assert_eq!(r.event, None, "a short gap goes on: {t}");
+            before = targets(&r);
+        }
+        for t in (2040..2240).step_by(10) {
+            let r = c.tick(at(t), None).unwrap();
+            if t == 2040 {
+                assert_eq!(r.event, Some(Event::StateStale));
+            }
+            let q = targets(&r);
+            held.get_or_insert(q);
+            assert_eq!(held, Some(q), "held at {t}");
+        }
+        assert_eq!(held, Some(before));
+        assert_eq!(
+            c.request(&Behaviour::Stand, at(2100)),
+            Outcome::Refused(Refusal::NotNow),
+            "nothing starts on a stale state"
+        );
+        let r = c.tick(at(2240), None).unwrap();
+        assert_eq!(r.event, Some(Event::StateLost));
+        assert_eq!(r.behaviour, BehaviourKind::Stop);
+        // A short gap in another walk resumes it.
+        let mut c = Controller::new(Config::default());
+        c.request(&walk(0.0, 0.033), at(0));
+        run(&mut c, &s, 0, 2000);
+        for t in (2000..2100).step_by(10) {
+            c.tick(at(t), None);
+        }
+        let r = c.tick(at(2100), Some(&s)).unwrap();
+        assert_eq!(r.event, Some(Event::StateResumed));
+        assert_eq!(r.behaviour, BehaviourKind::Walk);
+        assert_eq!(run(&mut c, &s, 2110, 3000).rejected, None);
+    }
+
+    #[test]
+    fn the_robots_faults_are_obeyed() {
+        // Estop: commanding ends, nothing starts, until the robot's bit clears.
+        let mut c = Controller::new(Config::default());
+        let mut s = state();
+        c.request(&Behaviour::Stand, at(0));
+        run(&mut c, &s, 0, 100);
+        s.faults = Faults::ESTOP.union(Faults::LIMP);
+        let r = c.tick(at(100), Some(&s)).unwrap();
+        assert_eq!((r.event, r.command), (Some(Event::RobotEstop), None));
+        assert_eq!(
+            c.request(&Behaviour::Stop, at(110)),
+            Outcome::Refused(Refusal::NotNow)
+        );
+        assert_eq!(run_idle(&mut c, &s, 110, 100), None);
+        s.faults = Faults::NONE;
+        run_idle(&mut c, &s, 210, 20);
+        assert_eq!(c.request(&Behaviour::Stand, at(230)), Outcome::Accepted);
+        let r = c.tick(at(230), Some(&s)).unwrap();
+        assert!(joint_distance(&targets(&r), &measured(&s)) < 1e-6);
+
+        // A command the robot rejected: stop.
+        let mut c = Controller::new(Config::default());
+        let mut s = state();
+        c.request(&Behaviour::Stand, at(0));
+        run(&mut c, &s, 0, 100);
+        s.faults = Faults::COMMAND_REJECTED;
+        let r = c.tick(at(100), Some(&s)).unwrap();
+        assert_eq!(
+            (r.event, r.behaviour),
+            (Some(Event::RobotRejected), BehaviourKind::Stop)
+        );
+
+        // The robot's own crouch: stop from where its joints are.
+        let mut c = Controller::new(Config::default());
+        let mut s = state();
+        c.request(&walk(0.0, 0.033), at(0));
+        run(&mut c, &s, 0, 2000);
+        s.faults = Faults::LIMP.union(Faults::WATCHDOG);
+        s.joint_angles = CROUCH.map(|v| v as f32);
+        let r = c.tick(at(2000), Some(&s)).unwrap();
+        assert_eq!(r.event, Some(Event::RobotCrouched));
+        assert!(joint_distance(&targets(&r), &CROUCH) < 1e-5);
+
+        // Low battery: the walk finishes its cycle, then crouches; walks are refused.
+        let mut c = Controller::new(Config::default());
+        let mut s = state();
+        c.request(&walk(0.0, 0.033), at(0));
+        let cycle = run(&mut c, &s, 0, 3000).gait.unwrap().cycle;
+        s.faults = Faults::LOW_BATTERY;
+        let r = c.tick(at(3000), Some(&s)).unwrap();
+        assert_eq!(
+            (r.event, r.behaviour),
+            (Some(Event::LowBattery), BehaviourKind::Walk)
+        );
+        let mut t = 3010;
+        let crouched_at = loop {
+            let r = c.tick(at(t), Some(&s)).unwrap();
+            if r.behaviour == BehaviourKind::Crouch {
+                assert_eq!(r.event, Some(Event::LowBattery));
+                break t;
+            }
+            assert_eq!(r.gait.unwrap().cycle, cycle, "within the cycle");
+            t += 10;
+        };
+        assert!(crouched_at > 3010);
+        assert_eq!(
+            c.request(&walk(0.0, 0.033), at(t)),
+            Outcome::Refused(Refusal::NotNow)
+        );
+        assert_eq!(c.request(&Behaviour::Stand, at(t)), Outcome::Accepted);
+    }
+
+    #[test]
+    fn an_operator_estop_ends_commanding_until_a_release() {
+        let mut c = Controller::new(Config::default());
+        let s = state();
+        c.request(&walk(0.0, 0.033), at(0));
+        run(&mut c, &s, 0, 1000);
+        c.estop();
+        assert!(c.estopped());
+        assert_eq!(run_idle(&mut c, &s, 1000, 500), None);
+        assert_eq!(
+            c.request(&Behaviour::Stand, at(1500)),
+            Outcome::Refused(Refusal::NotNow)
+        );
+        assert_eq!(c.release(), Outcome::Accepted);
+        assert_eq!(run_idle(&mut c, &s, 1500, 100), None, "nothing new starts");
+        assert_eq!(c.request(&Behaviour::Stand, at(1600)), Outcome::Accepted);
+        let r = c.tick(at(1600), Some(&s)).unwrap();
+        assert!(joint_distance(&targets(&r), &measured(&s)) < 1e-6);
     }
 }

@@ -5,7 +5,13 @@
 //! come (camera frames, serial sensors). [`RobotLink`] is the robot's source that
 //! also takes commands; [`UdpRobotLink`] speaks the core protocol over UDP, to the
 //! HIL now and to a real robot's adapter later. It starts with the version handshake
-//! and refuses to go on, naming both versions, when the robot speaks another.
+//! (both sides compare the Hello payload's `protocol_version`) and refuses to go on,
+//! naming both versions, when the robot speaks another. It notices a robot restart:
+//! a Hello answered with another session (the link says Hello again when no state
+//! has come for [`REHELLO`], or after [`RESTART_STALE`] states in a row older than
+//! the newest, the way a restarted robot's sequence numbers look), after which the
+//! robot's sequence numbers count afresh. Every datagram it drops is counted by the
+//! reason docs/protocol.md names.
 //! [`MocapLink`] subscribes to a motion-capture stream.
 
 use std::io;
@@ -13,7 +19,7 @@ use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
 use untether_core::protocol::{
-    self, Command, Hello, MAX_FRAME, Message, MocapFrame, Peer, State, VERSION,
+    self, Hello, MAX_FRAME, Message, MocapFrame, Peer, Refused, State, VERSION,
 };
 
 /// Something that hands over messages of type `T` as they arrive.
@@ -24,10 +30,15 @@ pub trait Source<T> {
 
 /// What the control loop needs of a robot link: its states, and a way to command it.
 pub trait RobotLink: Source<State> {
-    /// Sends a command.
-    fn send(&mut self, command: &Command) -> io::Result<()>;
+    /// Sends a message to the robot: a command, an estop, a release.
+    fn send(&mut self, message: &Message) -> io::Result<()>;
     /// What the link has counted.
     fn counters(&self) -> LinkCounters;
+    /// Whether the robot restarted since the last call (a new session): what it
+    /// holds is no longer what was commanded.
+    fn take_restart(&mut self) -> bool {
+        false
+    }
 }
 
 /// What the link saw.
@@ -39,10 +50,29 @@ pub struct LinkCounters {
     pub stale: u64,
     /// States missing: gaps in the sequence numbers.
     pub missing: u64,
-    /// Datagrams that did not decode, or were not states.
-    pub dropped: u64,
+    /// Datagrams that did not decode, by the reason docs/protocol.md names.
+    pub refused: Refused,
+    /// Valid messages that are not for the onboard computer (a command, say).
+    pub unexpected: u64,
+    /// Robot restarts noticed (a Hello with a new session).
+    pub restarts: u64,
     /// Commands sent.
     pub commands: u64,
+}
+
+/// With no state for this long, the link says Hello again (a restarted robot
+/// streams to nobody until it is greeted).
+pub const REHELLO: Duration = Duration::from_millis(250);
+
+/// This many states in a row below the newest sequence number make the link say
+/// Hello again: a robot that restarted without being greeted counts from 0.
+pub const RESTART_STALE: u32 = 10;
+
+/// A session number drawn at random at start, so a peer notices a restart (the
+/// process id repeats across boots; a seed repeats across runs).
+pub fn random_session() -> u32 {
+    use std::hash::{BuildHasher, RandomState};
+    RandomState::new().hash_one(std::time::SystemTime::now()) as u32
 }
 
 /// Why the link could not be opened.
@@ -61,7 +91,7 @@ pub enum LinkError {
         /// How long we waited.
         timeout: Duration,
     },
-    /// The robot speaks another protocol version.
+    /// The robot speaks another protocol version (its Hello's `protocol_version`).
     #[error("robot link: {robot} speaks protocol version {theirs}, this untether speaks {ours}")]
     VersionMismatch {
         /// The robot.
@@ -77,7 +107,15 @@ pub enum LinkError {
 pub struct UdpRobotLink {
     socket: UdpSocket,
     robot: SocketAddr,
+    hello: Vec<u8>,
+    /// The robot's session, from its Hello.
+    session: u32,
     newest: Option<u32>,
+    /// States in a row older than the newest.
+    stale_run: u32,
+    last_state: Instant,
+    last_hello: Instant,
+    restarted: bool,
     counters: LinkCounters,
     pending: Vec<State>,
 }
@@ -108,7 +146,13 @@ impl UdpRobotLink {
         let mut link = UdpRobotLink {
             socket,
             robot,
+            hello: frame.clone(),
+            session: 0,
             newest: None,
+            stale_run: 0,
+            last_state: started,
+            last_hello: started,
+            restarted: false,
             counters: LinkCounters::default(),
             pending: Vec::new(),
         };
@@ -141,6 +185,8 @@ impl UdpRobotLink {
                 match protocol::decode(&datagram[..len]) {
                     Ok(Message::Hello(h)) if h.protocol_version == VERSION => {
                         link.socket.set_nonblocking(true)?;
+                        link.session = h.session;
+                        link.last_state = Instant::now();
                         return Ok(link);
                     }
                     Ok(Message::Hello(h)) => {
@@ -152,7 +198,8 @@ impl UdpRobotLink {
                     }
                     // A state from before our Hello was answered: keep it.
                     Ok(Message::State(s)) => link.take(s),
-                    _ => link.counters.dropped += 1,
+                    Ok(_) => link.counters.unexpected += 1,
+                    Err(e) => link.counters.refused.count(e),
                 }
             }
         }
@@ -161,16 +208,64 @@ impl UdpRobotLink {
 
     fn take(&mut self, state: State) {
         match self.newest {
-            Some(n) if state.sequence <= n => self.counters.stale += 1,
+            Some(n) if state.sequence <= n => {
+                self.counters.stale += 1;
+                self.stale_run += 1;
+            }
             _ => {
                 if let Some(n) = self.newest {
                     self.counters.missing += u64::from(state.sequence - n - 1);
                 }
                 self.newest = Some(state.sequence);
+                self.stale_run = 0;
+                self.last_state = Instant::now();
                 self.counters.states += 1;
                 self.pending.push(state);
             }
         }
+    }
+
+    /// The robot's Hello, after the handshake: another session is a restart.
+    fn greeted(&mut self, hello: Hello) -> io::Result<()> {
+        if hello.protocol_version != VERSION {
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidData,
+                LinkError::VersionMismatch {
+                    robot: self.robot,
+                    ours: VERSION,
+                    theirs: hello.protocol_version,
+                },
+            ));
+        }
+        if hello.session != self.session {
+            tracing::warn!(
+                "robot link: the robot restarted (session {:#010x} → {:#010x}); its states count afresh",
+                self.session,
+                hello.session
+            );
+            self.session = hello.session;
+            self.newest = None;
+            self.stale_run = 0;
+            self.restarted = true;
+            self.counters.restarts += 1;
+        }
+        Ok(())
+    }
+
+    /// Says Hello again if the robot has gone quiet, or streams only old sequence
+    /// numbers.
+    fn greet_if_quiet(&mut self) -> io::Result<()> {
+        let quiet = self.last_state.elapsed() >= REHELLO || self.stale_run >= RESTART_STALE;
+        if quiet && self.last_hello.elapsed() >= REHELLO {
+            self.last_hello = Instant::now();
+            self.stale_run = 0;
+            match self.socket.send(&self.hello) {
+                Ok(_) => {}
+                Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => {}
+                Err(e) => return Err(e),
+            }
+        }
+        Ok(())
     }
 
     /// The robot's address.
@@ -184,13 +279,19 @@ impl RobotLink for UdpRobotLink {
         self.counters
     }
 
-    fn send(&mut self, command: &Command) -> io::Result<()> {
+    fn take_restart(&mut self) -> bool {
+        std::mem::take(&mut self.restarted)
+    }
+
+    fn send(&mut self, message: &Message) -> io::Result<()> {
         let mut buffer = [0u8; MAX_FRAME];
-        let frame = protocol::encode(&Message::Command(*command), &mut buffer)
+        let frame = protocol::encode(message, &mut buffer)
             .map_err(|e| io::Error::new(io::ErrorKind::InvalidData, e))?;
         match self.socket.send(frame) {
             Ok(_) => {
-                self.counters.commands += 1;
+                if matches!(message, Message::Command(_)) {
+                    self.counters.commands += 1;
+                }
                 Ok(())
             }
             // The robot went away for a moment; the loop goes on and its watchdog acts.
@@ -209,13 +310,29 @@ impl Source<State> for UdpRobotLink {
             }
             let len = match self.socket.recv(&mut datagram) {
                 Ok(len) => len,
-                Err(e) if e.kind() == io::ErrorKind::WouldBlock => return Ok(None),
-                Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => return Ok(None),
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        io::ErrorKind::WouldBlock | io::ErrorKind::ConnectionRefused
+                    ) =>
+                {
+                    self.greet_if_quiet()?;
+                    return Ok(None);
+                }
                 Err(e) => return Err(e),
             };
             match protocol::decode(&datagram[..len]) {
                 Ok(Message::State(s)) => self.take(s),
-                _ => self.counters.dropped += 1,
+                Ok(Message::Hello(h)) => self.greeted(h)?,
+                Ok(_) => self.counters.unexpected += 1,
+                Err(e) => {
+                    if self.counters.refused.get(e) == 0 {
+                        tracing::warn!(
+                            "robot link: dropped a datagram: {e} (each is counted, by reason)"
+                        );
+                    }
+                    self.counters.refused.count(e);
+                }
             }
         }
     }

@@ -84,7 +84,12 @@ impl OperatorServer {
                 Err(e) => return Err(e),
             };
             let request = match protocol::decode(&datagram[..len]) {
-                Ok(m @ (Message::Behaviour(_) | Message::StatusQuery(_))) => Request::Message(m),
+                Ok(
+                    m @ (Message::Behaviour(_)
+                    | Message::StatusQuery(_)
+                    | Message::Estop(_)
+                    | Message::Release(_)),
+                ) => Request::Message(m),
                 Ok(_) | Err(WireError::UnknownKind | WireError::Unauthenticated) => {
                     Request::Refused(Refusal::UnexpectedKind)
                 }

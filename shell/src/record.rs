@@ -306,8 +306,14 @@ fn write_tick(
     }
     if let Some(control) = &tick.control {
         let report = &control.report;
-        let at = control.sent_unix_ns;
-        file.write(&COMMAND, at, &report.command)?;
+        let at = match (&report.command, tick.states.last()) {
+            (Some(command), _) => {
+                file.write(&COMMAND, control.sent_unix_ns, command)?;
+                control.sent_unix_ns
+            }
+            (None, Some(read)) => read.unix_ns,
+            (None, None) => untether_recording::now_ns(),
+        };
         let view = ControllerTick {
             time_us: tick.time.micros(),
             robot_time: control.answered,
@@ -317,6 +323,8 @@ fn write_tick(
             cycle: report.gait.map(|g| g.cycle),
             fallen: report.fallen,
             rejected: report.rejected.map(|r| format!("{r:?}")),
+            event: report.event.map(|e| format!("{e:?}")),
+            commanded: report.command.is_some(),
         };
         file.write(&CONTROLLER, at, &view)?;
     }
@@ -463,7 +471,7 @@ mod tests {
         let Message::Mocap(frame) = golden::EXAMPLES[3].message else {
             unreachable!()
         };
-        let Message::Status(reply) = golden::EXAMPLES[7].message else {
+        let Message::Status(reply) = golden::EXAMPLES[8].message else {
             unreachable!()
         };
         let estimation = Estimation::new(LITTLEDOG, FusedParams::LITTLEDOG, 1);
@@ -487,11 +495,12 @@ mod tests {
         tick.run(&mut record, &[read]);
         record.control = Some(Control {
             report: TickReport {
-                command,
+                command: Some(command),
                 behaviour: BehaviourKind::Stand,
                 gait: None,
                 rejected: None,
                 fallen: false,
+                event: None,
             },
             answered: state.robot_time,
             stance: [true; 4],
@@ -500,7 +509,7 @@ mod tests {
         recorder.record(Entry::Tick(Box::new(record)));
         recorder.record(Entry::Operator(Box::new(Exchange {
             from: "127.0.0.1:9".parse().unwrap(),
-            request: Some(golden::EXAMPLES[5].message),
+            request: Some(golden::EXAMPLES[6].message),
             refused: None,
             reply,
         })));

@@ -88,7 +88,7 @@ impl Finished {
         let (s, l) = (&self.summary, &self.link);
         let percent = |n: u64| 100.0 * n as f64 / s.ticks.max(1) as f64;
         format!(
-            "untether: {} ticks, {} overruns ({:.2} %; own work per tick {} µs mean, {} µs worst), {} stalls ({:.2} %), {} slots skipped by late wake-ups, worst jitter {} µs; states {} ({} missing, {} stale), commands {}, safety refusals {}; ended in {:?}",
+            "untether: {} ticks, {} overruns ({:.2} %; own work per tick {} µs mean, {} µs worst), {} stalls ({:.2} %), {} slots skipped by late wake-ups, worst jitter {} µs; states {} ({} missing, {} stale), datagrams refused: {}, unexpected {}, robot restarts {}, commands {}, safety refusals {}; ended in {:?}",
             s.ticks,
             s.overruns,
             percent(s.overruns),
@@ -101,6 +101,9 @@ impl Finished {
             l.states,
             l.missing,
             l.stale,
+            l.refused,
+            l.unexpected,
+            l.restarts,
             l.commands,
             s.violations,
             s.behaviour
@@ -148,6 +151,7 @@ pub fn run(options: RunOptions) -> Result<Finished, SessionError> {
         .with(
             tracing_subscriber::fmt::layer()
                 .with_writer(std::io::stderr)
+                .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
                 .with_target(false),
         )
         .with(recorder.as_ref().map(|r| LogLayer::new(r.sink())))
@@ -155,7 +159,7 @@ pub fn run(options: RunOptions) -> Result<Finished, SessionError> {
     let port = operator_port.unwrap_or(config.operator.port);
     let mut server = OperatorServer::bind(SocketAddr::from(([127, 0, 0, 1], port)))
         .map_err(SessionError::Operator)?;
-    let session = std::process::id();
+    let session = crate::link::random_session();
     let mut link = UdpRobotLink::connect(
         robot,
         Duration::from_secs_f64(config.link.handshake_timeout),

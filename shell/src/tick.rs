@@ -168,9 +168,12 @@ impl Tick {
     /// into `record` with `planned`, the stance set its state was estimated with;
     /// the command to send, once a behaviour runs.
     pub fn control(&mut self, record: &mut TickRecord, planned: [bool; 4]) -> Option<Control> {
+        let fresh = record.newest_state().copied();
+        let report = self.controller.tick(record.time, fresh.as_ref())?;
         let state = self.newest?;
-        let report = self.controller.tick(record.time, &state)?;
-        self.estimation.command(&report.command);
+        if let Some(command) = &report.command {
+            self.estimation.command(command);
+        }
         let control = Control {
             report,
             answered: state.robot_time,

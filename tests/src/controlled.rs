@@ -52,7 +52,7 @@ pub fn crawl(sim: &mut Simulation, config: &Config, stand_s: f64, steps: u64) ->
             controller.request(&walk, now);
             (phase, phase_started) = (1, ticks);
         }
-        let Some(report) = controller.tick(now, &tick.state) else {
+        let Some(report) = controller.tick(now, Some(&tick.state)) else {
             break;
         };
         let cycle = report.gait.map_or(0, |g| g.cycle);
@@ -71,11 +71,12 @@ pub fn crawl(sim: &mut Simulation, config: &Config, stand_s: f64, steps: u64) ->
         if phase == 2 && seconds >= 1.0 {
             break;
         }
-        sequence += 1;
-        let mut command = report.command;
-        command.sequence = sequence;
-        executing = Some(command);
-        sim.receive(&Message::Command(command));
+        if let Some(mut command) = report.command {
+            sequence += 1;
+            command.sequence = sequence;
+            executing = Some(command);
+            sim.receive(&Message::Command(command));
+        }
         tick = sim.tick();
         ticks += 1;
     }

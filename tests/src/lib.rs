@@ -212,6 +212,11 @@ impl RobotLinkClient {
         Ok(RobotLinkClient { socket, hil })
     }
 
+    /// The HIL's address.
+    pub fn hil(&self) -> std::net::SocketAddr {
+        self.hil
+    }
+
     /// Sends raw bytes to the HIL.
     pub fn send_raw(&self, datagram: &[u8]) -> std::io::Result<()> {
         self.socket.send_to(datagram, self.hil).map(|_| ())

@@ -164,9 +164,10 @@ fn garbage_truncated_and_wrong_version_datagrams_are_counted_and_dropped() {
     run.client.send_raw(&good).unwrap();
     let (summary, _) = run.handle.join().unwrap();
     let l = summary.link;
+    // Each under the name docs/protocol.md gives it.
     assert_eq!(
-        (l.bad_frames, l.wrong_version, l.unknown_kind),
-        (3, 1, 1),
+        l.refused.to_string(),
+        "truncated 2, bad magic 1, unknown kind 1, unsupported version 1",
         "{l:?}"
     );
     assert_eq!(l.commands_accepted, 1, "{l:?}");
@@ -239,4 +240,118 @@ fn lockstep_over_udp_is_bit_identical_for_a_seed_and_differs_for_another() {
     assert_eq!(a.len(), 200, "{:?}", summary.link);
     assert!(a == b && truth_a == truth_b, "same seed, different runs");
     assert!(a != c, "another seed, same states");
+}
+
+fn hello(version: u8, session: u32) -> Message {
+    Message::Hello(protocol::Hello {
+        protocol_version: version,
+        peer: protocol::Peer::Onboard,
+        session,
+    })
+}
+
+/// The Hellos `client` gets within `wait`, and whether any state came.
+fn listen(client: &RobotLinkClient, wait: Duration) -> (Vec<protocol::Hello>, bool) {
+    let (mut hellos, mut states) = (Vec::new(), false);
+    let until = Instant::now() + wait;
+    while Instant::now() < until {
+        match client.receive(Duration::from_millis(10)) {
+            Some(Message::Hello(h)) => hellos.push(h),
+            Some(Message::State(_)) => states = true,
+            _ => {}
+        }
+    }
+    (hellos, states)
+}
+
+#[test]
+fn a_hello_of_another_version_is_answered_and_nothing_more() {
+    let run = start(flat(), 5, Pace::Realtime, 1.0);
+    run.client.send(&hello(protocol::VERSION + 1, 7)).unwrap();
+    let (hellos, states) = listen(&run.client, Duration::from_millis(400));
+    assert_eq!(hellos.len(), 1, "answered, so both versions can be named");
+    assert_eq!(hellos[0].protocol_version, protocol::VERSION);
+    assert!(!states, "no states for a peer of another version");
+    run.client
+        .send(&command(1, 0, joint_targets(&stand_feet())))
+        .unwrap();
+    let (summary, _) = run.handle.join().unwrap();
+    assert_eq!(summary.link.commands_accepted, 0, "{:?}", summary.link);
+    assert_eq!(summary.link.hellos_refused, 1);
+}
+
+#[test]
+fn one_peer_commands_the_robot_and_only_it_releases_an_estop() {
+    let run = start(flat(), 6, Pace::Realtime, 2.0);
+    assert!(run.client.handshake().is_some());
+    let targets = joint_targets(&stand_feet());
+    run.client.send(&command(1, 0, targets)).unwrap();
+    // A second computer says Hello while the first is heard from: refused.
+    let intruder = RobotLinkClient::new(run.client.hil()).unwrap();
+    intruder.send(&hello(protocol::VERSION, 9)).unwrap();
+    let (hellos, states) = listen(&intruder, Duration::from_millis(200));
+    assert!(hellos.is_empty() && !states, "a second peer is refused");
+    intruder.send(&command(50, 0, targets)).unwrap();
+    // Anyone may stop the robot.
+    let estop = Message::Estop(protocol::Estop {
+        sent_at: 0,
+        source: protocol::Peer::Operator,
+    });
+    intruder.send(&estop).unwrap();
+    let latched = |client: &RobotLinkClient| loop {
+        if let Some(Message::State(s)) = client.receive(Duration::from_millis(500)) {
+            break s.faults.contains(Faults::ESTOP);
+        }
+    };
+    thread::sleep(Duration::from_millis(50));
+    while run.client.receive(Duration::from_millis(1)).is_some() {}
+    assert!(latched(&run.client), "the estop latched");
+    // Neither a new Hello nor the intruder's release ends it; the peer's does.
+    let release = Message::Release(protocol::Release {
+        sent_at: 0,
+        source: protocol::Peer::Onboard,
+    });
+    run.client.send(&hello(protocol::VERSION, 2)).unwrap();
+    intruder.send(&release).unwrap();
+    thread::sleep(Duration::from_millis(50));
+    while run.client.receive(Duration::from_millis(1)).is_some() {}
+    assert!(latched(&run.client), "still latched");
+    run.client.send(&release).unwrap();
+    thread::sleep(Duration::from_millis(50));
+    while run.client.receive(Duration::from_millis(1)).is_some() {}
+    assert!(!latched(&run.client), "released by its peer");
+    let (summary, _) = run.handle.join().unwrap();
+    let l = summary.link;
+    assert_eq!((l.hellos_refused, l.estops, l.releases), (1, 1, 1), "{l:?}");
+    assert_eq!(
+        l.commands_accepted, 1,
+        "the intruder's command was not taken"
+    );
+}
+
+#[test]
+fn the_motion_capture_subscriber_list_is_bounded() {
+    let config = ServerConfig {
+        scenario: flat(),
+        seed: 7,
+        pace: Pace::Realtime,
+        robot_addr: "127.0.0.1:0".parse().unwrap(),
+        mocap_addr: "127.0.0.1:0".parse().unwrap(),
+        duration: Some(0.5),
+    };
+    let mut server = Server::bind(&config).unwrap();
+    let mocap = server.mocap_addr().unwrap();
+    let sockets: Vec<_> = (0..12)
+        .map(|_| std::net::UdpSocket::bind("127.0.0.1:0").unwrap())
+        .collect();
+    for s in &sockets {
+        s.send_to(b"subscribe", mocap).unwrap();
+    }
+    let summary = server
+        .run(&Arc::new(AtomicBool::new(false)), &mut [])
+        .unwrap();
+    assert_eq!(
+        summary.link.subscribers_refused,
+        12 - untether_hil::server::MAX_SUBSCRIBERS as u64
+    );
 }

@@ -198,6 +198,12 @@ fn an_independent_decoder_reads_the_documents_vectors() {
     assert_eq!((r.varint(10), r.varint(5)), (42, 2));
     assert!(r.done());
 
+    let (kind, payload) = open(&doc["release"]).unwrap();
+    assert_eq!(kind, 0x06);
+    let mut r = Reader::new(payload);
+    assert_eq!((r.varint(10), r.varint(5)), (1000, 2));
+    assert!(r.done());
+
     let (kind, payload) = open(&doc["behaviour"]).unwrap();
     assert_eq!(kind, 0x10);
     let mut r = Reader::new(payload);

@@ -25,6 +25,11 @@ pub struct ControllerTick {
     pub fallen: bool,
     /// Why the safety check refused this tick's own targets.
     pub rejected: Option<String>,
+    /// Why the controller changed what it does by itself this tick.
+    pub event: Option<String>,
+    /// Whether a command was sent (none before a posture is measured, while an
+    /// estop is latched, or when a refused tick had no good command to hold).
+    pub commanded: bool,
 }
 
 /// One operator datagram and the status it was answered with.

@@ -26,7 +26,7 @@ pub struct Example {
 }
 
 /// One example per message kind, in [`Kind`] order.
-pub const EXAMPLES: [Example; 8] = [
+pub const EXAMPLES: [Example; 9] = [
     Example {
         name: "hello",
         message: Message::Hello(Hello {
@@ -81,6 +81,14 @@ pub const EXAMPLES: [Example; 8] = [
             source: Peer::Operator,
         }),
         frame: &ESTOP,
+    },
+    Example {
+        name: "release",
+        message: Message::Release(Release {
+            sent_at: 1000,
+            source: Peer::Operator,
+        }),
+        frame: &RELEASE,
     },
     Example {
         name: "behaviour",
@@ -160,6 +168,10 @@ const MOCAP: [u8; 45] = [
 
 const ESTOP: [u8; 12] = [
     0x55, 0x54, 0x02, 0x05, 0x02, 0x00, 0x2a, 0x02, 0x9b, 0xa4, 0x3a, 0x01,
+];
+
+const RELEASE: [u8; 13] = [
+    0x55, 0x54, 0x02, 0x06, 0x03, 0x00, 0xe8, 0x07, 0x02, 0xbc, 0x13, 0x78, 0x0f,
 ];
 
 const BEHAVIOUR: [u8; 21] = [

@@ -27,6 +27,8 @@ pub enum Kind {
     Mocap = 0x04,
     /// [`Estop`]: stop now.
     Estop = 0x05,
+    /// [`Release`]: release a latched emergency stop.
+    Release = 0x06,
     /// [`BehaviourRequest`]: operator → onboard computer.
     Behaviour = 0x10,
     /// [`StatusQuery`]: operator → onboard computer.
@@ -37,12 +39,13 @@ pub enum Kind {
 
 impl Kind {
     /// Every kind, in code order.
-    pub const ALL: [Kind; 8] = [
+    pub const ALL: [Kind; 9] = [
         Kind::Hello,
         Kind::Command,
         Kind::State,
         Kind::Mocap,
         Kind::Estop,
+        Kind::Release,
         Kind::Behaviour,
         Kind::StatusQuery,
         Kind::Status,
@@ -193,6 +196,19 @@ pub struct MocapFrame {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct Estop {
+    /// The sender's clock when sent, µs.
+    pub sent_at: u64,
+    /// Who sent it.
+    pub source: Peer,
+}
+
+/// Release a latched emergency stop, and clear a latched fall once the robot is
+/// upright: the deliberate act that lets a stopped robot be commanded again
+/// (operator → onboard, onboard → robot). Nothing moves until a behaviour is then
+/// requested.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+pub struct Release {
     /// The sender's clock when sent, µs.
     pub sent_at: u64,
     /// Who sent it.
@@ -382,6 +398,8 @@ pub enum Message {
     Mocap(MocapFrame),
     /// Emergency stop.
     Estop(Estop),
+    /// Release a latched emergency stop or fall.
+    Release(Release),
     /// Switch behaviour.
     Behaviour(BehaviourRequest),
     /// Ask for status.
@@ -399,9 +417,28 @@ impl Message {
             Message::State(_) => Kind::State,
             Message::Mocap(_) => Kind::Mocap,
             Message::Estop(_) => Kind::Estop,
+            Message::Release(_) => Kind::Release,
             Message::Behaviour(_) => Kind::Behaviour,
             Message::StatusQuery(_) => Kind::StatusQuery,
             Message::Status(_) => Kind::Status,
+        }
+    }
+
+    /// True if every orientation quaternion the message carries has unit norm within
+    /// [`crate::protocol::ORIENTATION_TOLERANCE`].
+    pub fn has_unit_orientations(&self) -> bool {
+        fn unit(q: &[f32; 4]) -> bool {
+            let norm = q.iter().map(|v| v * v).sum::<f32>();
+            let tolerance = crate::protocol::ORIENTATION_TOLERANCE;
+            // |‖q‖ − 1| ≤ t  ⇔  (1 − t)² ≤ ‖q‖² ≤ (1 + t)².
+            norm >= (1.0 - tolerance) * (1.0 - tolerance)
+                && norm <= (1.0 + tolerance) * (1.0 + tolerance)
+        }
+        match self {
+            Message::State(s) => unit(&s.orientation),
+            Message::Mocap(m) => unit(&m.orientation),
+            Message::Status(s) => s.pose.is_none_or(|p| unit(&p.orientation)),
+            _ => true,
         }
     }
 
@@ -412,7 +449,10 @@ impl Message {
             values.iter().all(|v| v.is_finite())
         }
         match self {
-            Message::Hello(_) | Message::StatusQuery(_) | Message::Estop(_) => true,
+            Message::Hello(_)
+            | Message::StatusQuery(_)
+            | Message::Estop(_)
+            | Message::Release(_) => true,
             Message::Command(c) => all(&c.targets) && c.gains.iter().all(|g| all(&[g.kp, g.kd])),
             Message::State(s) => {
                 all(&s.joint_angles)

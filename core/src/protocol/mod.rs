@@ -63,6 +63,11 @@ pub const MAX_FRAME: usize = HEADER_LEN + MAX_PAYLOAD + TRAILER_LEN;
 pub const MAX_STREAM_FRAME: usize = cobs::max_encoded_len(MAX_FRAME) + 1;
 /// Kind bit that marks an authenticated frame (reserved).
 pub const AUTHENTICATED_KIND_BIT: u8 = 0x80;
+/// How far from 1 an orientation quaternion's norm may be. Attitude filters
+/// normalise to float precision; a norm further off (a zero quaternion from a sensor
+/// that has not converged, a corrupted field) is no attitude at all, and a receiver
+/// that took it would carry NaN into every estimate.
+pub const ORIENTATION_TOLERANCE: f32 = 0.01;
 
 /// Why bytes are not a message, or a message could not be written.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -90,6 +95,9 @@ pub enum Error {
     PayloadTrailingBytes,
     /// A floating-point field is NaN or infinite.
     NonFinite,
+    /// An orientation quaternion's norm is not 1 within [`ORIENTATION_TOLERANCE`]
+    /// (a zero quaternion, say): the reading carries no usable attitude.
+    NonUnitOrientation,
     /// A stream frame is not valid COBS.
     BadCobs,
     /// The output buffer is too small for the frame.
@@ -110,6 +118,7 @@ impl core::fmt::Display for Error {
             Error::BadPayload => "payload does not decode as its message kind",
             Error::PayloadTrailingBytes => "bytes after the message in the payload",
             Error::NonFinite => "NaN or infinite value in a message",
+            Error::NonUnitOrientation => "orientation quaternion is not of unit norm",
             Error::BadCobs => "invalid COBS encoding",
             Error::BufferTooSmall => "output buffer too small",
         })
@@ -117,6 +126,103 @@ impl core::fmt::Display for Error {
 }
 
 impl core::error::Error for Error {}
+
+impl Error {
+    /// Every reason a received frame is dropped, in the order docs/protocol.md checks
+    /// them ([`Error::BadCobs`] first: a byte stream's framing comes before the frame).
+    pub const RECEIVED: [Error; 13] = [
+        Error::BadCobs,
+        Error::Oversized,
+        Error::Truncated,
+        Error::BadMagic,
+        Error::TrailingBytes,
+        Error::BadChecksum,
+        Error::Unauthenticated,
+        Error::UnknownKind,
+        Error::UnsupportedVersion,
+        Error::BadPayload,
+        Error::PayloadTrailingBytes,
+        Error::NonFinite,
+        Error::NonUnitOrientation,
+    ];
+
+    /// The reason's name in docs/protocol.md ("bad checksum"), for counters and logs.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Error::Truncated => "truncated",
+            Error::TrailingBytes => "trailing bytes",
+            Error::BadMagic => "bad magic",
+            Error::UnsupportedVersion => "unsupported version",
+            Error::UnknownKind => "unknown kind",
+            Error::Unauthenticated => "unauthenticated",
+            Error::Oversized => "oversized",
+            Error::BadChecksum => "bad checksum",
+            Error::BadPayload => "bad payload",
+            Error::PayloadTrailingBytes => "payload trailing bytes",
+            Error::NonFinite => "non-finite",
+            Error::NonUnitOrientation => "non-unit orientation",
+            Error::BadCobs => "bad cobs",
+            Error::BufferTooSmall => "buffer too small",
+        }
+    }
+}
+
+/// Received frames dropped, counted by reason ([`Error::RECEIVED`]): what both ends
+/// of a link report, under the names docs/protocol.md gives them.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Refused {
+    counts: [u64; Error::RECEIVED.len()],
+}
+
+impl Refused {
+    /// Counts one frame dropped for `why` (an error no receiver reports, such as
+    /// [`Error::BufferTooSmall`], is not counted).
+    pub fn count(&mut self, why: Error) {
+        if let Some(i) = Error::RECEIVED.iter().position(|e| *e == why) {
+            self.counts[i] = self.counts[i].saturating_add(1);
+        }
+    }
+
+    /// Frames dropped for `why`.
+    pub fn get(&self, why: Error) -> u64 {
+        Error::RECEIVED
+            .iter()
+            .position(|e| *e == why)
+            .map_or(0, |i| self.counts[i])
+    }
+
+    /// Frames dropped, all reasons.
+    pub fn total(&self) -> u64 {
+        self.counts.iter().sum()
+    }
+
+    /// Each reason with a non-zero count, in [`Error::RECEIVED`] order.
+    pub fn nonzero(&self) -> impl Iterator<Item = (Error, u64)> + '_ {
+        Error::RECEIVED
+            .iter()
+            .zip(self.counts)
+            .filter(|(_, n)| *n > 0)
+            .map(|(e, n)| (*e, n))
+    }
+}
+
+impl core::fmt::Display for Refused {
+    /// `"none"`, or `"bad checksum 3, non-finite 1"`.
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let mut first = true;
+        for (why, n) in self.nonzero() {
+            if !first {
+                f.write_str(", ")?;
+            }
+            first = false;
+            write!(f, "{} {n}", why.name())?;
+        }
+        if first {
+            f.write_str("none")?;
+        }
+        Ok(())
+    }
+}
 
 mod field {
     use core::ops::Range;
@@ -228,12 +334,16 @@ impl Message {
             Kind::State => Message::State(from_payload(payload)?),
             Kind::Mocap => Message::Mocap(from_payload(payload)?),
             Kind::Estop => Message::Estop(from_payload(payload)?),
+            Kind::Release => Message::Release(from_payload(payload)?),
             Kind::Behaviour => Message::Behaviour(from_payload(payload)?),
             Kind::StatusQuery => Message::StatusQuery(from_payload(payload)?),
             Kind::Status => Message::Status(from_payload(payload)?),
         };
         if !message.is_finite() {
             return Err(Error::NonFinite);
+        }
+        if !message.has_unit_orientations() {
+            return Err(Error::NonUnitOrientation);
         }
         Ok(message)
     }
@@ -246,6 +356,7 @@ impl Message {
             Message::State(m) => payload_size(m),
             Message::Mocap(m) => payload_size(m),
             Message::Estop(m) => payload_size(m),
+            Message::Release(m) => payload_size(m),
             Message::Behaviour(m) => payload_size(m),
             Message::StatusQuery(m) => payload_size(m),
             Message::Status(m) => payload_size(m),
@@ -264,6 +375,9 @@ impl Message {
         if !self.is_finite() {
             return Err(Error::NonFinite);
         }
+        if !self.has_unit_orientations() {
+            return Err(Error::NonUnitOrientation);
+        }
         let payload_area = buffer.get_mut(HEADER_LEN..).ok_or(Error::BufferTooSmall)?;
         let written = match self {
             Message::Hello(m) => to_payload(m, payload_area),
@@ -271,6 +385,7 @@ impl Message {
             Message::State(m) => to_payload(m, payload_area),
             Message::Mocap(m) => to_payload(m, payload_area),
             Message::Estop(m) => to_payload(m, payload_area),
+            Message::Release(m) => to_payload(m, payload_area),
             Message::Behaviour(m) => to_payload(m, payload_area),
             Message::StatusQuery(m) => to_payload(m, payload_area),
             Message::Status(m) => to_payload(m, payload_area),

@@ -109,6 +109,47 @@ fn payload_errors_are_named() {
 }
 
 #[test]
+fn an_orientation_that_is_not_a_unit_quaternion_is_refused_both_ways() {
+    let Message::State(mut state) = golden::EXAMPLES[2].message else {
+        unreachable!()
+    };
+    for q in [[0.0; 4], [0.5, 0.0, 0.0, 0.0], [1.02, 0.0, 0.0, 0.0]] {
+        state.orientation = q;
+        let mut buffer = [0u8; MAX_FRAME];
+        assert_eq!(
+            encode(&Message::State(state), &mut buffer),
+            Err(Error::NonUnitOrientation)
+        );
+        // Written by hand past the encoder: the receiver refuses it too.
+        let mut frame = golden("state");
+        // After the orientation: rate and acceleration (24 bytes), foot forces (16),
+        // ir_range Some (5), battery (4), faults 0 (1).
+        let at = frame.len() - TRAILER_LEN - 50 - 16;
+        for (i, v) in q.iter().enumerate() {
+            frame[at + 4 * i..at + 4 * i + 4].copy_from_slice(&v.to_le_bytes());
+        }
+        assert_eq!(decode(&refit_crc(frame)), Err(Error::NonUnitOrientation));
+    }
+    // Float rounding of a normalised quaternion passes.
+    state.orientation = [0.999_9, 0.0, 0.0, 0.0];
+    let mut buffer = [0u8; MAX_FRAME];
+    assert!(encode(&Message::State(state), &mut buffer).is_ok());
+}
+
+#[test]
+fn refusals_are_counted_by_the_documents_names() {
+    let mut refused = Refused::default();
+    assert_eq!(refused.to_string(), "none");
+    refused.count(Error::BadChecksum);
+    refused.count(Error::BadChecksum);
+    refused.count(Error::NonFinite);
+    refused.count(Error::BufferTooSmall);
+    assert_eq!(refused.total(), 3);
+    assert_eq!(refused.get(Error::BadChecksum), 2);
+    assert_eq!(refused.to_string(), "bad checksum 2, non-finite 1");
+}
+
+#[test]
 fn emit_refuses_small_buffers_and_non_finite_values() {
     for e in golden::EXAMPLES {
         let len = e.message.buffer_len();
@@ -183,7 +224,7 @@ proptest! {
     ) {
         match decode(&frame_around(kind, &payload)) {
             Ok(message) => {
-                prop_assert!(message.is_finite());
+                prop_assert!(message.is_finite() && message.has_unit_orientations());
                 // Whatever decodes re-encodes to a frame that decodes to the same.
                 let mut buffer = [0u8; MAX_FRAME];
                 let again = encode(&message, &mut buffer).unwrap();
@@ -191,14 +232,17 @@ proptest! {
             }
             Err(e) => prop_assert!(matches!(
                 e,
-                Error::BadPayload | Error::PayloadTrailingBytes | Error::NonFinite
+                Error::BadPayload
+                    | Error::PayloadTrailingBytes
+                    | Error::NonFinite
+                    | Error::NonUnitOrientation
             )),
         }
     }
 
     #[test]
     fn mutated_golden_frames_never_panic(
-        which in 0usize..8,
+        which in 0usize..golden::EXAMPLES.len(),
         edits in proptest::collection::vec((any::<prop::sample::Index>(), any::<u8>()), 1..6),
         refit in any::<bool>(),
     ) {

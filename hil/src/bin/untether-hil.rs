@@ -158,18 +158,19 @@ fn run(cli: &Cli) -> Result<(), HilError> {
     let summary = server.run(&stop, &mut recorders).map_err(HilError::Link)?;
     let l = summary.link;
     eprintln!(
-        "untether-hil: {:.2} s simulated in {:.2} s; states {}, commands {} accepted {} rejected {} stale; dropped {} bad frames, {} wrong version, {} unknown kind, {} bad payload, {} unexpected",
+        "untether-hil: {:.2} s simulated in {:.2} s; states {}, commands {} accepted {} rejected {} stale; estops {}, releases {}; refused: {}; unexpected {}, hellos refused {}, subscribers refused {}",
         summary.simulated,
         summary.wall,
         l.states_sent,
         l.commands_accepted,
         l.commands_rejected,
         l.stale_commands,
-        l.bad_frames,
-        l.wrong_version,
-        l.unknown_kind,
-        l.bad_payload,
+        l.estops,
+        l.releases,
+        l.refused,
         l.unexpected,
+        l.hellos_refused,
+        l.subscribers_refused,
     );
     Ok(())
 }

@@ -21,7 +21,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use untether_core::kinematics::LITTLEDOG;
-use untether_core::protocol::{Message, MocapFrame, Outcome, Refusal, Status};
+use untether_core::protocol::{
+    BehaviourKind, Estop, Message, MocapFrame, Outcome, Peer, Refusal, Release, Status,
+};
 use untether_core::time::Instant;
 use untether_recording::now_ns;
 
@@ -30,7 +32,7 @@ pub use stats::RunSummary;
 use stats::{Marks, Stats};
 
 use crate::config::Config;
-use crate::controller::Controller;
+use crate::controller::{Controller, Event};
 use crate::estimate::{Estimation, PoseHistory};
 use crate::link::{RobotLink, Source};
 use crate::operator::{OperatorServer, Request};
@@ -83,6 +85,8 @@ struct Asked {
     request: Request,
     request_id: u32,
     outcome: Outcome,
+    /// What goes on to the robot (an estop, a release).
+    forward: Option<Message>,
 }
 
 /// Runs the loop until `stop` is set, `duration` passes, or the plan's last timed
@@ -137,6 +141,13 @@ pub fn run(
             ..Marks::default()
         };
         read_states(link, &clock, &mut states)?;
+        if link.take_restart() {
+            tracing::warn!(
+                "the robot restarted: nothing is commanded until a behaviour is requested again"
+            );
+            tick.controller().robot_restarted();
+            sequence.abandon();
+        }
         if let Some(source) = mocap.as_deref_mut() {
             while let Some(frame) = source.try_receive()? {
                 record.mocap.push(Read {
@@ -162,24 +173,31 @@ pub fn run(
         let mut asked = Vec::new();
         if let Some(server) = operator.as_deref_mut() {
             while let Some((from, request)) = server.poll()? {
-                asked.push(take_request(
-                    from,
-                    request,
-                    &mut tick,
-                    &mut sequence,
-                    wake.now,
-                ));
+                let a = take_request(from, request, &mut tick, &mut sequence, wake.now);
+                // An estop or release goes on to the robot at once, this tick.
+                if let Some(message) = a.forward {
+                    link.send(&message)?;
+                }
+                asked.push(a);
             }
         }
 
         marks.control = wake.woke.elapsed();
         if let Some(control) = tick.run(&mut record, &states) {
-            link.send(&control.report.command)?;
-            if let Some(c) = &mut record.control {
-                c.sent_unix_ns = now_ns();
+            if let Some(command) = control.report.command {
+                link.send(&Message::Command(command))?;
+                if let Some(c) = &mut record.control {
+                    c.sent_unix_ns = now_ns();
+                }
             }
             if let Some(why) = control.report.rejected {
                 tracing::warn!(?why, "command refused by the safety check; stopping");
+            }
+            if let Some(event) = control.report.event {
+                report_event(event, control.report.behaviour);
+                if event.stops() {
+                    sequence.abandon();
+                }
             }
             if let Some(sample) = control.report.gait {
                 sequence.walked(sample.cycle);
@@ -201,6 +219,26 @@ pub fn run(
         stats.timed(&wake, work.elapsed(), &marks);
     }
     Ok(stats.summary())
+}
+
+/// Logs what the controller did by itself, and why.
+fn report_event(event: Event, behaviour: BehaviourKind) {
+    let why = match event {
+        Event::Fell => "the robot fell: stopping",
+        Event::Refused => "command refused by the safety check: stopping",
+        Event::StateStale => "no fresh robot state for 50 ms: holding the last command",
+        Event::StateLost => "no fresh robot state for 250 ms: stopping",
+        Event::StateResumed => "robot states again: resuming with a blend",
+        Event::RobotRejected => "the robot rejected a command: stopping",
+        Event::RobotCrouched => "the robot went to its own crouch (watchdog): stopping",
+        Event::RobotEstop => "the robot's emergency stop is latched: commanding ends",
+        Event::LowBattery => "low battery: crouching (a walk finishes its cycle first)",
+    };
+    if event.stops() {
+        tracing::warn!(?behaviour, "{why}");
+    } else {
+        tracing::info!(?behaviour, "{why}");
+    }
 }
 
 /// Hands the tick's record to the recorder, if the run is recorded.
@@ -227,7 +265,9 @@ fn read_states(
 }
 
 /// Carries out an operator's request at `now`: a behaviour request goes to the
-/// controller (and, accepted, ends the plan); a status query is simply answered.
+/// controller (and, accepted, ends the plan); an estop ends commanding and the plan
+/// and goes on to the robot, as a release does (which the controller may refuse for
+/// a fall while the robot is not upright); a status query is simply answered.
 fn take_request(
     from: SocketAddr,
     request: Request,
@@ -235,7 +275,27 @@ fn take_request(
     sequence: &mut Sequence<'_>,
     now: Instant,
 ) -> Asked {
+    let mut forward = None;
     let (request_id, outcome) = match &request {
+        Request::Message(Message::Estop(e)) => {
+            tick.controller().estop();
+            sequence.abandon();
+            tracing::warn!(%from, source = ?e.source, "emergency stop from an operator");
+            forward = Some(Message::Estop(Estop {
+                sent_at: now.micros(),
+                source: Peer::Onboard,
+            }));
+            (0, Outcome::Accepted)
+        }
+        Request::Message(Message::Release(r)) => {
+            let outcome = tick.controller().release();
+            tracing::info!(%from, source = ?r.source, ?outcome, "release from an operator");
+            forward = Some(Message::Release(Release {
+                sent_at: now.micros(),
+                source: Peer::Onboard,
+            }));
+            (0, outcome)
+        }
         Request::Message(Message::Behaviour(b)) => {
             let outcome = tick.controller().request(&b.behaviour, now);
             tracing::info!(behaviour = ?b.behaviour, ?outcome, %from, "operator");
@@ -256,6 +316,7 @@ fn take_request(
         request,
         request_id,
         outcome,
+        forward,
     }
 }
 

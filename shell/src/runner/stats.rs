@@ -47,21 +47,35 @@ pub struct RunSummary {
 #[derive(Clone, Copy, Debug, Default)]
 struct Window {
     ticks: u64,
+    /// Ticks whose newest state was older than [`STARVED`] (or that had none).
+    starved: u64,
     worst_jitter_us: u64,
     states_before: u64,
     missing_before: u64,
 }
 
+/// A tick whose newest state is this old went without: the robot streams a state
+/// per period, and scheduling wobble shifts one by less than a period.
+const STARVED: untether_core::time::Duration = untether_core::time::Duration::from_millis(20);
+
 impl Window {
-    /// The fraction of states lost since the window began.
+    /// The fraction of states lost since the window began: by the gaps in their
+    /// sequence numbers, or by the ticks that went without one when none came at all
+    /// (a robot gone quiet leaves no gaps), whichever is larger.
     fn loss(&self, link: LinkCounters) -> f64 {
         let received = link.states.saturating_sub(self.states_before);
         let missing = link.missing.saturating_sub(self.missing_before);
-        if received + missing > 0 {
+        let by_sequence = if received + missing > 0 {
             missing as f64 / (received + missing) as f64
         } else {
             0.0
-        }
+        };
+        let by_time = if self.ticks > 0 {
+            self.starved as f64 / self.ticks as f64
+        } else {
+            0.0
+        };
+        by_sequence.max(by_time)
     }
 }
 
@@ -130,17 +144,24 @@ impl Stats {
         s.link = link;
         s.pose = pose.or(s.pose);
         self.window.ticks += 1;
+        if controller
+            .state_age(wake.now)
+            .is_none_or(|age| age >= STARVED)
+        {
+            self.window.starved += 1;
+        }
         let seconds = (wake.woke - started).as_secs();
         if seconds > self.last_status_s {
             self.last_status_s = seconds;
             tracing::info!(
-                "status: loop {} Hz, jitter ≤ {} µs, overruns {}, stalls {}, skipped {}, link loss {:.1} %, battery {:.2} V, behaviour {:?}{}",
+                "status: loop {} Hz, jitter ≤ {} µs, overruns {}, stalls {}, skipped {}, link loss {:.1} %, refused {}, battery {:.2} V, behaviour {:?}{}",
                 self.window.ticks,
                 self.window.worst_jitter_us,
                 s.overruns,
                 s.stalls,
                 s.skipped,
                 100.0 * self.window.loss(link),
+                link.refused.total(),
                 battery,
                 s.behaviour,
                 s.pose.map_or(String::new(), |p| format!(

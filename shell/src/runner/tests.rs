@@ -8,7 +8,8 @@ use untether_core::protocol::{
 
 use crate::link::LinkCounters;
 
-/// A robot that answers every tick with the same state and keeps the commands.
+/// A robot that streams the same state, one for each read of the link (the loop
+/// reads it until it is empty), and keeps the commands.
 struct MockLink {
     state: State,
     fresh: bool,
@@ -16,9 +17,10 @@ struct MockLink {
 }
 
 impl RobotLink for MockLink {
-    fn send(&mut self, command: &Command) -> std::io::Result<()> {
-        self.commands.lock().unwrap().push(*command);
-        self.fresh = true;
+    fn send(&mut self, message: &Message) -> std::io::Result<()> {
+        if let Message::Command(command) = message {
+            self.commands.lock().unwrap().push(*command);
+        }
         Ok(())
     }
     fn counters(&self) -> LinkCounters {
@@ -28,8 +30,8 @@ impl RobotLink for MockLink {
 
 impl Source<State> for MockLink {
     fn try_receive(&mut self) -> std::io::Result<Option<State>> {
-        if self.fresh || self.state.sequence == 0 {
-            self.fresh = false;
+        self.fresh = !self.fresh;
+        if self.fresh {
             self.state.sequence += 1;
             self.state.robot_time += 10_000;
             return Ok(Some(self.state));
