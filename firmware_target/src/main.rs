@@ -14,7 +14,9 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 use untether_core::kinematics::LITTLEDOG;
 use untether_core::odometry::FusedParams;
-use untether_core::protocol::{BehaviourRequest, Gait, Message, Outcome, StatusQuery};
+use untether_core::protocol::{
+    BehaviourRequest, Estop, Gait, Message, Outcome, Peer, Release, StatusQuery,
+};
 use untether_shell::config::{self, Config};
 use untether_shell::odometry;
 use untether_shell::operator::{self};
@@ -155,6 +157,10 @@ enum Action {
     Crouch,
     Stop,
     Status,
+    /// Emergency stop: the robot crouches limp-safe and latches until `release`.
+    Estop,
+    /// Ends a latched emergency stop (and a fall, once the robot is upright).
+    Release,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -287,8 +293,13 @@ fn run(args: &RunArgs) -> Result<ExitCode> {
         .collect::<Result<Vec<_>, _>>()
         .context("--behaviour")?;
     let duration = match args.duration {
-        Some(d) if d.is_finite() && d > 0.0 => Some(Duration::from_secs_f64(d)),
-        Some(d) => bail!("--duration: must be a positive number of seconds, got {d}"),
+        Some(d) if d > 0.0 && d <= untether_shell::plan::MAX_SECONDS => {
+            Some(Duration::from_secs_f64(d))
+        }
+        Some(d) => bail!(
+            "--duration: must be more than 0 s and at most a year ({} s), got {d}",
+            untether_shell::plan::MAX_SECONDS
+        ),
         None => None,
     };
     let finished = session::run(RunOptions {
@@ -403,7 +414,7 @@ fn ctl(
     let to = resolve(to, "--to")?;
     let request_id = std::process::id();
     let name = match action {
-        Action::Status => None,
+        Action::Status | Action::Estop | Action::Release => None,
         Action::Stand => Some("stand"),
         Action::Walk => Some("walk"),
         Action::Sway => Some("sway"),
@@ -425,12 +436,23 @@ fn ctl(
     let behaviour = name
         .map(|n| plan::behaviour(n, &parameters, &Config::default()))
         .transpose()?;
-    let message = match behaviour {
-        Some(behaviour) => Message::Behaviour(BehaviourRequest {
+    let sent_at = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_micros() as u64);
+    let message = match (action, behaviour) {
+        (Action::Estop, _) => Message::Estop(Estop {
+            sent_at,
+            source: Peer::Operator,
+        }),
+        (Action::Release, _) => Message::Release(Release {
+            sent_at,
+            source: Peer::Operator,
+        }),
+        (_, Some(behaviour)) => Message::Behaviour(BehaviourRequest {
             request_id,
             behaviour,
         }),
-        None => Message::StatusQuery(StatusQuery { request_id }),
+        (_, None) => Message::StatusQuery(StatusQuery { request_id }),
     };
     let status = operator::request(to, &message, Duration::from_secs(2))?;
     println!("{}", operator::describe_status(&status));

@@ -282,11 +282,19 @@ impl Default for Link {
 pub struct Operator {
     /// UDP port operator messages arrive on (0: any free port).
     pub port: u16,
+    /// The address the operator port listens on: loopback (this computer only) by
+    /// default; `0.0.0.0` or an interface's address for a console elsewhere. The
+    /// operator link is not authenticated yet: anyone who reaches the port can
+    /// command the robot.
+    pub address: std::net::IpAddr,
 }
 
 impl Default for Operator {
     fn default() -> Self {
-        Operator { port: 7800 }
+        Operator {
+            port: 7800,
+            address: std::net::IpAddr::from([127, 0, 0, 1]),
+        }
     }
 }
 
@@ -677,6 +685,15 @@ mod tests {
             "{crawl}"
         );
         assert!(trot > 0.5 && trot < c.safety.max_joint_velocity, "{trot}");
+    }
+
+    #[test]
+    fn the_operator_port_listens_on_loopback_unless_told_otherwise() {
+        assert!(Config::default().operator.address.is_loopback());
+        let c = Config::parse("[operator]\naddress = \"0.0.0.0\"\n", "t.toml").unwrap();
+        assert_eq!(c.operator.address.to_string(), "0.0.0.0");
+        let e = refusal("[operator]\naddress = \"robot.local\"\n");
+        assert!(e.contains("address"), "{e}");
     }
 
     #[test]

@@ -58,6 +58,9 @@ enum Running {
         request: Walk,
         /// The heading the walk holds (rad), from the robot's yaw when it began.
         heading: Option<f64>,
+        /// Cycles walked before the gait started again (a resume after a stale
+        /// state), so the reported count goes on.
+        cycles_before: u64,
     },
     Sway(Exercise),
     Wiggle(Exercise),
@@ -447,6 +450,7 @@ impl Controller {
                         gait: Box::new(gait),
                         request: w,
                         heading: None,
+                        cycles_before: 0,
                     },
                     Err(_) => return Err(Refusal::OutOfRange),
                 }
@@ -577,11 +581,23 @@ impl Controller {
             return self.switch(Behaviour::Crouch, now, Event::LowBattery);
         }
         if self.holding {
-            // Started again from the held targets (a walk with a new gait).
-            if let Some(a) = &self.active {
+            // Started again from the held targets (a walk with a new gait, its
+            // cycles counted on).
+            if let Some(a) = &mut self.active {
                 let again = a.running.behaviour();
+                let walked = match &mut a.running {
+                    Running::Walk {
+                        gait,
+                        cycles_before,
+                        ..
+                    } => *cycles_before + gait.sample(now).cycle,
+                    _ => 0,
+                };
                 let from = self.targets.or(self.measured).unwrap_or(CROUCH);
-                if let Ok(Some(active)) = self.prepare(&again, now, from) {
+                if let Ok(Some(mut active)) = self.prepare(&again, now, from) {
+                    if let Running::Walk { cycles_before, .. } = &mut active.running {
+                        *cycles_before = walked;
+                    }
                     self.active = Some(active);
                 }
             }
@@ -638,6 +654,7 @@ impl Controller {
                     gait,
                     request,
                     heading,
+                    ..
                 },
                 Some(state),
             ) = (&mut active.running, fresh)
@@ -651,6 +668,9 @@ impl Controller {
                 (None, Running::Walk { gait, .. }) => Some(gait.sample(now)),
                 (None, _) => None,
             };
+            if let (Some(s), Running::Walk { cycles_before, .. }) = (&mut sample, &active.running) {
+                s.cycle += *cycles_before;
+            }
             posture.map(|(q, _)| q)
         };
         let kind = active.kind;
@@ -957,14 +977,20 @@ mod tests {
         // A short gap in another walk resumes it.
         let mut c = Controller::new(Config::default());
         c.request(&walk(0.0, 0.033), at(0));
-        run(&mut c, &s, 0, 2000);
-        for t in (2000..2100).step_by(10) {
+        let cycle = run(&mut c, &s, 0, 5000).gait.unwrap().cycle;
+        assert!(cycle > 0);
+        for t in (5000..5100).step_by(10) {
             c.tick(at(t), None);
         }
-        let r = c.tick(at(2100), Some(&s)).unwrap();
+        let r = c.tick(at(5100), Some(&s)).unwrap();
         assert_eq!(r.event, Some(Event::StateResumed));
         assert_eq!(r.behaviour, BehaviourKind::Walk);
-        assert_eq!(run(&mut c, &s, 2110, 3000).rejected, None);
+        let after = run(&mut c, &s, 5110, 3000);
+        assert_eq!(after.rejected, None);
+        assert!(
+            after.gait.unwrap().cycle > cycle,
+            "the cycles walked count on across the resume"
+        );
     }
 
     #[test]

@@ -130,6 +130,8 @@ impl Replay {
                 "no controller ticks (/controller): record with `untether run`".into(),
             ));
         }
+        // Interpolation needs the truth in time order; a recording need not be.
+        truth.sort_by_key(|(t, _)| *t);
         if truth.is_empty() {
             return Err(missing(format!(
                 "no motion capture of body {body_id} (/mocap): run `untether run` with --mocap"
@@ -310,7 +312,8 @@ pub fn evaluate(
     };
     let series: Vec<(f64, [f64; ESTIMATORS.len()])> = (0..samples.len())
         .map(|k| {
-            let t = (samples[k].at_ns - samples[0].at_ns) as f64 * 1e-9;
+            // Signed: a recording's log times need not increase.
+            let t = (samples[k].at_ns as f64 - samples[0].at_ns as f64) * 1e-9;
             let truth = truths[k].translation.vector;
             (
                 t,
@@ -379,9 +382,10 @@ pub fn excerpt(
     let first = walk
         + replay.samples[walk..]
             .iter()
-            .position(|s| (s.at_ns - t0) as f64 * 1e-9 >= from_s)
+            .position(|s| s.at_ns.saturating_sub(t0) as f64 * 1e-9 >= from_s)
             .ok_or_else(|| missing(format!("the walk is shorter than {from_s} s")))?;
-    let samples = replay.samples.get(first..first + ticks).ok_or_else(|| {
+    let end = first.saturating_add(ticks);
+    let samples = replay.samples.get(first..end).ok_or_else(|| {
         missing(format!(
             "only {} states from {from_s} s on, not {ticks}",
             replay.samples.len() - first
@@ -532,5 +536,32 @@ mod tests {
         assert!((mid.rotation.angle() - 0.1).abs() < 1e-6);
         assert_eq!(replay.truth_at(0).translation.vector.x, 0.0);
         assert!((replay.truth_at(9_000).translation.vector.x - 0.1).abs() < 1e-7);
+    }
+
+    #[test]
+    fn times_that_go_back_and_huge_counts_are_errors_not_panics() {
+        let untether_core::protocol::Message::State(state) =
+            untether_core::protocol::golden::EXAMPLES[2].message
+        else {
+            unreachable!()
+        };
+        let sample = |at_ns| Sample {
+            state,
+            stance: [true; 4],
+            cycle: Some(1),
+            at_ns,
+            command: None,
+        };
+        let replay = Replay {
+            samples: vec![sample(5_000), sample(1_000), sample(9_000)],
+            truth: vec![(1_000, frame(0.0, 0.0)), (2_000, frame(0.1, 0.2))],
+            cycles: 1,
+        };
+        let path = Path::new("run.mcap");
+        for ticks in [4, usize::MAX] {
+            let e = excerpt(&replay, 0.0, ticks, path).unwrap_err().to_string();
+            assert!(e.contains("only 3 states"), "{e}");
+        }
+        assert!(excerpt(&replay, 1e9, 2, path).is_err());
     }
 }

@@ -14,6 +14,10 @@ use untether_core::time::Instant;
 
 use crate::config::Config;
 
+/// The longest a plan item or a run may last, s (a year: any longer is a typo, and
+/// times beyond it overflow the clocks' microsecond counts).
+pub const MAX_SECONDS: f64 = 365.0 * 86_400.0;
+
 /// When an item ends.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Until {
@@ -177,10 +181,11 @@ pub fn parse_step(text: &str, config: &Config) -> Result<PlanStep, PlanError> {
         match key {
             "for" => {
                 let s = number("for")?;
-                if s <= 0.0 {
-                    return Err(bad("for", "more than 0 s", value));
-                }
-                until = Until::Elapsed(Duration::from_secs_f64(s));
+                let elapsed = Duration::try_from_secs_f64(s)
+                    .ok()
+                    .filter(|_| s > 0.0 && s <= MAX_SECONDS)
+                    .ok_or_else(|| bad("for", "more than 0 s and at most a year", value))?;
+                until = Until::Elapsed(elapsed);
             }
             "steps" => {
                 let n = value
@@ -346,6 +351,10 @@ mod tests {
         assert!(refusal("stand,steps=3").contains("walk only"));
         assert!(refusal("walk,speed=fast").contains("speed must be a number"));
         assert!(refusal("stand,for=-1").contains("for must be more than 0 s"));
+        assert!(
+            refusal("stand,for=1e20").contains("at most a year"),
+            "no panic"
+        );
         assert!(refusal("stand,for").contains("expected key=value, got \"for\""));
         assert!(refusal("walk,colour=red").contains("unknown key \"colour\""));
     }

@@ -157,8 +157,14 @@ pub fn run(options: RunOptions) -> Result<Finished, SessionError> {
         .with(recorder.as_ref().map(|r| LogLayer::new(r.sink())))
         .try_init();
     let port = operator_port.unwrap_or(config.operator.port);
-    let mut server = OperatorServer::bind(SocketAddr::from(([127, 0, 0, 1], port)))
-        .map_err(SessionError::Operator)?;
+    let address = config.operator.address;
+    let mut server =
+        OperatorServer::bind(SocketAddr::new(address, port)).map_err(SessionError::Operator)?;
+    if !address.is_loopback() {
+        tracing::warn!(
+            "the operator port listens on {address}, beyond this computer: the operator link is not authenticated, so anyone who reaches it can command the robot"
+        );
+    }
     let session = crate::link::random_session();
     let mut link = UdpRobotLink::connect(
         robot,
