@@ -312,11 +312,20 @@ impl Process {
     }
 
     /// Starts `command` and reads its first line of standard output.
-    pub fn spawn(mut command: std::process::Command) -> Process {
+    pub fn spawn(command: std::process::Command) -> Process {
+        Process::spawn_logging(command, std::process::Stdio::inherit())
+    }
+
+    /// As [`Process::spawn`], with standard error going to `stderr` (a file, to
+    /// read what the program logs as it would land in one).
+    pub fn spawn_logging(
+        mut command: std::process::Command,
+        stderr: impl Into<std::process::Stdio>,
+    ) -> Process {
         use std::io::BufRead;
         let mut child = command
             .stdout(std::process::Stdio::piped())
-            .stderr(std::process::Stdio::inherit())
+            .stderr(stderr)
             .spawn()
             .unwrap_or_else(|e| panic!("cannot start {command:?}: {e}"));
         let stdout = child.stdout.take().expect("piped");
