@@ -69,6 +69,12 @@ fn a_trot_at_a_tenth_of_a_metre_per_second_stays_up_for_20_s() {
     assert!((params.speed() - 0.1).abs() < 1e-9);
     let ticks = walk(&mut sim, GaitKind::Trot, params, 20.0);
     assert!(ticks.iter().all(|t| t.truth.upright()));
+    // Ahead, not in place: 2 m asked for (a trot that marches on the spot stays up
+    // too).
+    let (first, last) = (&ticks[0].truth.body, &ticks[ticks.len() - 1].truth.body);
+    let ahead = last.translation.x - first.translation.x;
+    eprintln!("trot, 20 s at 0.1 m/s: {ahead:.3} m ahead");
+    assert!(ahead > 1.7 && ahead < 2.2, "the trot went {ahead:.3} m");
     let lowest = ticks
         .iter()
         .map(|t| t.truth.body.translation.z)

@@ -155,7 +155,7 @@ fn check_recording(trial: &Trial, steps: u64) {
 #[test]
 fn the_forty_steps_pass_with_10_percent_loss_and_5_ms_jitter() {
     let faulty = temp("faulty.toml");
-    let link = "loss = 0.1\njitter_ms = 5.0\n";
+    let link = "loss = 0.1\njitter_ms = 5.0\ncorrupt = 0.01\n";
     std::fs::write(
         &faulty,
         format!("name = \"faulty\"\n[link.to_robot]\n{link}[link.from_robot]\n{link}"),
@@ -173,6 +173,14 @@ fn the_forty_steps_pass_with_10_percent_loss_and_5_ms_jitter() {
     let _ = std::fs::remove_file(&faulty);
     let (ahead, _, heading) = assert_forty_steps(&walked.rows);
     eprintln!("40 crawl steps through a lossy link: {ahead:.3} m ahead, heading {heading:.1}°");
+    // The corrupted states were refused and counted by reason, not lost unseen.
+    let summary = &walked.summary;
+    let refused = summary
+        .split("datagrams refused: ")
+        .nth(1)
+        .and_then(|rest| rest.split(", unexpected").next())
+        .unwrap_or_else(|| panic!("no refusals in {summary:?}"));
+    assert!(refused != "none", "{summary}");
 }
 
 #[test]
@@ -212,6 +220,12 @@ fn steering_turns_left_and_right_and_a_trot_stays_up() {
     assert!(
         rows.iter().all(|r| r.tilt < 0.5 && r.position[2] > 0.1),
         "the trot fell"
+    );
+    let ahead = rows.last().unwrap().position[0] - rows[0].position[0];
+    eprintln!("trot, 20 s at 0.1 m/s as processes: {ahead:.3} m ahead");
+    assert!(
+        ahead > 1.5 && ahead < 2.4,
+        "the trot went {ahead:.3} m, not 2 m"
     );
 }
 

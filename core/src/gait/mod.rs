@@ -103,7 +103,7 @@ impl GaitParams {
         body_height: 0.15,
         steering: 0.0,
         max_turn: 0.15,
-        swing_fraction: 0.8,
+        swing_fraction: 0.6,
         stance_half_width: 0.075,
     };
 
