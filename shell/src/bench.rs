@@ -1,12 +1,16 @@
 //! A fixed, I/O-free workload of ticks, for counting the instructions one tick costs
 //! on the board (`cargo xtask bench-tick` runs it under callgrind): the tick as the
 //! loop runs it (the live fused estimate of the state, then the controller), with or
-//! without more odometry estimators updated each tick.
+//! without more odometry estimators updated each tick. The states are a recorded
+//! walk's ([`excerpt::WALK`]: two seconds of the crawl on the HIL, played forwards
+//! then backwards, so it never jumps), because the filter's work depends on the
+//! data: contacts that begin and end, slips, the IMU's noise.
 
 use untether_core::Isometry3;
 use untether_core::kinematics::LITTLEDOG;
+use untether_core::odometry::excerpt::{self, Excerpt, Record};
 use untether_core::odometry::{ESTIMATORS, FusedParams, Model, Odometry, feed};
-use untether_core::protocol::{Behaviour, Gait, Message, Walk, golden};
+use untether_core::protocol::{Behaviour, Gait, Walk};
 use untether_core::time::Instant;
 
 use crate::config::Config;
@@ -25,9 +29,9 @@ pub enum BenchError {
     },
 }
 
-/// Runs `ticks` 10 ms ticks of the default crawl on a fixed robot state (the golden
-/// `State`, each echoing the previous command), from a fresh controller; returns a
-/// checksum of the commands and poses so that nothing is optimised away.
+/// Runs `ticks` 10 ms ticks of the default crawl on the recorded walk's states (each
+/// echoing the previous command), from a fresh controller; returns a checksum of the
+/// commands and poses so that nothing is optimised away.
 pub fn control_ticks(ticks: u64) -> f64 {
     walking_ticks(ticks, &mut [])
 }
@@ -51,9 +55,19 @@ pub fn odometry_ticks(ticks: u64, estimators: &[&str]) -> Result<f64, BenchError
 }
 
 fn walking_ticks(ticks: u64, models: &mut [Model]) -> f64 {
-    let Message::State(mut state) = golden::EXAMPLES[2].message else {
+    let Ok(walk) = Excerpt::parse(excerpt::WALK) else {
         return f64::NAN;
     };
+    let records: Vec<Record> = walk.records().collect();
+    let Some(last) = records.len().checked_sub(1).filter(|&n| n > 0) else {
+        return f64::NAN;
+    };
+    // Forwards, then backwards: 0, 1, …, n, n − 1, …, 1, 0, 1, …
+    let recorded = |k: u64| {
+        let i = (k % (2 * last as u64)) as usize;
+        records[if i <= last { i } else { 2 * last - i }]
+    };
+    let mut command_echo = 0;
     let config = Config::default();
     let estimation = Estimation::new(LITTLEDOG, config.odometry.fused(), 1);
     let mut tick = Tick::new(Controller::new(config.clone()), estimation);
@@ -70,8 +84,11 @@ fn walking_ticks(ticks: u64, models: &mut [Model]) -> f64 {
     // Past the blend into the gait: the steady walking tick is what is measured.
     let warm_up = 100;
     for k in 0..warm_up + ticks {
-        state.sequence = state.sequence.wrapping_add(1);
+        let played = recorded(k);
+        let mut state = played.state;
+        state.sequence = k as u32 + 1;
         state.robot_time = 10_000 * k;
+        state.command_echo = command_echo;
         let mut record = TickRecord::new(Instant::from_millis(10 * k));
         let read = ReadState {
             state,
@@ -81,7 +98,7 @@ fn walking_ticks(ticks: u64, models: &mut [Model]) -> f64 {
         if let Some(control) = tick.run(&mut record, &[read])
             && let Some(command) = &control.report.command
         {
-            state.command_echo = command.sequence;
+            command_echo = command.sequence;
             if k < warm_up {
                 continue;
             }
@@ -91,8 +108,9 @@ fn walking_ticks(ticks: u64, models: &mut [Model]) -> f64 {
                 .iter()
                 .map(|s| s.message.pose.translation.vector.x)
                 .sum::<f64>();
+            // The other estimators take the walk as it was recorded.
             for m in models.iter_mut() {
-                feed(m, &state, control.stance, Some(command));
+                feed(m, &state, played.stance, played.command.as_ref());
                 checksum += m.pose().translation.vector.x;
             }
         }

@@ -4,6 +4,7 @@ use std::process::Command;
 
 use anyhow::{Context, Result, ensure};
 
+use crate::figures::{readme, within};
 use crate::targets::build_board;
 use crate::{Ctx, output};
 
@@ -11,10 +12,39 @@ use crate::{Ctx, output};
 /// 300 MHz and one instruction a cycle.
 pub(crate) const TICK_BUDGET: f64 = 150_000.0;
 
+/// What `bench_tick` counted.
+pub(crate) struct TickCost {
+    /// Instructions of one walking tick.
+    pub per_tick: f64,
+    /// What each estimator (and "all") would add to it, in `ESTIMATORS` order.
+    pub extra: Vec<(&'static str, f64)>,
+    /// The report, a line each.
+    pub report: String,
+}
+
+impl TickCost {
+    /// Holds the counts to the README's rows, within 5 % (callgrind counts repeat
+    /// exactly; the walk they are counted on is a recorded one, so a change in the
+    /// filter's branches shows).
+    pub(crate) fn check(&self, ctx: &Ctx) -> Result<()> {
+        let tick = readme(&ctx.root, "instructions of one walking tick")?[0];
+        within("instructions of a walking tick", self.per_tick, tick, 0.05)?;
+        let others = readme(&ctx.root, "what each other estimator would add")?;
+        for ((name, cost), figure) in self.extra.iter().zip(&others) {
+            within(&format!("instructions {name} adds"), *cost, *figure, 0.05)?;
+        }
+        ensure!(
+            others.len() >= 4,
+            "README: four estimators' costs expected, got {others:?}"
+        );
+        Ok(())
+    }
+}
+
 /// Instructions of one tick of the board's `untether` (estimation and control), by
 /// callgrind: the difference of 1000 walking ticks and none, both after the same
 /// warm-up, / 1000; then what each odometry estimator would add to it.
-pub(crate) fn bench_tick(ctx: &Ctx) -> Result<String> {
+pub(crate) fn bench_tick(ctx: &Ctx) -> Result<TickCost> {
     let binary = build_board(ctx)?;
     let count = |ticks: u64, odometry: &str| -> Result<u64> {
         let out = std::env::temp_dir().join(format!(
@@ -56,6 +86,7 @@ pub(crate) fn bench_tick(ctx: &Ctx) -> Result<String> {
         "a tick costs {per_tick:.0} instructions, over its budget of {TICK_BUDGET}"
     );
     let names = untether_core::odometry::ESTIMATORS;
+    let mut extra = Vec::new();
     for name in names.iter().copied().chain(["all"]) {
         let with = count(1000, name)?;
         ensure!(
@@ -63,6 +94,7 @@ pub(crate) fn bench_tick(ctx: &Ctx) -> Result<String> {
             "{name} costs nothing ({with} vs {thousand})"
         );
         let cost = (with - thousand) as f64 / 1000.0;
+        extra.push((name, cost));
         let what = if name == "all" {
             format!("all {} estimators together", names.len())
         } else {
@@ -73,5 +105,9 @@ pub(crate) fn bench_tick(ctx: &Ctx) -> Result<String> {
             cost / 300.0
         ));
     }
-    Ok(lines.join("\n"))
+    Ok(TickCost {
+        per_tick,
+        extra,
+        report: lines.join("\n"),
+    })
 }

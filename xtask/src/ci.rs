@@ -5,12 +5,26 @@ use std::time::Instant;
 
 use anyhow::{Result, ensure};
 
+use crate::bench::bench_tick;
+use crate::odometry::odometry;
 use crate::targets::{MCUS, board, mcu};
 use crate::trials::board_trial;
 use crate::{Ctx, run};
 
 /// One named step of the CI run.
 pub(crate) type Step<'a> = Box<dyn Fn() -> Result<()> + 'a>;
+
+/// The README's headline figures, measured again and held to it: the tick's and
+/// the estimators' instruction counts (callgrind, within 5 %) and the odometry runs
+/// (lock-step, within 10 %, and their orderings).
+pub(crate) fn figures(ctx: &Ctx) -> Result<()> {
+    let cost = bench_tick(ctx)?;
+    println!("{}", cost.report);
+    cost.check(ctx)?;
+    let odometry = odometry(ctx)?;
+    println!("{}", odometry.table);
+    odometry.check(ctx)
+}
 
 pub(crate) fn ci(ctx: &Ctx) -> Result<()> {
     let mcu_dir = ctx.mcu_dir();
@@ -106,6 +120,7 @@ pub(crate) fn ci(ctx: &Ctx) -> Result<()> {
             Box::new(|| board(ctx).map(|r| println!("{}", r.row()))),
         ),
         ("board-trial", Box::new(|| board_trial(ctx))),
+        ("figures", Box::new(|| figures(ctx))),
         (
             "mcu",
             Box::new(|| mcu(ctx).map(|rows| rows.iter().for_each(|r| println!("{}", r.row())))),

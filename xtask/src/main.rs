@@ -8,6 +8,7 @@
 
 mod bench;
 mod ci;
+mod figures;
 mod gate;
 mod odometry;
 mod report;
@@ -31,7 +32,8 @@ usage: cargo xtask <command>
   mcu     build and run the Cortex-M self-test firmware under qemu-system-arm
   gate F  check binary F for instructions the board's CPU lacks
   bench-tick  instructions of one walking tick (estimate and control) of the board's build (callgrind)
-  odometry  the odometry figures: 40 crawl steps on flat (seeds 1-5), low friction and 3° backlash";
+  odometry  the odometry figures: 40 crawl steps on flat (seeds 1-5), low friction and 3° backlash
+  figures   bench-tick and odometry, each held to the README's figures (in ci)";
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -40,8 +42,9 @@ fn main() -> ExitCode {
         ["ci"] => ci::ci(&ctx),
         ["demo"] => trials::demo(&ctx),
         ["trial"] => trials::trial(&ctx).map(|line| println!("{line}")),
-        ["bench-tick"] => bench::bench_tick(&ctx).map(|line| println!("{line}")),
-        ["odometry"] => odometry::odometry(&ctx).map(|table| println!("{table}")),
+        ["bench-tick"] => bench::bench_tick(&ctx).map(|cost| println!("{}", cost.report)),
+        ["odometry"] => odometry::odometry(&ctx).map(|o| println!("{}", o.table)),
+        ["figures"] => ci::figures(&ctx),
         ["board-trial"] => trials::board_trial(&ctx),
         ["board"] => targets::board(&ctx).map(|r| println!("{}", r.row())),
         ["mcu"] => targets::mcu(&ctx).map(|rows| rows.iter().for_each(|r| println!("{}", r.row()))),

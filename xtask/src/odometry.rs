@@ -4,6 +4,7 @@ use std::process::Command;
 
 use anyhow::{Context, Result, ensure};
 
+use crate::figures::{readme, within};
 use crate::trials::release_programs;
 use crate::{Ctx, output};
 
@@ -18,12 +19,77 @@ pub(crate) fn centimetres(metres: f64) -> String {
     }
 }
 
+/// What the odometry runs found.
+pub(crate) struct Odometry {
+    /// The Markdown table.
+    pub table: String,
+    /// Each flat seed's final error of each estimator (`ESTIMATORS` order), m.
+    pub flat: Vec<Vec<f64>>,
+}
+
+impl Odometry {
+    /// Holds the runs to the README: the fused filter's mean and worst over the flat
+    /// seeds within 10 % of its figures (lock-step runs repeat exactly), and on every
+    /// seed the rolling-contact model beats the naive one and the fused filter the
+    /// best single model.
+    pub(crate) fn check(&self, ctx: &Ctx) -> Result<()> {
+        let names = untether_core::odometry::ESTIMATORS;
+        let at = |name: &str| {
+            names
+                .iter()
+                .position(|n| *n == name)
+                .context("an estimator")
+        };
+        let (naive, rolling, fused) = (at("naive")?, at("rolling")?, at("fused")?);
+        for (seed, e) in self.flat.iter().enumerate() {
+            ensure!(
+                e[rolling] < e[naive],
+                "flat seed {}: rolling {:.4} m is not below naive {:.4} m",
+                seed + 1,
+                e[rolling],
+                e[naive]
+            );
+            let best = (0..names.len())
+                .filter(|&i| i != fused)
+                .map(|i| e[i])
+                .fold(f64::INFINITY, f64::min);
+            ensure!(
+                e[fused] < best,
+                "flat seed {}: fused {:.4} m is not below the best single model's {best:.4} m",
+                seed + 1,
+                e[fused]
+            );
+        }
+        // The row's numbers: the five means, then "worst" and the five worst, cm.
+        let row = readme(&ctx.root, "odometry, 40 steps, flat seeds 1–5")?;
+        ensure!(
+            row.len() >= 10,
+            "README odometry row: ten figures expected, got {row:?}"
+        );
+        let column = self.flat.iter().map(|e| e[fused]);
+        let mean = column.clone().sum::<f64>() / self.flat.len() as f64;
+        let worst = column.fold(0.0, f64::max);
+        within(
+            "fused error, flat mean (cm)",
+            100.0 * mean,
+            row[fused],
+            0.10,
+        )?;
+        within(
+            "fused error, flat worst (cm)",
+            100.0 * worst,
+            row[names.len() + fused],
+            0.10,
+        )
+    }
+}
+
 /// The odometry issue's runs: `untether odometry eval --scenario` (lock-step) on
 /// flat seeds 1–5, low friction and 3° backlash, 40 crawl steps each, all at once
 /// (each is paced by its own robot); recordings and plots in `runs/`. Returns a
 /// Markdown table of every estimator's final error and, over the flat seeds, the
 /// mean and the worst.
-pub(crate) fn odometry(ctx: &Ctx) -> Result<String> {
+pub(crate) fn odometry(ctx: &Ctx) -> Result<Odometry> {
     let (bin, runs) = release_programs(ctx)?;
     let untether = bin.join("untether");
     let mut cases: Vec<(&str, u64)> = (1..=5).map(|seed| ("flat", seed)).collect();
@@ -133,5 +199,5 @@ pub(crate) fn odometry(ctx: &Ctx) -> Result<String> {
         flat.len(),
         ratios.join(", ")
     );
-    Ok(table)
+    Ok(Odometry { table, flat })
 }
