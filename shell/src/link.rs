@@ -348,7 +348,8 @@ pub struct MocapLink {
     last_heard: Option<Instant>,
     last_asked: Instant,
     frames: u64,
-    dropped: u64,
+    refused: Refused,
+    unexpected: u64,
 }
 
 /// How long the subscriber waits for frames before it asks again.
@@ -382,7 +383,8 @@ impl MocapLink {
             last_heard: None,
             last_asked: Instant::now(),
             frames: 0,
-            dropped: 0,
+            refused: Refused::default(),
+            unexpected: 0,
         };
         link.ask()?;
         Ok(link)
@@ -397,9 +399,10 @@ impl MocapLink {
         }
     }
 
-    /// Frames received, and datagrams dropped as not frames.
-    pub fn counters(&self) -> (u64, u64) {
-        (self.frames, self.dropped)
+    /// Frames received; datagrams refused, by reason; valid messages that are not
+    /// frames.
+    pub fn counters(&self) -> (u64, Refused, u64) {
+        (self.frames, self.refused, self.unexpected)
     }
 }
 
@@ -429,7 +432,8 @@ impl Source<MocapFrame> for MocapLink {
                     self.frames += 1;
                     return Ok(Some(frame));
                 }
-                _ => self.dropped += 1,
+                Ok(_) => self.unexpected += 1,
+                Err(e) => self.refused.count(e),
             }
         }
     }

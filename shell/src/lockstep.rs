@@ -133,7 +133,7 @@ pub fn walk(walk: &Walk<'_>) -> Result<(), WalkError> {
     .iter()
     .map(|item| parse_step(item, &config))
     .collect::<Result<Vec<_>, _>>()?;
-    let session = std::process::id();
+    let session = crate::link::random_session();
     let mut link = UdpRobotLink::connect(robot, Duration::from_secs(5), session)?;
     let mut mocap = MocapLink::subscribe(mocap, session).map_err(|source| WalkError::Io {
         what: "motion capture",

@@ -241,3 +241,22 @@ fn a_naive_force_threshold_is_an_unreliable_contact_detector() {
     eprintln!("naive threshold wrong {:.1} % of the time", 100.0 * rate);
     assert!(rate > 0.03, "a threshold works too well: {rate}");
 }
+
+#[test]
+fn a_restarted_robot_is_a_new_session_whatever_its_seed() {
+    use untether_core::protocol::{Hello, Message, Peer, VERSION};
+    use untether_hil::sim::Reception;
+    let session = || {
+        let mut sim = Simulation::new(&shipped_scenario("flat.toml"), 1);
+        let hello = Message::Hello(Hello {
+            protocol_version: VERSION,
+            peer: Peer::Onboard,
+            session: 1,
+        });
+        match sim.receive(&hello) {
+            Reception::Answer(h) => h.session,
+            other => panic!("{other:?}"),
+        }
+    };
+    assert_ne!(session(), session(), "drawn at random, not from the seed");
+}
