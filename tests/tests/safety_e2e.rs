@@ -196,3 +196,52 @@ fn the_log_in_a_file_carries_no_colour_codes() {
     assert!(text.contains("status: loop"), "{text}");
     assert!(!text.contains('\u{1b}'), "colour codes in a file: {text:?}");
 }
+
+#[test]
+fn a_low_battery_ends_the_walk_at_its_cycle_and_crouches_and_refuses_walks() {
+    // A battery that runs low a few seconds into the walk.
+    let scenario = temp("low-battery.toml");
+    std::fs::write(
+        &scenario,
+        "name = \"low battery\"\n[sensors.battery]\ncapacity_wh = 0.03\n",
+    )
+    .unwrap();
+    let trial = Trial::start(scenario.to_str().unwrap(), "low-battery", 40);
+    let onboard = trial.untether(&Onboard::Host, &["--behaviour", "walk,gait=crawl"]);
+    let to = onboard.address_of(untether_core::banner::OPERATOR);
+    let until = std::time::Instant::now() + Duration::from_secs(30);
+    let mut walked = false;
+    let status = loop {
+        let status = query(to);
+        walked |= status.behaviour == BehaviourKind::Walk;
+        if status.faults.contains(Faults::LOW_BATTERY) && status.behaviour == BehaviourKind::Crouch
+        {
+            break status;
+        }
+        assert!(
+            std::time::Instant::now() < until,
+            "never crouched: {status:?}"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    let _ = std::fs::remove_file(&scenario);
+    assert!(walked, "the walk ran before the battery went low");
+    assert!(status.battery_voltage > 0.0);
+    let walk = Message::Behaviour(BehaviourRequest {
+        request_id: 4,
+        behaviour: Behaviour::Walk(untether_core::protocol::Walk {
+            gait: untether_core::protocol::Gait::Crawl,
+            speed: 0.03,
+            steering: 0.0,
+        }),
+    });
+    assert_eq!(
+        ask(to, &walk).outcome,
+        Outcome::Refused(untether_core::protocol::Refusal::NotNow)
+    );
+    let stand = Message::Behaviour(BehaviourRequest {
+        request_id: 5,
+        behaviour: Behaviour::Stand,
+    });
+    assert_eq!(ask(to, &stand).outcome, Outcome::Accepted);
+}

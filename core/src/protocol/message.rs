@@ -330,7 +330,9 @@ pub enum Refusal {
     UnexpectedKind,
     /// A parameter is outside its allowed range.
     OutOfRange,
-    /// The behaviour cannot start now (fallen, estop latched, link down).
+    /// The behaviour cannot start now: an estop is latched, the robot has fallen
+    /// (only `stop` and `crouch` are taken), the robot's state is stale (the link is
+    /// down; likewise), or a walk on a low battery.
     NotNow,
 }
 
