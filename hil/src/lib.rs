@@ -14,11 +14,13 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod camera;
 pub mod faults;
 pub mod lowlevel;
 pub mod mocap;
 pub mod physics;
 pub mod record;
+pub mod render;
 pub mod rng;
 pub mod scenario;
 pub mod sensors;

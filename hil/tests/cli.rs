@@ -130,3 +130,30 @@ fn a_bad_scenario_is_refused_naming_the_key() {
         "{err}"
     );
 }
+
+#[test]
+fn a_snapshot_writes_what_the_camera_sees_or_says_there_is_no_camera() {
+    let path = std::env::temp_dir().join(format!("untether-hil-view-{}.png", std::process::id()));
+    let out = Command::new(env!("CARGO_BIN_EXE_untether-hil"))
+        .args(["--scenario", &scenario("camera.toml"), "--snapshot"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let png = std::fs::read(&path).unwrap();
+    let _ = std::fs::remove_file(&path);
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    // IHDR: width and height, big-endian, after the signature and chunk header.
+    assert_eq!(&png[16..24], &[0, 0, 2, 128, 0, 0, 1, 224], "640 × 480");
+    let out = Command::new(env!("CARGO_BIN_EXE_untether-hil"))
+        .args(["--scenario", &scenario("flat.toml"), "--snapshot"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("has no [camera]"));
+}

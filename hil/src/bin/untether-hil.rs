@@ -53,6 +53,10 @@ struct Cli {
     /// Also write the ground truth as CSV to this file (docs/truth-log.md).
     #[arg(long, value_name = "PATH")]
     truth: Option<PathBuf>,
+    /// Write what the scenario's camera sees of the world, the robot as the
+    /// scenario sets it down, to this PNG, and exit.
+    #[arg(long, value_name = "PNG")]
+    snapshot: Option<PathBuf>,
 }
 
 /// Why the HIL could not run.
@@ -81,6 +85,9 @@ enum HilError {
     /// The robot link failed while running.
     #[error("link failed: {0}")]
     Link(io::Error),
+    /// A snapshot was asked of a scenario without a camera.
+    #[error("--snapshot: scenario {0} has no [camera]")]
+    NoCamera(String),
 }
 
 fn main() -> ExitCode {
@@ -96,6 +103,21 @@ fn main() -> ExitCode {
 
 fn run(cli: &Cli) -> Result<(), HilError> {
     let scenario = Scenario::load(&cli.scenario)?;
+    if let Some(path) = &cli.snapshot {
+        let image = untether_hil::render::snapshot(&scenario, cli.seed)
+            .ok_or_else(|| HilError::NoCamera(cli.scenario.display().to_string()))?;
+        image.write_png(path).map_err(|source| HilError::Output {
+            path: path.clone(),
+            source,
+        })?;
+        println!(
+            "untether-hil: the camera's view ({}×{}) written to {}",
+            image.width,
+            image.height,
+            path.display()
+        );
+        return Ok(());
+    }
     if let Some(d) = cli.duration
         && !(d.is_finite() && d > 0.0)
     {

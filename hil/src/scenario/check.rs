@@ -49,6 +49,75 @@ impl Checker {
     }
 }
 
+impl Checker {
+    fn within(&mut self, key: &str, value: f64, low: f64, high: f64) {
+        if self.finite(key, &[value]) && !(low..=high).contains(&value) {
+            self.problems.push((
+                key.into(),
+                format!("must be in [{low}, {high}], got {value}"),
+            ));
+        }
+    }
+
+    fn camera(&mut self, cam: &super::CameraSpec) {
+        for (key, v) in [("camera.width", cam.width), ("camera.height", cam.height)] {
+            if !(16..=4096).contains(&v) {
+                self.problems
+                    .push((key.into(), format!("must be in [16, 4096] pixels, got {v}")));
+            }
+        }
+        self.within("camera.fps", cam.fps, 0.1, 120.0);
+        self.above("camera.fx", cam.fx, 0.0);
+        self.above("camera.fy", cam.fy, 0.0);
+        self.within("camera.cx", cam.cx, 0.0, f64::from(cam.width));
+        self.within("camera.cy", cam.cy, 0.0, f64::from(cam.height));
+        if self.finite("camera.distortion", &cam.distortion) && cam.fx > 0.0 && cam.fy > 0.0 {
+            // The model must map the image one to one: the radial factor times r
+            // increases out to the image's farthest corner.
+            let corner_x = (f64::from(cam.width) - cam.cx).max(cam.cx) / cam.fx;
+            let corner_y = (f64::from(cam.height) - cam.cy).max(cam.cy) / cam.fy;
+            let reach = 1.5 * corner_x.hypot(corner_y);
+            let [k1, k2, _, _, k3] = cam.distortion;
+            let folds = (1..=200).any(|i| {
+                let r = reach * f64::from(i) / 200.0;
+                let r2 = r * r;
+                // d/dr of r·(1 + k1 r² + k2 r⁴ + k3 r⁶)
+                1.0 + 3.0 * k1 * r2 + 5.0 * k2 * r2 * r2 + 7.0 * k3 * r2 * r2 * r2 <= 0.0
+            });
+            if folds {
+                self.problems.push((
+                    "camera.distortion".into(),
+                    format!(
+                        "folds the image over itself within its field of view: {:?}",
+                        cam.distortion
+                    ),
+                ));
+            }
+        }
+        self.finite("camera.mount_xyz", &cam.mount_xyz);
+        self.finite("camera.mount_rpy", &cam.mount_rpy);
+        self.within("camera.latency_ms", cam.latency_ms, 0.0, 1000.0);
+        self.within("camera.jitter_ms", cam.jitter_ms, 0.0, 100.0);
+        self.within("camera.device_offset_ms", cam.device_offset_ms, -1e9, 1e9);
+        self.probability("camera.stale_probability", cam.stale_probability);
+        self.within("camera.stale_max_ms", cam.stale_max_ms, 0.0, 1000.0);
+        self.probability("camera.drop_probability", cam.drop_probability);
+        self.within("camera.noise_sigma", cam.noise_sigma, 0.0, 64.0);
+        self.within(
+            "camera.brightness_variation",
+            cam.brightness_variation,
+            0.0,
+            0.9,
+        );
+        self.within(
+            "camera.white_balance_variation",
+            cam.white_balance_variation,
+            0.0,
+            0.5,
+        );
+    }
+}
+
 impl Scenario {
     /// Every value outside its range.
     pub fn validate(&self) -> Result<(), Vec<Problem>> {
@@ -94,6 +163,9 @@ impl Scenario {
                     format!("{} is the robot's mocap.robot_body_id", board.body_id),
                 ));
             }
+        }
+        if let Some(cam) = &self.camera {
+            c.camera(cam);
         }
         c.finite("robot.start", &self.robot.start);
         c.finite("robot.yaw", &[self.robot.yaw]);

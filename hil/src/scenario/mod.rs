@@ -82,6 +82,8 @@ pub struct Scenario {
     pub boxes: Vec<BoxSpec>,
     /// A motion-capture-tracked calibration chessboard.
     pub chessboard: Option<Chessboard>,
+    /// The robot's camera, if it has one (`[camera]`; none without the section).
+    pub camera: Option<CameraSpec>,
     /// Where the robot starts.
     pub robot: RobotStart,
     /// The joint motors.
@@ -104,6 +106,7 @@ impl Default for Scenario {
             line: Vec::new(),
             boxes: Vec::new(),
             chessboard: None,
+            camera: None,
             robot: RobotStart::default(),
             motors: Motors::default(),
             sensors: Sensors::default(),
@@ -233,6 +236,97 @@ pub struct Chessboard {
 
 fn chessboard_id() -> u16 {
     2
+}
+
+/// How the frames a camera hands over are stamped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Stamp {
+    /// The onboard computer stamps a frame when it arrives (a USB camera).
+    Arrival,
+    /// The frame carries a stamp of its exposure on the camera's clock, which runs
+    /// `device_offset_ms` ahead of the robot's (a Firewire camera).
+    Device,
+}
+
+/// `[camera]`: the robot's camera, its optics, its mount and its faults. The
+/// defaults are the thesis's USB camera (640×480 at 15 fps, 60 ms late, stamped on
+/// arrival) on its 14 cm boom above the saddle, looking ahead and down.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraSpec {
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+    /// Frames a second.
+    pub fps: f64,
+    /// Focal length along x, pixels.
+    pub fx: f64,
+    /// Focal length along y, pixels.
+    pub fy: f64,
+    /// Principal point, x, pixels (OpenCV's convention: the first pixel's centre
+    /// is 0).
+    pub cx: f64,
+    /// Principal point, y, pixels.
+    pub cy: f64,
+    /// OpenCV's distortion `[k1, k2, p1, p2, k3]`.
+    pub distortion: [f64; 5],
+    /// The `camera_link` frame's origin in the body frame, m.
+    pub mount_xyz: [f64; 3],
+    /// The `camera_link` frame's orientation in the body, roll-pitch-yaw (rad,
+    /// z-y-x; REP-103: x along the optical axis, y left, z up). Positive pitch
+    /// looks down.
+    pub mount_rpy: [f64; 3],
+    /// Exposure to the frame handed to the onboard computer, ms.
+    pub latency_ms: f64,
+    /// One standard deviation of that latency, ms.
+    pub jitter_ms: f64,
+    /// How frames are stamped.
+    pub stamp: Stamp,
+    /// With `stamp = "device"`: the camera's clock less the robot's, ms.
+    pub device_offset_ms: f64,
+    /// Chance that a frame is a duplicate of an older one, with its old stamp (the
+    /// thesis's driver bug).
+    pub stale_probability: f64,
+    /// The oldest such a duplicate is, ms.
+    pub stale_max_ms: f64,
+    /// Chance that a frame never arrives.
+    pub drop_probability: f64,
+    /// Pixel noise, one standard deviation, 8-bit levels.
+    pub noise_sigma: f64,
+    /// Slow seeded changes of brightness over the image and in time (shadows,
+    /// clouds, auto exposure), as a fraction of the level.
+    pub brightness_variation: f64,
+    /// Slow seeded changes of each channel's gain (white balance), a fraction.
+    pub white_balance_variation: f64,
+}
+
+impl Default for CameraSpec {
+    fn default() -> Self {
+        CameraSpec {
+            width: 640,
+            height: 480,
+            fps: 15.0,
+            fx: 550.0,
+            fy: 550.0,
+            cx: 319.5,
+            cy: 239.5,
+            distortion: [-0.12, 0.03, 0.0, 0.0, 0.0],
+            mount_xyz: [0.0, 0.0, 0.14],
+            mount_rpy: [0.0, 0.45, 0.0],
+            latency_ms: 60.0,
+            jitter_ms: 2.0,
+            stamp: Stamp::Arrival,
+            device_offset_ms: 0.0,
+            stale_probability: 0.0,
+            stale_max_ms: 1000.0,
+            drop_probability: 0.0,
+            noise_sigma: 2.0,
+            brightness_variation: 0.1,
+            white_balance_variation: 0.03,
+        }
+    }
 }
 
 /// `[robot]`

@@ -45,6 +45,24 @@ mod errors {
     }
 
     #[test]
+    fn a_camera_out_of_range_is_named_key_by_key() {
+        let e = refused("[camera]\nwidth = 8\nfps = 0\ncx = 700\nstamp = \"exposure\"\n");
+        assert!(e.contains("stamp") && e.contains("exposure"), "{e}");
+        let e = refused("[camera]\nwidth = 8\nfps = 0\ncx = 700\nstale_probability = 2\n");
+        for key in [
+            "camera.width",
+            "camera.fps",
+            "camera.cx",
+            "camera.stale_probability",
+        ] {
+            assert!(e.contains(key), "{key}: {e}");
+        }
+        // A distortion that folds the image over itself has no inverse.
+        let e = refused("[camera]\ndistortion = [-1.5, 0.0, 0.0, 0.0, 0.0]\n");
+        assert!(e.contains("camera.distortion: folds the image"), "{e}");
+    }
+
+    #[test]
     fn every_problem_is_reported_at_once() {
         let e = refused(
             "[ground]\nfriction = -0.1\n[link.from_robot]\nloss = 1.5\n[mocap]\ndropout = 2.0\n",
@@ -79,6 +97,26 @@ mod shipped {
     }
 
     #[test]
+    fn the_documented_camera_defaults_are_the_defaults() {
+        let doc = include_str!("../../../docs/scenarios.md");
+        let start = doc
+            .find("<!-- scenario: camera defaults -->\n```toml\n")
+            .expect("marker");
+        let body = &doc[start..];
+        let body = &body[body.find("```toml\n").unwrap_or(0) + 8..];
+        let text = &body[..body.find("```").expect("closing fence")];
+        let written = Scenario::parse(text, "docs/scenarios.md").unwrap();
+        assert_eq!(written.camera, Some(CameraSpec::default()));
+        let empty = Scenario::parse("[camera]\n", "t").unwrap();
+        assert_eq!(empty.camera, Some(CameraSpec::default()));
+        assert_eq!(
+            Scenario::default().camera,
+            None,
+            "no camera without the section"
+        );
+    }
+
+    #[test]
     fn every_shipped_scenario_loads() {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
         let mut names = Vec::new();
@@ -90,7 +128,14 @@ mod shipped {
         names.sort();
         assert_eq!(
             names,
-            ["backlash-3deg", "boxes", "flat", "low-friction", "patches"]
+            [
+                "backlash-3deg",
+                "boxes",
+                "camera",
+                "flat",
+                "low-friction",
+                "patches"
+            ]
         );
     }
 }

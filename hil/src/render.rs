@@ -1,0 +1,560 @@
+//! What the HIL's camera sees: the scenario's world (the ground and what is painted
+//! on it, boxes, the chessboard) ray-cast through the exact camera model
+//! ([`crate::camera::CameraModel`]) from the camera's true pose.
+//!
+//! Each pixel is first sampled at its centre; where it differs from a neighbour (an
+//! edge), it is sampled again on a rotated 2 × 2 grid and the four averaged, which
+//! is what 2 × 2 supersampling gives everywhere (inside a flat region the four
+//! samples are the centre's colour), at a fraction of its cost. The rays are the model's own,
+//! distortion included, computed once; the image rows are shared out between threads.
+
+use nalgebra as na;
+
+use crate::camera::CameraModel;
+use crate::scenario::Scenario;
+
+/// An 8-bit RGB image, row-major.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Image {
+    /// Width, pixels.
+    pub width: u32,
+    /// Height, pixels.
+    pub height: u32,
+    /// `width × height` pixels of R, G, B.
+    pub rgb: Vec<u8>,
+}
+
+impl Image {
+    /// Writes the image as an 8-bit RGB PNG.
+    pub fn write_png(&self, path: &std::path::Path) -> std::io::Result<()> {
+        let file = std::io::BufWriter::new(std::fs::File::create(path)?);
+        let mut encoder = png::Encoder::new(file, self.width, self.height);
+        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_depth(png::BitDepth::Eight);
+        let mut writer = encoder.write_header().map_err(std::io::Error::other)?;
+        writer
+            .write_image_data(&self.rgb)
+            .map_err(std::io::Error::other)?;
+        writer.finish().map_err(std::io::Error::other)
+    }
+
+    /// The pixel at column `u`, row `v`.
+    pub fn pixel(&self, u: u32, v: u32) -> [u8; 3] {
+        let i = 3 * (v as usize * self.width as usize + u as usize);
+        [self.rgb[i], self.rgb[i + 1], self.rgb[i + 2]]
+    }
+}
+
+/// The colour of what lies beyond the world: the walls of the room, far away.
+const BACKGROUND: [f32; 3] = [170.0, 180.0, 190.0];
+/// The light the boxes' faces are shaded by (a unit vector toward it, world frame).
+const LIGHT: [f32; 3] = [0.36, 0.48, 0.8];
+/// The white margin around a chessboard's squares, in squares.
+const BOARD_MARGIN: f32 = 1.0;
+
+struct Patch {
+    center: [f32; 2],
+    /// The patch's x axis in the world (cos, sin of its yaw).
+    axis: [f32; 2],
+    half: [f32; 2],
+    color: [f32; 3],
+}
+
+struct Segment {
+    a: [f32; 2],
+    b: [f32; 2],
+    half_width: f32,
+    color: [f32; 3],
+}
+
+struct Block {
+    /// World → box frame (origin at the footprint's centre on the ground).
+    to_local: na::Isometry3<f32>,
+    half: [f32; 3],
+    color: [f32; 3],
+    /// The face normals' shading, by face: −x, +x, −y, +y, top.
+    shade: [f32; 5],
+}
+
+/// The chessboard's squares, in its own frame: origin at the first inner corner.
+struct Board {
+    corners: [u32; 2],
+    square: f32,
+}
+
+/// The world as the camera sees it.
+pub struct Scene {
+    ground: [f32; 3],
+    patches: Vec<Patch>,
+    lines: Vec<Segment>,
+    blocks: Vec<Block>,
+    board: Option<Board>,
+}
+
+fn colour(c: [u8; 3]) -> [f32; 3] {
+    c.map(f32::from)
+}
+
+impl Scene {
+    /// The scenario's world.
+    pub fn new(scenario: &Scenario) -> Scene {
+        let light = na::Vector3::from(LIGHT).normalize();
+        let patches = scenario
+            .patch
+            .iter()
+            .map(|p| Patch {
+                center: p.center.map(|v| v as f32),
+                axis: [p.yaw.cos() as f32, p.yaw.sin() as f32],
+                half: p.size.map(|v| 0.5 * v as f32),
+                color: colour(p.color),
+            })
+            .collect();
+        let lines = scenario
+            .line
+            .iter()
+            .flat_map(|l| {
+                l.points.windows(2).map(move |w| Segment {
+                    a: w[0].map(|v| v as f32),
+                    b: w[1].map(|v| v as f32),
+                    half_width: 0.5 * l.width as f32,
+                    color: colour(l.color),
+                })
+            })
+            .collect();
+        let blocks = scenario
+            .boxes
+            .iter()
+            .map(|b| {
+                let pose = na::Isometry3::from_parts(
+                    na::Translation3::new(b.center[0] as f32, b.center[1] as f32, 0.0),
+                    na::UnitQuaternion::from_euler_angles(0.0, 0.0, b.yaw as f32),
+                );
+                let normals = [
+                    -na::Vector3::x(),
+                    na::Vector3::x(),
+                    -na::Vector3::y(),
+                    na::Vector3::y(),
+                    na::Vector3::z(),
+                ];
+                Block {
+                    to_local: pose.inverse(),
+                    half: [
+                        0.5 * b.size[0] as f32,
+                        0.5 * b.size[1] as f32,
+                        b.size[2] as f32,
+                    ],
+                    color: colour(b.color),
+                    shade: normals.map(|n| 0.55 + 0.45 * (pose.rotation * n).dot(&light).max(0.0)),
+                }
+            })
+            .collect();
+        let board = scenario.chessboard.as_ref().map(|c| Board {
+            corners: c.inner_corners,
+            square: c.square as f32,
+        });
+        Scene {
+            ground: colour(scenario.ground.color),
+            patches,
+            lines,
+            blocks,
+            board,
+        }
+    }
+
+    /// The ground's colour at `(x, y)`: a painted line over a patch over the ground.
+    fn ground_at(&self, x: f32, y: f32) -> [f32; 3] {
+        for s in &self.lines {
+            let (dx, dy) = (s.b[0] - s.a[0], s.b[1] - s.a[1]);
+            let (px, py) = (x - s.a[0], y - s.a[1]);
+            let length2 = dx * dx + dy * dy;
+            let t = if length2 > 0.0 {
+                ((px * dx + py * dy) / length2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let (ex, ey) = (px - t * dx, py - t * dy);
+            if ex * ex + ey * ey <= s.half_width * s.half_width {
+                return s.color;
+            }
+        }
+        for p in &self.patches {
+            let (dx, dy) = (x - p.center[0], y - p.center[1]);
+            let along = dx * p.axis[0] + dy * p.axis[1];
+            let across = -dx * p.axis[1] + dy * p.axis[0];
+            if along.abs() <= p.half[0] && across.abs() <= p.half[1] {
+                return p.color;
+            }
+        }
+        self.ground
+    }
+
+    /// The camera's pose as each object sees it, for one frame: what every ray of
+    /// the frame shares.
+    fn view(&self, camera: &na::Isometry3<f32>, board: Option<&na::Isometry3<f32>>) -> View {
+        let into = |to_local: &na::Isometry3<f32>| {
+            let local = to_local * camera;
+            (
+                na::Point3::from(local.translation.vector),
+                local.rotation.to_rotation_matrix().into_inner(),
+            )
+        };
+        View {
+            origin: na::Point3::from(camera.translation.vector),
+            rotation: camera.rotation.to_rotation_matrix().into_inner(),
+            blocks: self.blocks.iter().map(|b| into(&b.to_local)).collect(),
+            board: board.map(|pose| into(&pose.inverse())),
+        }
+    }
+
+    /// The colour the ray along `ray` (optical frame) meets.
+    fn trace(&self, view: &View, ray: &na::Vector3<f32>) -> [f32; 3] {
+        let origin = &view.origin;
+        let dir = view.rotation * ray;
+        let mut best = f32::INFINITY;
+        let mut seen = BACKGROUND;
+        if dir.z < -1e-6 {
+            let t = -origin.z / dir.z;
+            if t > 0.0 {
+                best = t;
+                let p = origin + dir * t;
+                seen = self.ground_at(p.x, p.y);
+            }
+        }
+        for (b, (o, m)) in self.blocks.iter().zip(&view.blocks) {
+            let d = m * ray;
+            let (mut near, mut far, mut face) = (0.0f32, best, usize::MAX);
+            let lows = [-b.half[0], -b.half[1], 0.0];
+            let highs = [b.half[0], b.half[1], b.half[2]];
+            let mut missed = false;
+            for axis in 0..3 {
+                if d[axis].abs() < 1e-12 {
+                    if o[axis] < lows[axis] || o[axis] > highs[axis] {
+                        missed = true;
+                        break;
+                    }
+                    continue;
+                }
+                let (t1, t2) = (
+                    (lows[axis] - o[axis]) / d[axis],
+                    (highs[axis] - o[axis]) / d[axis],
+                );
+                let (enter, leave, entered) = if t1 < t2 {
+                    (t1, t2, 2 * axis)
+                } else {
+                    (t2, t1, 2 * axis + 1)
+                };
+                if enter > near {
+                    near = enter;
+                    face = entered;
+                }
+                far = far.min(leave);
+                if near > far {
+                    missed = true;
+                    break;
+                }
+            }
+            // Entered through the bottom (face 4) cannot be seen from above ground.
+            if !missed && face != usize::MAX && face != 4 && near < best {
+                best = near;
+                let shade = b.shade[if face == 5 { 4 } else { face }];
+                seen = b.color.map(|c| c * shade);
+            }
+        }
+        if let (Some(spec), Some((o, m))) = (&self.board, &view.board) {
+            let d = m * ray;
+            if d.z.abs() > 1e-9 {
+                let t = -o.z / d.z;
+                if t > 0.0 && t < best {
+                    let (x, y) = (o.x + t * d.x, o.y + t * d.y);
+                    let s = spec.square;
+                    let (i, j) = ((x / s).floor() + 1.0, (y / s).floor() + 1.0);
+                    let (nx, ny) = (spec.corners[0] as f32 + 1.0, spec.corners[1] as f32 + 1.0);
+                    let m = BOARD_MARGIN;
+                    if i >= -m && i < nx + m && j >= -m && j < ny + m {
+                        let inside = i >= 0.0 && i < nx && j >= 0.0 && j < ny;
+                        let dark = inside && (i + j) as i64 % 2 == 0;
+                        seen = if dark { [25.0; 3] } else { [235.0; 3] };
+                    }
+                }
+            }
+        }
+        seen
+    }
+}
+
+/// One frame's camera pose: in the world, and in each object's own frame (its
+/// position there, and the rotation that takes an optical-frame ray there).
+struct View {
+    origin: na::Point3<f32>,
+    rotation: na::Matrix3<f32>,
+    blocks: Vec<(na::Point3<f32>, na::Matrix3<f32>)>,
+    board: Option<(na::Point3<f32>, na::Matrix3<f32>)>,
+}
+
+/// Where in a pixel its four sub-samples lie: the rotated 2 × 2 grid, so that an
+/// edge along a row or a column is covered in quarters, not halves.
+const SUBSAMPLES: [(f64, f64); 4] = [
+    (-0.375, -0.125),
+    (0.125, -0.375),
+    (0.375, 0.125),
+    (-0.125, 0.375),
+];
+
+/// The rays of every pixel centre and of every pixel's 2 × 2 sub-samples, in the
+/// optical frame.
+pub struct Renderer {
+    model: CameraModel,
+    centres: Vec<na::Vector3<f32>>,
+    subs: Vec<[na::Vector3<f32>; 4]>,
+}
+
+impl Renderer {
+    /// A renderer for `model` (computes its rays: a few hundred milliseconds at
+    /// 640 × 480).
+    pub fn new(model: CameraModel) -> Renderer {
+        let (w, h) = (model.width, model.height);
+        let mut centres = Vec::with_capacity((w * h) as usize);
+        let mut subs = Vec::with_capacity((w * h) as usize);
+        for v in 0..h {
+            for u in 0..w {
+                let (u, v) = (f64::from(u), f64::from(v));
+                centres.push(model.ray(u, v).cast::<f32>());
+                subs.push(SUBSAMPLES.map(|(du, dv)| model.ray(u + du, v + dv).cast::<f32>()));
+            }
+        }
+        Renderer {
+            model,
+            centres,
+            subs,
+        }
+    }
+
+    /// The camera model.
+    pub fn model(&self) -> &CameraModel {
+        &self.model
+    }
+
+    /// What the camera sees with the body at `body` (world frame) and the chessboard
+    /// at `board`: an exact, noise-free image.
+    pub fn render(
+        &self,
+        scene: &Scene,
+        body: &na::Isometry3<f64>,
+        board: Option<&na::Isometry3<f64>>,
+    ) -> Image {
+        let camera: na::Isometry3<f32> = (body * self.model.optical_in_body).cast();
+        let board: Option<na::Isometry3<f32>> = board.map(|b| b.cast());
+        let view = scene.view(&camera, board.as_ref());
+        let (w, h) = (self.model.width as usize, self.model.height as usize);
+        let trace = |ray: &na::Vector3<f32>| scene.trace(&view, ray);
+        // Pass 1: the centres.
+        let mut centre = vec![[0.0f32; 3]; w * h];
+        rows_in_parallel(&mut centre, w, |v, row| {
+            for (u, px) in row.iter_mut().enumerate() {
+                *px = trace(&self.centres[v * w + u]);
+            }
+        });
+        // Pass 2: edges, supersampled.
+        let mut rgb = vec![0u8; 3 * w * h];
+        rows_in_parallel(&mut rgb, 3 * w, |v, row| {
+            for u in 0..w {
+                let c = centre[v * w + u];
+                let edge = [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)]
+                    .iter()
+                    .any(|(du, dv)| {
+                        let (nu, nv) = (u as i64 + du, v as i64 + dv);
+                        nu >= 0
+                            && nv >= 0
+                            && (nu as usize) < w
+                            && (nv as usize) < h
+                            && centre[nv as usize * w + nu as usize] != c
+                    });
+                let value = if edge {
+                    let mut sum = [0.0f32; 3];
+                    for ray in &self.subs[v * w + u] {
+                        let s = trace(ray);
+                        for k in 0..3 {
+                            sum[k] += s[k];
+                        }
+                    }
+                    sum.map(|s| s / 4.0)
+                } else {
+                    c
+                };
+                for k in 0..3 {
+                    row[3 * u + k] = value[k].round().clamp(0.0, 255.0) as u8;
+                }
+            }
+        });
+        Image {
+            width: self.model.width,
+            height: self.model.height,
+            rgb,
+        }
+    }
+}
+
+/// What the scenario's camera sees with the robot as the scenario sets it down
+/// (its body's true pose after the first millisecond of physics); `None` if the
+/// scenario has no camera.
+pub fn snapshot(scenario: &Scenario, seed: u64) -> Option<Image> {
+    let spec = scenario.camera.as_ref()?;
+    let mut sim = crate::sim::Simulation::new(scenario, seed);
+    let body = sim.tick().truth.body;
+    let board = scenario.chessboard.as_ref().map(|c| {
+        na::Isometry3::from_parts(
+            na::Translation3::new(c.position[0], c.position[1], c.position[2]),
+            na::UnitQuaternion::from_euler_angles(c.rpy[0], c.rpy[1], c.rpy[2]),
+        )
+    });
+    let renderer = Renderer::new(CameraModel::new(spec));
+    Some(renderer.render(&Scene::new(scenario), &body, board.as_ref()))
+}
+
+/// Runs `work(row index, row)` over `data`'s rows of `row_len`, the rows shared out
+/// between the machine's cores in contiguous bands (the result does not depend on
+/// how many).
+fn rows_in_parallel<T: Send>(
+    data: &mut [T],
+    row_len: usize,
+    work: impl Fn(usize, &mut [T]) + Sync,
+) {
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(8);
+    let rows = data.len() / row_len.max(1);
+    let band = rows.div_ceil(threads).max(1);
+    std::thread::scope(|scope| {
+        for (b, chunk) in data.chunks_mut(band * row_len).enumerate() {
+            let work = &work;
+            scope.spawn(move || {
+                for (i, row) in chunk.chunks_mut(row_len).enumerate() {
+                    work(b * band + i, row);
+                }
+            });
+        }
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::{CameraSpec, Chessboard, Patch as PatchSpec};
+
+    fn renderer() -> Renderer {
+        Renderer::new(CameraModel::new(&CameraSpec::default()))
+    }
+
+    /// The body standing 15 cm up at the origin, heading along x.
+    fn standing() -> na::Isometry3<f64> {
+        na::Isometry3::translation(0.0, 0.0, 0.15)
+    }
+
+    /// The pixel a world point lands on.
+    fn pixel_of(r: &Renderer, body: &na::Isometry3<f64>, p: [f64; 3]) -> [f64; 2] {
+        let camera = body * r.model().optical_in_body;
+        r.model()
+            .project(&camera.inverse_transform_point(&na::Point3::from(p)))
+            .expect("in front of the camera")
+    }
+
+    #[test]
+    fn a_patch_on_the_ground_is_where_the_model_projects_it_with_soft_edges() {
+        let r = renderer();
+        let scenario = Scenario {
+            patch: vec![PatchSpec {
+                center: [0.6, 0.0],
+                size: [0.2, 0.2],
+                yaw: 0.3,
+                color: [200, 30, 30],
+            }],
+            ..Scenario::default()
+        };
+        let scene = Scene::new(&scenario);
+        let image = r.render(&scene, &standing(), None);
+        let [u, v] = pixel_of(&r, &standing(), [0.6, 0.0, 0.0]);
+        assert_eq!(
+            image.pixel(u.round() as u32, v.round() as u32),
+            [200, 30, 30]
+        );
+        // The ground elsewhere.
+        let [u, v] = pixel_of(&r, &standing(), [0.6, 0.4, 0.0]);
+        assert_eq!(
+            image.pixel(u.round() as u32, v.round() as u32),
+            [128, 128, 128]
+        );
+        // Along the patch's near edge (slanted across the rows) the pixels mix the
+        // two colours.
+        let mut mixed = 0;
+        let (c, s) = (0.3f64.cos(), 0.3f64.sin());
+        for k in 0..=20 {
+            let y = -0.09 + 0.009 * f64::from(k);
+            let (ex, ey) = (0.6 + c * -0.1 - s * y, s * -0.1 + c * y);
+            let [u, v] = pixel_of(&r, &standing(), [ex, ey, 0.0]);
+            mixed += (v.floor() as u32 - 1..v.ceil() as u32 + 2)
+                .map(|row| image.pixel(u.round() as u32, row)[1])
+                .filter(|g| *g > 30 && *g < 128)
+                .count();
+        }
+        assert!(mixed >= 10, "{mixed} antialiased pixels on the edge");
+    }
+
+    #[test]
+    fn a_chessboard_corner_lies_where_the_model_projects_it() {
+        let r = renderer();
+        let board = Chessboard {
+            inner_corners: [9, 6],
+            square: 0.025,
+            position: [0.5, -0.1, 0.05],
+            // Standing up, facing the robot: its x along world y, its y up.
+            rpy: [
+                std::f64::consts::FRAC_PI_2,
+                0.0,
+                std::f64::consts::FRAC_PI_2,
+            ],
+            body_id: 2,
+        };
+        let pose = na::Isometry3::from_parts(
+            na::Translation3::new(0.5, -0.1, 0.05),
+            na::UnitQuaternion::from_euler_angles(board.rpy[0], board.rpy[1], board.rpy[2]),
+        );
+        let scenario = Scenario {
+            chessboard: Some(board),
+            ..Scenario::default()
+        };
+        let scene = Scene::new(&scenario);
+        let body = na::Isometry3::from_parts(
+            na::Translation3::new(0.0, 0.0, 0.15),
+            na::UnitQuaternion::from_euler_angles(0.0, -0.45, 0.0),
+        );
+        let image = r.render(&scene, &body, Some(&pose));
+        // An inner corner: the squares around it alternate dark and light.
+        for (i, j) in [(0, 0), (4, 3), (8, 5)] {
+            let corner = pose * na::Point3::new(0.025 * f64::from(i), 0.025 * f64::from(j), 0.0);
+            let [u, v] = pixel_of(&r, &body, corner.coords.into());
+            let at =
+                |du: f64, dv: f64| image.pixel((u + du).round() as u32, (v + dv).round() as u32)[0];
+            let quadrants = [at(-3.0, -3.0), at(3.0, -3.0), at(3.0, 3.0), at(-3.0, 3.0)];
+            let dark = quadrants.map(|q| q < 80);
+            assert!(
+                dark[0] == dark[2] && dark[1] == dark[3] && dark[0] != dark[1],
+                "corner ({i}, {j}) at ({u:.1}, {v:.1}): {quadrants:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_box_hides_the_ground_behind_it() {
+        let r = renderer();
+        let scenario = Scenario::parse(
+            "[[box]]\ncenter = [0.6, 0.0]\nsize = [0.1, 0.3, 0.1]\ncolor = [40, 160, 40]\n",
+            "t",
+        )
+        .unwrap();
+        let scene = Scene::new(&scenario);
+        let image = r.render(&scene, &standing(), None);
+        let [u, v] = pixel_of(&r, &standing(), [0.55, 0.0, 0.05]);
+        let px = image.pixel(u.round() as u32, v.round() as u32);
+        assert!(px[1] > px[0] && px[1] > px[2], "the box's face: {px:?}");
+    }
+}
