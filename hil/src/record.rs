@@ -9,10 +9,10 @@ use std::io::{self, Seek, Write};
 
 use untether_core::protocol::Command;
 use untether_recording::channels::{
-    COMMAND, HIL, MOCAP, MOCAP_TRANSFORM, STATE, TRUTH, TRUTH_POSE,
+    COMMAND, HIL, MOCAP, MOCAP_TRANSFORM, STATE, TRUTH, TRUTH_CAMERA, TRUTH_POSE,
 };
 use untether_recording::foxglove::{FrameTransform, Pose, PoseInFrame};
-use untether_recording::messages::{FootTruth, Truth};
+use untether_recording::messages::{CameraTruth, FootTruth, Truth};
 use untether_recording::{McapWriter, now_ns};
 
 use crate::sim::Tick;
@@ -86,6 +86,21 @@ impl<W: Write + Seek> Recorder for McapLog<W> {
             faults: tick.state.faults.0,
         };
         self.file.write(&TRUTH, at, &truth)?;
+        for c in &tick.camera {
+            let p = c.camera.translation.vector;
+            let q = c.camera.rotation.quaternion();
+            let exposure = CameraTruth {
+                sequence: c.sequence,
+                exposure_us: c.exposure_us,
+                // The state's robot clock runs with simulated time.
+                exposure_robot_time: tick.state.robot_time - (t.time_us - c.exposure_us),
+                position: [p.x, p.y, p.z],
+                orientation: [q.w, q.i, q.j, q.k],
+                delivered_us: c.delivered_us,
+                replaced_by: c.replaced_by,
+            };
+            self.file.write(&TRUTH_CAMERA, at, &exposure)?;
+        }
         // Close a chunk each simulated second: a killed HIL keeps all but the last.
         if t.time_us >= self.last_flush_us + 1_000_000 {
             self.last_flush_us = t.time_us;

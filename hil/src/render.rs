@@ -10,7 +10,7 @@
 
 use nalgebra as na;
 
-use crate::camera::CameraModel;
+use crate::camera::model::CameraModel;
 use crate::scenario::Scenario;
 
 /// An 8-bit RGB image, row-major.

@@ -12,6 +12,7 @@
 use nalgebra as na;
 use untether_core::protocol::{Faults, Hello, Message, MocapFrame, Peer, State, VERSION};
 
+use crate::camera::{CameraFeed, CameraModel, CameraTruth, Captured};
 use crate::lowlevel::{Counters, LowLevel, Rejection};
 use crate::mocap::MocapEmulator;
 use crate::physics::{DT, FootTruth, GRAVITY, Physics, RobotModel, StartPose, Terrain, WorldBox};
@@ -57,6 +58,10 @@ pub struct Tick {
     pub mocap: Vec<MocapFrame>,
     /// The ground truth at the end of the tick.
     pub truth: Truth,
+    /// Camera frames handed to the onboard computer during the tick, in order.
+    pub frames: Vec<Captured>,
+    /// The truth of every camera exposure during the tick.
+    pub camera: Vec<CameraTruth>,
 }
 
 /// What the robot did with a message.
@@ -95,6 +100,7 @@ pub struct Simulation {
     state_sequence: u32,
     motor_angles: [f64; 12],
     tracked: Vec<(u16, na::Isometry3<f64>)>,
+    camera: Option<CameraFeed>,
 }
 
 impl Simulation {
@@ -140,7 +146,9 @@ impl Simulation {
             );
             tracked.push((board.body_id, pose));
         }
+        let camera = CameraFeed::new(scenario, seed, clock_offset_us);
         Simulation {
+            camera,
             scenario: scenario.clone(),
             motor_angles: start.joint_angles,
             physics,
@@ -206,10 +214,26 @@ impl Simulation {
             self.motor_angles = motor;
             self.sensors.tick(DT, &torques, &q_dot);
             self.physics.step(&torques);
-            let mut bodies = vec![(self.scenario.mocap.robot_body_id, self.physics.body_pose())];
+            let body = self.physics.body_pose();
+            let step_us = self.time_us();
+            let mut bodies = vec![(self.scenario.mocap.robot_body_id, body)];
             bodies.extend_from_slice(&self.tracked);
             mocap.extend(self.mocap.poll(self.time_us(), &bodies));
+            if let Some(camera) = &mut self.camera {
+                let board = self.scenario.chessboard.as_ref().and_then(|c| {
+                    self.tracked
+                        .iter()
+                        .find(|(id, _)| *id == c.body_id)
+                        .map(|(_, pose)| pose)
+                });
+                camera.step(step_us, &body, board);
+            }
         }
+        let now_us = self.time_us();
+        let (frames, camera) = match &mut self.camera {
+            Some(c) => (c.due(now_us), c.take_truth()),
+            None => (Vec::new(), Vec::new()),
+        };
         let readings = self
             .sensors
             .sample(self.now(), &self.physics, &self.motor_angles);
@@ -235,6 +259,8 @@ impl Simulation {
             state,
             mocap,
             truth: self.truth(),
+            frames,
+            camera,
         }
     }
 
@@ -254,6 +280,11 @@ impl Simulation {
     /// The low-level computer's counters.
     pub fn counters(&self) -> Counters {
         self.lowlevel.counters()
+    }
+
+    /// The robot's camera, if the scenario gives it one.
+    pub fn camera(&self) -> Option<&CameraModel> {
+        self.camera.as_ref().map(CameraFeed::model)
     }
 
     /// The scenario this world was built from.

@@ -162,7 +162,7 @@ fn a_hil_run_records_every_channel_with_its_ground_truth() {
     use untether_tests::{RobotLinkClient, command, joint_targets, stand_feet};
 
     let path = std::env::temp_dir().join(format!("untether-hil-rec-{}.mcap", std::process::id()));
-    let mut hil = recording_hil("boxes.toml", &path, &["--duration", "2"]);
+    let mut hil = recording_hil("camera.toml", &path, &["--duration", "2"]);
     assert!(
         hil.first_line
             .contains(&format!("recording {}", path.display())),
@@ -221,6 +221,18 @@ fn a_hil_run_records_every_channel_with_its_ground_truth() {
     // The truth starts where the scenario puts the robot, standing.
     let first = recording.on("/truth").next().unwrap();
     assert!(first["position"][2].as_f64().unwrap() > 0.1, "{first}");
+    // Every exposure of the camera, 15 a second, on the boom above the body.
+    let exposures = counts["/truth/camera"];
+    assert!(
+        (29..=31).contains(&exposures),
+        "{exposures} exposures in 2 s"
+    );
+    let exposure = recording.on("/truth/camera").next().unwrap();
+    let height = exposure["position"][2].as_f64().unwrap();
+    assert!(
+        height > 0.25 && height < 0.35,
+        "the camera at {height} m: {exposure}"
+    );
     let _ = std::fs::remove_file(path);
 }
 

@@ -5,7 +5,7 @@ use untether_core::odometry::ESTIMATORS;
 use untether_core::protocol::{Command, MocapFrame, State};
 
 use crate::foxglove::{FrameTransform, Log, PoseInFrame};
-use crate::messages::{ControllerTick, OperatorExchange, Truth};
+use crate::messages::{CameraTruth, ControllerTick, OperatorExchange, Truth};
 use crate::{AnyChannel, Channel};
 
 /// Robot states: as they arrived (`untether`), as the robot sent them (the HIL).
@@ -46,6 +46,9 @@ pub const FUSED_ODOMETRY: Channel<PoseInFrame> = ODOMETRY[ESTIMATORS.len() - 1];
 pub const TRUTH_POSE: Channel<PoseInFrame> = Channel::new("/truth/pose", "foxglove.PoseInFrame");
 /// The HIL's ground truth of each tick.
 pub const TRUTH: Channel<Truth> = Channel::new("/truth", "untether_hil.Truth");
+/// The HIL's truth of each camera exposure.
+pub const TRUTH_CAMERA: Channel<CameraTruth> =
+    Channel::new("/truth/camera", "untether_hil.CameraTruth");
 
 /// Every channel `untether run` records, in the order they are registered.
 pub const ONBOARD: [AnyChannel; 12] = [
@@ -64,13 +67,14 @@ pub const ONBOARD: [AnyChannel; 12] = [
 ];
 
 /// Every channel an `untether-hil` recording holds.
-pub const HIL: [AnyChannel; 6] = [
+pub const HIL: [AnyChannel; 7] = [
     STATE.any(),
     COMMAND.any(),
     MOCAP.any(),
     MOCAP_TRANSFORM.any(),
     TRUTH_POSE.any(),
     TRUTH.any(),
+    TRUTH_CAMERA.any(),
 ];
 
 /// The odometry channel of the estimator called `name` ([`ESTIMATORS`]).

@@ -58,6 +58,25 @@ pub struct FootTruth {
     pub slip: f64,
 }
 
+/// The truth of one camera exposure in the HIL: what the frame stream never carries.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct CameraTruth {
+    /// The exposure's frame counter.
+    pub sequence: u32,
+    /// When it was exposed, simulated µs.
+    pub exposure_us: u64,
+    /// The same instant on the robot's clock (`State::robot_time`'s), µs.
+    pub exposure_robot_time: u64,
+    /// The camera's optical frame (z forward, x right, y down) in the world: position, m.
+    pub position: [f64; 3],
+    /// Its orientation, quaternion `[w, x, y, z]`.
+    pub orientation: [f64; 4],
+    /// When a frame went out for it, simulated µs; null if it was dropped.
+    pub delivered_us: Option<u64>,
+    /// The older frame that went out in its place (a stale duplicate), if any.
+    pub replaced_by: Option<u32>,
+}
+
 /// The HIL's ground truth at the end of a 10 ms tick: what the robot link never
 /// carries. World frame: x ahead at start, z up.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]

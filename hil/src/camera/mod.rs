@@ -1,0 +1,9 @@
+//! The robot's camera in the HIL: its exact optics and mount ([`model`]), and the
+//! device ([`feed`]): when it exposes, what it sees with the errors a real camera
+//! adds, and when (and whether) each frame reaches the onboard computer.
+
+pub mod feed;
+pub mod model;
+
+pub use feed::{CameraFeed, CameraTruth, Captured};
+pub use model::{CameraModel, optical_in_link};
