@@ -28,6 +28,7 @@
 #![cfg_attr(feature = "f32", allow(clippy::unnecessary_cast))]
 
 pub mod banner;
+pub mod camera;
 pub mod gait;
 pub mod history;
 pub mod kinematics;

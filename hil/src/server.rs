@@ -14,6 +14,8 @@
 //!   docs/protocol.md names; nothing on the link panics the HIL.
 //! - **Faults.** Every datagram in either direction passes a seeded
 //!   [`FaultInjector`] (scenario `[link.to_robot]`, `[link.from_robot]`).
+//! - **Camera.** With a `[camera]` in the scenario, the HIL serves its frames over
+//!   TCP to one client (docs/camera.md), each tick's before the tick's state.
 //! - **Motion capture.** The HIL listens on its mocap port; any datagram there (a
 //!   Hello, say) subscribes its sender to the 120 Hz stream of `MocapFrame`s, up to
 //!   [`MAX_SUBSCRIBERS`] of them; more are refused and counted.
@@ -31,6 +33,7 @@ use std::time::{Duration, Instant};
 
 use untether_core::protocol::{self, Command, MAX_FRAME, Message, Refused, VERSION};
 
+use crate::camera::stream::{FrameStream, StreamCounters};
 use crate::faults::{FaultCounters, FaultInjector};
 use crate::record::Recorder;
 use crate::scenario::Scenario;
@@ -101,6 +104,8 @@ pub struct ServerConfig {
     pub robot_addr: SocketAddr,
     /// Where to listen for motion-capture subscribers.
     pub mocap_addr: SocketAddr,
+    /// Where the camera's frames are served over TCP (scenarios with a camera).
+    pub camera_addr: SocketAddr,
     /// Stop after this much simulated time, s.
     pub duration: Option<f64>,
 }
@@ -127,6 +132,7 @@ pub struct Server {
     duration: Option<f64>,
     robot: UdpSocket,
     mocap: UdpSocket,
+    camera: Option<FrameStream>,
     peer: Option<SocketAddr>,
     /// When the peer was last heard from, µs of the link clock.
     peer_heard: u64,
@@ -149,6 +155,12 @@ impl Server {
     pub fn bind(config: &ServerConfig) -> io::Result<Server> {
         let robot = UdpSocket::bind(config.robot_addr)?;
         let mocap = UdpSocket::bind(config.mocap_addr)?;
+        let camera = config
+            .scenario
+            .camera
+            .is_some()
+            .then(|| FrameStream::bind(config.camera_addr))
+            .transpose()?;
         mocap.set_nonblocking(true)?;
         let faults = &config.scenario.link;
         Ok(Server {
@@ -157,6 +169,7 @@ impl Server {
             duration: config.duration,
             robot,
             mocap,
+            camera,
             peer: None,
             peer_heard: 0,
             subscribers: Vec::new(),
@@ -172,6 +185,19 @@ impl Server {
     /// The robot link's address.
     pub fn robot_addr(&self) -> io::Result<SocketAddr> {
         self.robot.local_addr()
+    }
+
+    /// The camera stream's address, if the scenario has a camera.
+    pub fn camera_addr(&self) -> io::Result<Option<SocketAddr>> {
+        self.camera
+            .as_ref()
+            .map(FrameStream::local_addr)
+            .transpose()
+    }
+
+    /// The camera stream's counters, if the scenario has a camera.
+    pub fn camera_counters(&self) -> Option<StreamCounters> {
+        self.camera.as_ref().map(FrameStream::counters)
     }
 
     /// The motion-capture server's address.
@@ -443,6 +469,13 @@ impl Server {
 
     /// Sends the tick's state (through the faults) and its motion-capture frames.
     fn publish(&mut self, tick: &Tick, started: Instant) -> io::Result<()> {
+        // The tick's camera frames first: a lock-step onboard computer reading on
+        // the state finds them there, so a run repeats.
+        if let Some(stream) = &mut self.camera {
+            for frame in &tick.frames {
+                stream.send(frame)?;
+            }
+        }
         let mut buffer = [0u8; MAX_FRAME];
         if let Some(peer) = self.peer
             && let Ok(frame) = protocol::encode(&Message::State(tick.state), &mut buffer)

@@ -36,6 +36,8 @@ fn serves_the_robot_link_and_the_mocap_stream_at_the_addresses_it_prints() {
             "0",
             "--mocap-port",
             "0",
+            "--camera-port",
+            "0",
         ])
         .args(["--duration", "4", "--seed", "5", "--no-record", "--truth"])
         .arg(&truth)

@@ -26,6 +26,7 @@
 #![warn(missing_docs)]
 
 pub mod bench;
+pub mod camera;
 pub mod config;
 pub mod controller;
 pub mod estimate;

@@ -99,6 +99,8 @@ pub fn walk(walk: &Walk<'_>) -> Result<(), WalkError> {
             "0",
             "--mocap-port",
             "0",
+            "--camera-port",
+            "0",
         ])
         .args(["--seed", &walk.seed.to_string()])
         .stdout(Stdio::piped())

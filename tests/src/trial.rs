@@ -64,6 +64,8 @@ impl Trial {
                 "0",
                 "--mocap-port",
                 "0",
+                "--camera-port",
+                "0",
                 "--duration",
                 &seconds.to_string(),
                 "--truth",

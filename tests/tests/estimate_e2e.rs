@@ -33,6 +33,8 @@ fn forty_steps_unrecorded_end_with_a_status_pose_on_the_truth() {
             "0",
             "--mocap-port",
             "0",
+            "--camera-port",
+            "0",
             "--no-record",
             "--truth",
             truth.to_str().unwrap(),

@@ -28,6 +28,7 @@ fn start(scenario: Scenario, seed: u64, pace: Pace, seconds: f64) -> Running {
         pace,
         robot_addr: "127.0.0.1:0".parse().unwrap(),
         mocap_addr: "127.0.0.1:0".parse().unwrap(),
+        camera_addr: "127.0.0.1:0".parse().unwrap(),
         duration: Some(seconds),
     };
     let mut server = Server::bind(&config).expect("binds on 127.0.0.1");
@@ -337,6 +338,7 @@ fn the_motion_capture_subscriber_list_is_bounded() {
         pace: Pace::Realtime,
         robot_addr: "127.0.0.1:0".parse().unwrap(),
         mocap_addr: "127.0.0.1:0".parse().unwrap(),
+        camera_addr: "127.0.0.1:0".parse().unwrap(),
         duration: Some(0.5),
     };
     let mut server = Server::bind(&config).unwrap();

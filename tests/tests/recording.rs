@@ -147,6 +147,8 @@ fn recording_hil(scenario: &str, path: &std::path::Path, more: &[&str]) -> untet
         "0",
         "--mocap-port",
         "0",
+        "--camera-port",
+        "0",
         "--record",
         path.to_str().unwrap(),
     ];

@@ -126,6 +126,8 @@ fn a_robot_that_goes_quiet_and_restarts_is_held_stopped_and_greeted_again() {
             &robot.port().to_string(),
             "--mocap-port",
             "0",
+            "--camera-port",
+            "0",
             "--duration",
             "30",
         ],

@@ -45,6 +45,8 @@ pub(crate) fn trial(ctx: &Ctx) -> Result<String> {
             "0",
             "--mocap-port",
             "0",
+            "--camera-port",
+            "0",
             "--duration",
             "140",
             "--truth",

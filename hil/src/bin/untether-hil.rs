@@ -40,6 +40,10 @@ struct Cli {
     /// UDP port of the motion-capture stream (0: any free port).
     #[arg(long, default_value_t = 7701)]
     mocap_port: u16,
+    /// TCP port of the camera's frames, for scenarios with a camera (0: any free
+    /// port).
+    #[arg(long, default_value_t = 7702)]
+    camera_port: u16,
     /// Stop after this many seconds of simulated time.
     #[arg(long, value_name = "SECONDS")]
     duration: Option<f64>,
@@ -134,6 +138,7 @@ fn run(cli: &Cli) -> Result<(), HilError> {
         pace,
         robot_addr: SocketAddr::new(cli.bind, cli.robot_port),
         mocap_addr: SocketAddr::new(cli.bind, cli.mocap_port),
+        camera_addr: SocketAddr::new(cli.bind, cli.camera_port),
         duration: cli.duration,
     };
     let mut server = Server::bind(&config).map_err(HilError::Bind)?;
@@ -153,8 +158,12 @@ fn run(cli: &Cli) -> Result<(), HilError> {
         .transpose()?;
     let robot = server.robot_addr().map_err(HilError::Bind)?;
     let mocap = server.mocap_addr().map_err(HilError::Bind)?;
+    let camera = match server.camera_addr().map_err(HilError::Bind)? {
+        Some(at) => format!(", camera listens on tcp {at} (frames to one client)"),
+        None => String::new(),
+    };
     println!(
-        "untether-hil {}: scenario {} seed {} {}: robot link listens on udp {robot} (states to the Hello's sender), mocap listens on udp {mocap} (frames to subscribers), recording {}{}",
+        "untether-hil {}: scenario {} seed {} {}: robot link listens on udp {robot} (states to the Hello's sender), mocap listens on udp {mocap} (frames to subscribers){camera}, recording {}{}",
         env!("CARGO_PKG_VERSION"),
         scenario.name,
         cli.seed,
@@ -178,6 +187,12 @@ fn run(cli: &Cli) -> Result<(), HilError> {
         recorders.push(t);
     }
     let summary = server.run(&stop, &mut recorders).map_err(HilError::Link)?;
+    if let Some(c) = server.camera_counters() {
+        eprintln!(
+            "untether-hil: camera frames {} sent, {} with no client, {} clients refused, {} dropped",
+            c.sent, c.unseen, c.refused, c.dropped
+        );
+    }
     let l = summary.link;
     eprintln!(
         "untether-hil: {:.2} s simulated in {:.2} s; states {}, commands {} accepted {} rejected {} stale; estops {}, releases {}; refused: {}; unexpected {}, hellos refused {}, subscribers refused {}",

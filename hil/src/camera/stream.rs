@@ -1,0 +1,106 @@
+//! The camera's frames to the onboard computer over TCP (docs/camera.md): one
+//! client at a time; each frame a header (`untether_core::camera`) and its pixels,
+//! written in the order the camera hands them over. A client that stops reading for
+//! [`WRITE_TIMEOUT`] is dropped (a camera does not wait either); a second client is
+//! refused while one is connected.
+
+use std::io::{self, Write};
+use std::net::{SocketAddr, TcpListener, TcpStream};
+use std::time::Duration;
+
+use untether_core::camera::{FrameHeader, PixelFormat};
+
+use super::Captured;
+
+/// The longest a frame's write may block before the client is dropped.
+pub const WRITE_TIMEOUT: Duration = Duration::from_secs(2);
+
+/// What the stream did, counted.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct StreamCounters {
+    /// Frames written to a client.
+    pub sent: u64,
+    /// Frames handed over while no client was connected.
+    pub unseen: u64,
+    /// Connections refused while another client was connected.
+    pub refused: u64,
+    /// Clients dropped (they went away, or stopped reading).
+    pub dropped: u64,
+}
+
+/// The camera's TCP server.
+pub struct FrameStream {
+    listener: TcpListener,
+    client: Option<TcpStream>,
+    counters: StreamCounters,
+}
+
+impl FrameStream {
+    /// Listens on `addr`.
+    pub fn bind(addr: SocketAddr) -> io::Result<FrameStream> {
+        let listener = TcpListener::bind(addr)?;
+        listener.set_nonblocking(true)?;
+        Ok(FrameStream {
+            listener,
+            client: None,
+            counters: StreamCounters::default(),
+        })
+    }
+
+    /// Where it listens.
+    pub fn local_addr(&self) -> io::Result<SocketAddr> {
+        self.listener.local_addr()
+    }
+
+    /// What it counted.
+    pub fn counters(&self) -> StreamCounters {
+        self.counters
+    }
+
+    /// Takes a waiting connection, if there is one (refused if a client is
+    /// connected).
+    pub fn accept(&mut self) -> io::Result<()> {
+        loop {
+            match self.listener.accept() {
+                Ok((socket, _)) if self.client.is_none() => {
+                    socket.set_nodelay(true)?;
+                    socket.set_write_timeout(Some(WRITE_TIMEOUT))?;
+                    self.client = Some(socket);
+                }
+                // Closed at once: one reader of the camera at a time.
+                Ok(_) => self.counters.refused += 1,
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => return Ok(()),
+                Err(e) => return Err(e),
+            }
+        }
+    }
+
+    /// Writes `frame` to the client, if one is connected.
+    pub fn send(&mut self, frame: &Captured) -> io::Result<()> {
+        self.accept()?;
+        let Some(client) = &mut self.client else {
+            self.counters.unseen += 1;
+            return Ok(());
+        };
+        let image = &frame.image;
+        let header = FrameHeader {
+            format: PixelFormat::Rgb8,
+            // The scenario's check keeps both sides within 4096.
+            width: image.width as u16,
+            height: image.height as u16,
+            sequence: frame.sequence,
+            device_stamp_us: frame.device_stamp_us,
+        };
+        let written = client
+            .write_all(&header.encode())
+            .and_then(|()| client.write_all(&image.rgb));
+        match written {
+            Ok(()) => self.counters.sent += 1,
+            Err(_) => {
+                self.client = None;
+                self.counters.dropped += 1;
+            }
+        }
+        Ok(())
+    }
+}
