@@ -3,7 +3,9 @@
 # installs. Idempotent: on a machine that has everything it installs nothing.
 #   Debian: binutils (objdump), the i686 cross gcc and libc (links the board's i586
 #           binary), qemu-user (runs it), qemu-system-arm (runs the Cortex-M firmware),
-#           valgrind (counts the board build's instructions per tick).
+#           valgrind (counts the board build's instructions per tick), OpenCV 4.6 with
+#           clang and libclang (the host's camera calibration; the `opencv` crate
+#           generates its bindings with libclang).
 #   Rust:   the toolchain rust-toolchain.toml pins, with rustfmt, clippy and the
 #           board's and the microcontrollers' targets.
 #   npm:    Foxglove's published message schemas (@foxglove/schemas, pinned), which
@@ -12,7 +14,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-packages=(make binutils gcc-i686-linux-gnu libc6-dev-i386-cross qemu-user qemu-system-arm valgrind)
+packages=(make binutils gcc-i686-linux-gnu libc6-dev-i386-cross qemu-user qemu-system-arm valgrind
+    libopencv-dev clang libclang-dev)
 command -v npm >/dev/null 2>&1 || packages+=(nodejs npm)
 missing=()
 for p in "${packages[@]}"; do

@@ -56,6 +56,12 @@ enum Command {
         #[command(subcommand)]
         action: OdometryAction,
     },
+    /// Calibrate the camera (host builds, with OpenCV).
+    #[cfg(feature = "opencv")]
+    Calibrate {
+        #[command(subcommand)]
+        action: CalibrateAction,
+    },
     /// Send an operator message to a running `untether run`.
     Ctl {
         /// The onboard computer's operator port, HOST:PORT.
@@ -79,6 +85,44 @@ enum Command {
         #[arg(long)]
         period: Option<f32>,
     },
+}
+
+#[cfg(feature = "opencv")]
+#[derive(Subcommand)]
+enum CalibrateAction {
+    /// Intrinsics (pinhole and distortion) from chessboard views.
+    Intrinsics(IntrinsicsArgs),
+}
+
+/// What `untether calibrate intrinsics` was asked.
+#[cfg(feature = "opencv")]
+#[derive(clap::Args)]
+struct IntrinsicsArgs {
+    /// A folder of chessboard views (images, sorted by name).
+    #[arg(long, value_name = "DIR")]
+    images: PathBuf,
+    /// Inner corners of the board, WIDTHxHEIGHT.
+    #[arg(long, default_value = "9x6")]
+    board: String,
+    /// A square's side, m.
+    #[arg(long, default_value_t = 0.025)]
+    square: f64,
+    /// Hold fx / fy at 1 (square pixels).
+    #[arg(long)]
+    fix_aspect_ratio: bool,
+    /// Fit the third radial coefficient k3 too.
+    #[arg(long)]
+    k3: bool,
+    /// Keep every view with a board, however badly it fits.
+    #[arg(long)]
+    keep_all: bool,
+    /// Where to write the calibration (OpenCV FileStorage YAML); the ROS
+    /// camera_info goes beside it (`<name>.camera_info.yaml`).
+    #[arg(short = 'o', long, value_name = "FILE", default_value = "camera.yml")]
+    out: PathBuf,
+    /// Print exactly one JSON object.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Subcommand)]
@@ -197,6 +241,10 @@ fn main() -> ExitCode {
         Command::Odometry {
             action: OdometryAction::Excerpt(args),
         } => odometry_excerpt(&args),
+        #[cfg(feature = "opencv")]
+        Command::Calibrate {
+            action: CalibrateAction::Intrinsics(args),
+        } => calibrate_intrinsics(&args),
         Command::Ctl {
             to,
             action,
@@ -360,6 +408,34 @@ fn odometry_eval(args: &EvalArgs) -> Result<ExitCode> {
         println!("{}", evaluation.to_json());
     } else {
         print!("{}", evaluation.report(&log, plot.as_deref()));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(feature = "opencv")]
+fn calibrate_intrinsics(args: &IntrinsicsArgs) -> Result<ExitCode> {
+    use untether_shell::calibrate::intrinsics::{self, Board, Options};
+    let board = Board::parse(&args.board, args.square)?;
+    let paths = intrinsics::images_in(&args.images)?;
+    let (views, without, size) = intrinsics::detect(&paths, &board)?;
+    let options = Options {
+        fix_aspect_ratio: args.fix_aspect_ratio,
+        k3: args.k3,
+        keep_all: args.keep_all,
+    };
+    let found = intrinsics::calibrate(&views, without, size, &board, options)?;
+    found.write_yaml(&args.out)?;
+    let info = args.out.with_extension("camera_info.yaml");
+    found.write_camera_info(&info, "camera")?;
+    if args.json {
+        println!("{}", found.json());
+    } else {
+        print!("{}", found.report());
+        println!(
+            "written: {} (OpenCV FileStorage), {} (ROS camera_info)",
+            args.out.display(),
+            info.display()
+        );
     }
     Ok(ExitCode::SUCCESS)
 }

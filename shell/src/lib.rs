@@ -26,6 +26,8 @@
 #![warn(missing_docs)]
 
 pub mod bench;
+#[cfg(feature = "opencv")]
+pub mod calibrate;
 pub mod camera;
 pub mod config;
 pub mod controller;

@@ -1,0 +1,508 @@
+//! Intrinsic calibration from chessboard views, with OpenCV: the corners found and
+//! refined to a fraction of a pixel in each view, the pinhole and distortion model
+//! fitted to all of them (`calibrateCamera`), views that fit far worse than the rest
+//! named and left out, and the result written as OpenCV's calibration sample writes
+//! it (FileStorage YAML) and as a ROS `camera_info`.
+
+use std::path::{Path, PathBuf};
+
+use opencv::core::{self, Mat, Point2f, Point3f, Size, TermCriteria, Vector};
+use opencv::prelude::*;
+use opencv::{calib3d, imgcodecs, imgproc};
+
+/// A chessboard: its inner corners along its two sides, and its squares' side.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Board {
+    /// Inner corners along the board's width and height (OpenCV's pattern size).
+    pub corners: (u32, u32),
+    /// A square's side, m.
+    pub square: f64,
+}
+
+impl Board {
+    /// Parses `9x6` (inner corners) and a square side.
+    pub fn parse(pattern: &str, square: f64) -> Result<Board, CalibrationError> {
+        let bad = || {
+            CalibrationError::BadBoard(format!("{pattern:?}: expected WxH inner corners, e.g. 9x6"))
+        };
+        let (w, h) = pattern.split_once(['x', 'X']).ok_or_else(bad)?;
+        let (w, h): (u32, u32) = (
+            w.trim().parse().map_err(|_| bad())?,
+            h.trim().parse().map_err(|_| bad())?,
+        );
+        if w < 2 || h < 2 || w > 64 || h > 64 {
+            return Err(CalibrationError::BadBoard(format!(
+                "{pattern:?}: each side 2 … 64 inner corners"
+            )));
+        }
+        if !(square.is_finite() && square > 0.0 && square < 1.0) {
+            return Err(CalibrationError::BadBoard(format!(
+                "--square {square}: a square's side in metres, in (0, 1)"
+            )));
+        }
+        Ok(Board {
+            corners: (w, h),
+            square,
+        })
+    }
+
+    fn size(&self) -> Size {
+        Size::new(self.corners.0 as i32, self.corners.1 as i32)
+    }
+
+    /// The inner corners on the board, m (z = 0), row by row as OpenCV finds them.
+    fn points(&self) -> Vector<Point3f> {
+        let (w, h) = self.corners;
+        (0..h)
+            .flat_map(|j| (0..w).map(move |i| (i, j)))
+            .map(|(i, j)| {
+                Point3f::new(
+                    (f64::from(i) * self.square) as f32,
+                    (f64::from(j) * self.square) as f32,
+                    0.0,
+                )
+            })
+            .collect()
+    }
+}
+
+/// How to fit.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Options {
+    /// Hold fx / fy (at 1: square pixels).
+    pub fix_aspect_ratio: bool,
+    /// Fit k3 too (otherwise k3 = 0).
+    pub k3: bool,
+    /// Keep every view with a board, however badly it fits.
+    pub keep_all: bool,
+}
+
+/// Why a calibration could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum CalibrationError {
+    /// The board's description is wrong.
+    #[error("board: {0}")]
+    BadBoard(String),
+    /// No image in the folder.
+    #[error("{0}: no images (.png, .jpg, .jpeg, .bmp, .pgm, .ppm, .tif)")]
+    NoImages(PathBuf),
+    /// A file that is not an image OpenCV can read.
+    #[error("{0}: not an image OpenCV can read")]
+    Unreadable(PathBuf),
+    /// A view of another size than the first.
+    #[error("{path}: {got:?} pixels, the first view is {expected:?}: one camera's views only")]
+    SizeMismatch {
+        /// The view.
+        path: PathBuf,
+        /// The first view's size.
+        expected: (i32, i32),
+        /// This one's.
+        got: (i32, i32),
+    },
+    /// Too few views with the board found.
+    #[error("the board ({w}x{h} inner corners) was found in {found} of {views} views; at least {needed} are needed{}", without(.without_board))]
+    TooFewViews {
+        /// Inner corners along the width.
+        w: u32,
+        /// … and the height.
+        h: u32,
+        /// Views with the board.
+        found: usize,
+        /// Views in all.
+        views: usize,
+        /// The fewest a calibration takes.
+        needed: usize,
+        /// The views without it.
+        without_board: Vec<String>,
+    },
+    /// OpenCV refused.
+    #[error("OpenCV: {0}")]
+    OpenCv(#[from] opencv::Error),
+    /// The output could not be written.
+    #[error("{path}: {why}")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        why: String,
+    },
+}
+
+fn without(names: &[String]) -> String {
+    if names.is_empty() {
+        String::new()
+    } else {
+        format!(" (no board in {})", names.join(", "))
+    }
+}
+
+/// The fewest views with a board a calibration takes.
+pub const MIN_VIEWS: usize = 5;
+/// A view whose reprojection error exceeds this many times the median is an
+/// outlier (a blurred view, a board bent or partly misdetected).
+pub const OUTLIER_FACTOR: f64 = 2.5;
+
+/// One view with its board's corners, pixels.
+#[derive(Clone, Debug)]
+pub struct View {
+    /// Its name (the file's).
+    pub name: String,
+    corners: Vector<Point2f>,
+}
+
+/// What a calibration found.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Intrinsics {
+    /// Image size, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+    /// Focal length along x, pixels.
+    pub fx: f64,
+    /// Focal length along y, pixels.
+    pub fy: f64,
+    /// Principal point, pixels.
+    pub cx: f64,
+    /// Principal point, pixels.
+    pub cy: f64,
+    /// `[k1, k2, p1, p2, k3]`.
+    pub distortion: [f64; 5],
+    /// RMS reprojection error over the views used, pixels.
+    pub rms_px: f64,
+    /// Each view used and its RMS reprojection error, pixels.
+    pub per_view: Vec<(String, f64)>,
+    /// Views left out as outliers.
+    pub rejected: Vec<String>,
+    /// Views in which no board was found.
+    pub without_board: Vec<String>,
+    /// Views given.
+    pub views: usize,
+    /// The board.
+    pub board: Board,
+    /// OpenCV's calibration flags used.
+    pub flags: i32,
+    /// Corners found in each third of the image (rows, then columns: top-left first).
+    pub coverage: [[u32; 3]; 3],
+}
+
+/// The images in `dir`, sorted by name.
+pub fn images_in(dir: &Path) -> Result<Vec<PathBuf>, CalibrationError> {
+    let entries =
+        std::fs::read_dir(dir).map_err(|_| CalibrationError::NoImages(dir.to_path_buf()))?;
+    let mut paths: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
+                ["png", "jpg", "jpeg", "bmp", "pgm", "ppm", "tif", "tiff"]
+                    .contains(&e.to_ascii_lowercase().as_str())
+            })
+        })
+        .collect();
+    paths.sort();
+    if paths.is_empty() {
+        return Err(CalibrationError::NoImages(dir.to_path_buf()));
+    }
+    Ok(paths)
+}
+
+/// Finds and refines the board in each image; returns the views with a board, the
+/// names of those without, and the images' size.
+pub fn detect(
+    paths: &[PathBuf],
+    board: &Board,
+) -> Result<(Vec<View>, Vec<String>, Size), CalibrationError> {
+    let mut views = Vec::new();
+    let mut without = Vec::new();
+    let mut size: Option<Size> = None;
+    for path in paths {
+        let name = path.file_name().map_or_else(
+            || path.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        );
+        let grey = imgcodecs::imread(path, imgcodecs::IMREAD_GRAYSCALE)?;
+        if grey.empty() {
+            return Err(CalibrationError::Unreadable(path.clone()));
+        }
+        let this = grey.size()?;
+        match size {
+            Some(first) if first != this => {
+                return Err(CalibrationError::SizeMismatch {
+                    path: path.clone(),
+                    expected: (first.width, first.height),
+                    got: (this.width, this.height),
+                });
+            }
+            _ => size = Some(this),
+        }
+        if let Some(corners) = find_board(&grey, board)? {
+            views.push(View { name, corners });
+        } else {
+            without.push(name);
+        }
+    }
+    Ok((views, without, size.unwrap_or_default()))
+}
+
+/// The board's corners in a grey image, refined to a fraction of a pixel.
+pub fn find_board(grey: &Mat, board: &Board) -> Result<Option<Vector<Point2f>>, CalibrationError> {
+    let mut corners = Vector::<Point2f>::new();
+    let flags = calib3d::CALIB_CB_ADAPTIVE_THRESH | calib3d::CALIB_CB_NORMALIZE_IMAGE;
+    if !calib3d::find_chessboard_corners(grey, board.size(), &mut corners, flags)? {
+        return Ok(None);
+    }
+    let criteria = TermCriteria::new(core::TermCriteria_EPS + core::TermCriteria_COUNT, 30, 0.001)?;
+    imgproc::corner_sub_pix(
+        grey,
+        &mut corners,
+        Size::new(11, 11),
+        Size::new(-1, -1),
+        criteria,
+    )?;
+    Ok(Some(corners))
+}
+
+/// Fits the camera to `views` of `board` in images of `size`.
+pub fn calibrate(
+    views: &[View],
+    without_board: Vec<String>,
+    size: Size,
+    board: &Board,
+    options: Options,
+) -> Result<Intrinsics, CalibrationError> {
+    let total = views.len() + without_board.len();
+    let too_few = |found: usize| CalibrationError::TooFewViews {
+        w: board.corners.0,
+        h: board.corners.1,
+        found,
+        views: total,
+        needed: MIN_VIEWS,
+        without_board: without_board.clone(),
+    };
+    if views.len() < MIN_VIEWS {
+        return Err(too_few(views.len()));
+    }
+    let mut flags = 0;
+    if options.fix_aspect_ratio {
+        flags |= calib3d::CALIB_FIX_ASPECT_RATIO;
+    }
+    if !options.k3 {
+        flags |= calib3d::CALIB_FIX_K3;
+    }
+    let mut used: Vec<&View> = views.iter().collect();
+    let mut rejected = Vec::new();
+    loop {
+        let fit = fit(&used, size, board, flags)?;
+        let mut errors: Vec<f64> = fit.per_view.clone();
+        errors.sort_by(f64::total_cmp);
+        let median = errors[errors.len() / 2];
+        let worst = fit
+            .per_view
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(b.1))
+            .map(|(i, e)| (i, *e));
+        match worst {
+            Some((i, e))
+                if !options.keep_all && e > OUTLIER_FACTOR * median && used.len() > MIN_VIEWS =>
+            {
+                rejected.push(used.remove(i).name.clone());
+            }
+            _ => {
+                let k = &fit.camera;
+                let d = &fit.distortion;
+                let mut coverage = [[0u32; 3]; 3];
+                for v in &used {
+                    for p in v.corners.iter() {
+                        let col = ((f64::from(p.x) / f64::from(size.width) * 3.0) as usize).min(2);
+                        let row = ((f64::from(p.y) / f64::from(size.height) * 3.0) as usize).min(2);
+                        coverage[row][col] += 1;
+                    }
+                }
+                return Ok(Intrinsics {
+                    width: size.width as u32,
+                    height: size.height as u32,
+                    fx: k[0],
+                    fy: k[4],
+                    cx: k[2],
+                    cy: k[5],
+                    distortion: *d,
+                    rms_px: fit.rms,
+                    per_view: used
+                        .iter()
+                        .map(|v| v.name.clone())
+                        .zip(fit.per_view)
+                        .collect(),
+                    rejected,
+                    without_board,
+                    views: total,
+                    board: *board,
+                    flags,
+                    coverage,
+                });
+            }
+        }
+    }
+}
+
+struct Fit {
+    camera: [f64; 9],
+    distortion: [f64; 5],
+    rms: f64,
+    per_view: Vec<f64>,
+}
+
+fn fit(views: &[&View], size: Size, board: &Board, flags: i32) -> Result<Fit, CalibrationError> {
+    let object: Vector<Vector<Point3f>> = views.iter().map(|_| board.points()).collect();
+    let image: Vector<Vector<Point2f>> = views.iter().map(|v| v.corners.clone()).collect();
+    // With the aspect ratio fixed, OpenCV holds fx / fy at the start's: 1.
+    let mut camera = Mat::eye(3, 3, core::CV_64F)?.to_mat()?;
+    let mut distortion = Mat::zeros(5, 1, core::CV_64F)?.to_mat()?;
+    let (mut rvecs, mut tvecs) = (Vector::<Mat>::new(), Vector::<Mat>::new());
+    let (mut sd_in, mut sd_ex, mut per_view) = (Mat::default(), Mat::default(), Mat::default());
+    let criteria = TermCriteria::new(
+        core::TermCriteria_COUNT + core::TermCriteria_EPS,
+        30,
+        f64::EPSILON,
+    )?;
+    let rms = calib3d::calibrate_camera_extended(
+        &object,
+        &image,
+        size,
+        &mut camera,
+        &mut distortion,
+        &mut rvecs,
+        &mut tvecs,
+        &mut sd_in,
+        &mut sd_ex,
+        &mut per_view,
+        flags,
+        criteria,
+    )?;
+    let mut k = [0.0; 9];
+    for (i, v) in k.iter_mut().enumerate() {
+        *v = *camera.at_2d::<f64>((i / 3) as i32, (i % 3) as i32)?;
+    }
+    let mut d = [0.0; 5];
+    for (i, v) in d.iter_mut().enumerate() {
+        *v = *distortion.at::<f64>(i as i32)?;
+    }
+    let per_view = (0..views.len())
+        .map(|i| per_view.at::<f64>(i as i32).copied())
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(Fit {
+        camera: k,
+        distortion: d,
+        rms,
+        per_view,
+    })
+}
+
+impl Intrinsics {
+    /// The result as one JSON object (`untether calibrate intrinsics --json`).
+    pub fn json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "views": self.views,
+            "used": self.per_view.len(),
+            "rejected": self.rejected,
+            "without_board": self.without_board,
+            "rms_px": self.rms_px,
+            "fx": self.fx,
+            "fy": self.fy,
+            "cx": self.cx,
+            "cy": self.cy,
+            "distortion": self.distortion,
+        })
+    }
+
+    /// Writes OpenCV FileStorage YAML with the keys of OpenCV's calibration sample.
+    pub fn write_yaml(&self, path: &Path) -> Result<(), CalibrationError> {
+        let fail = |why: String| CalibrationError::Write {
+            path: path.to_path_buf(),
+            why,
+        };
+        let mut fs = core::FileStorage::new(path, core::FileStorage_Mode::WRITE as i32, "")?;
+        if !fs.is_opened()? {
+            return Err(fail("cannot be created".into()));
+        }
+        let camera = Mat::from_slice_2d(&[
+            [self.fx, 0.0, self.cx],
+            [0.0, self.fy, self.cy],
+            [0.0, 0.0, 1.0],
+        ])?;
+        let distortion = Mat::from_slice(&self.distortion)?.t()?.to_mat()?;
+        let errors: Vec<f64> = self.per_view.iter().map(|(_, e)| *e).collect();
+        let errors = Mat::from_slice(&errors)?.t()?.to_mat()?;
+        fs.write_i32("nframes", self.per_view.len() as i32)?;
+        fs.write_i32("image_width", self.width as i32)?;
+        fs.write_i32("image_height", self.height as i32)?;
+        fs.write_i32("board_width", self.board.corners.0 as i32)?;
+        fs.write_i32("board_height", self.board.corners.1 as i32)?;
+        fs.write_f64("square_size", self.board.square)?;
+        fs.write_i32("flags", self.flags)?;
+        fs.write_mat("camera_matrix", &camera)?;
+        fs.write_mat("distortion_coefficients", &distortion)?;
+        fs.write_f64("avg_reprojection_error", self.rms_px)?;
+        fs.write_mat("per_view_reprojection_errors", &errors)?;
+        fs.release()?;
+        Ok(())
+    }
+
+    /// Writes a ROS `camera_info` YAML (`camera_calibration_parsers`' layout).
+    pub fn write_camera_info(&self, path: &Path, name: &str) -> Result<(), CalibrationError> {
+        let row = |v: &[f64]| {
+            v.iter()
+                .map(|x| format!("{x:.9}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let (fx, fy, cx, cy) = (self.fx, self.fy, self.cx, self.cy);
+        let text = format!(
+            "image_width: {}\nimage_height: {}\ncamera_name: {name}\ncamera_matrix:\n  rows: 3\n  cols: 3\n  data: [{}]\ndistortion_model: plumb_bob\ndistortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [{}]\nrectification_matrix:\n  rows: 3\n  cols: 3\n  data: [1, 0, 0, 0, 1, 0, 0, 0, 1]\nprojection_matrix:\n  rows: 3\n  cols: 4\n  data: [{}]\n",
+            self.width,
+            self.height,
+            row(&[fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0]),
+            row(&self.distortion),
+            row(&[fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0]),
+        );
+        std::fs::write(path, text).map_err(|e| CalibrationError::Write {
+            path: path.to_path_buf(),
+            why: e.to_string(),
+        })
+    }
+
+    /// What the calibration found, for a person: the model, the views, where the
+    /// corners fell.
+    pub fn report(&self) -> String {
+        let mut s = format!(
+            "intrinsics from {} of {} views: fx {:.2} fy {:.2} cx {:.2} cy {:.2} px; k1 {:.5} k2 {:.5} p1 {:.5} p2 {:.5} k3 {:.5}; RMS reprojection error {:.3} px\n",
+            self.per_view.len(),
+            self.views,
+            self.fx,
+            self.fy,
+            self.cx,
+            self.cy,
+            self.distortion[0],
+            self.distortion[1],
+            self.distortion[2],
+            self.distortion[3],
+            self.distortion[4],
+            self.rms_px
+        );
+        for name in &self.rejected {
+            s += &format!(
+                "rejected as an outlier (its error over {OUTLIER_FACTOR}× the median): {name}\n"
+            );
+        }
+        for name in &self.without_board {
+            s += &format!("no board found in {name}\n");
+        }
+        s += "corners found per third of the image (top row first):\n";
+        for row in &self.coverage {
+            s += &format!("  {:>5} {:>5} {:>5}\n", row[0], row[1], row[2]);
+        }
+        if self.coverage.iter().flatten().any(|&n| n == 0) {
+            s += "some of the image has no corners: add views with the board there, or the distortion there is a guess\n";
+        }
+        s
+    }
+}

@@ -1,0 +1,134 @@
+//! `untether calibrate intrinsics` as a process, on real chessboard views (OpenCV's
+//! own left-camera samples, tests/data/opencv-chessboard-left, with OpenCV's
+//! reference calibration of them), and on inputs it must refuse.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use opencv::core::{FileStorage, FileStorage_Mode};
+use opencv::prelude::*;
+use untether_tests::binary;
+use untether_tests::trial::temp;
+
+fn data() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("data/opencv-chessboard-left")
+}
+
+/// Runs `untether calibrate intrinsics` with `args`; its JSON, or its error text.
+fn calibrate(args: &[&str], out: &Path) -> Result<serde_json::Value, String> {
+    let output = Command::new(binary("untether"))
+        .args(["calibrate", "intrinsics", "--json", "-o"])
+        .arg(out)
+        .args(args)
+        .output()
+        .unwrap();
+    if output.status.success() {
+        Ok(serde_json::from_slice(&output.stdout).expect("one JSON object"))
+    } else {
+        Err(String::from_utf8_lossy(&output.stderr).into_owned())
+    }
+}
+
+/// A camera_matrix entry of an OpenCV FileStorage file, read by OpenCV.
+fn read_back(path: &Path) -> (Vec<f64>, Vec<f64>, i32) {
+    let fs = FileStorage::new(path, FileStorage_Mode::READ as i32, "").unwrap();
+    assert!(fs.is_opened().unwrap(), "OpenCV opens {}", path.display());
+    let mat = |key: &str| {
+        let m = fs.get(key).unwrap().mat().unwrap();
+        m.data_typed::<f64>().unwrap().to_vec()
+    };
+    let width = fs.get("image_width").unwrap().to_i32().unwrap();
+    (mat("camera_matrix"), mat("distortion_coefficients"), width)
+}
+
+#[test]
+fn the_real_views_give_opencvs_reference_and_the_outlier_is_named() {
+    let images = data();
+    let reference = read_back(&images.join("left_intrinsics.yml"));
+    let out = temp("left.yml");
+    let all = calibrate(
+        &[
+            "--images",
+            images.to_str().unwrap(),
+            "--board",
+            "9x6",
+            "--square",
+            "0.025",
+            "--fix-aspect-ratio",
+            "--k3",
+            "--keep-all",
+        ],
+        &out,
+    )
+    .unwrap();
+    eprintln!("all views: {all}");
+    assert_eq!(all["used"], 13);
+    let k = &reference.0;
+    for (key, truth) in [("fx", k[0]), ("fy", k[4]), ("cx", k[2]), ("cy", k[5])] {
+        let got = all[key].as_f64().unwrap();
+        assert!(
+            (got - truth).abs() / truth < 0.005,
+            "{key}: {got} against OpenCV's {truth}"
+        );
+    }
+    // OpenCV reads the file back, with the keys its sample writes.
+    let (camera, distortion, width) = read_back(&out);
+    assert_eq!(width, 640);
+    assert!((camera[0] - all["fx"].as_f64().unwrap()).abs() < 1e-9);
+    assert_eq!(distortion.len(), 5);
+    let info = std::fs::read_to_string(out.with_extension("camera_info.yaml")).unwrap();
+    assert!(info.contains("distortion_model: plumb_bob"), "{info}");
+
+    let kept = calibrate(
+        &[
+            "--images",
+            images.to_str().unwrap(),
+            "--fix-aspect-ratio",
+            "--k3",
+        ],
+        &out,
+    )
+    .unwrap();
+    eprintln!("outliers rejected: {kept}");
+    assert_eq!(kept["rejected"], serde_json::json!(["left02.jpg"]));
+    let rms = kept["rms_px"].as_f64().unwrap();
+    assert!(rms <= 0.3, "RMS {rms} px without the outlier");
+    for path in [out.clone(), out.with_extension("camera_info.yaml")] {
+        let _ = std::fs::remove_file(path);
+    }
+}
+
+#[test]
+fn bad_inputs_are_named() {
+    let out = temp("bad.yml");
+    let dir = temp("calib-bad");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let e = calibrate(&["--images", dir.to_str().unwrap()], &out).unwrap_err();
+    assert!(e.contains("no images"), "{e}");
+    std::fs::write(dir.join("a.jpg"), b"not a jpeg").unwrap();
+    let e = calibrate(&["--images", dir.to_str().unwrap()], &out).unwrap_err();
+    assert!(e.contains("a.jpg: not an image OpenCV can read"), "{e}");
+    // Views of another board: found in none.
+    std::fs::remove_file(dir.join("a.jpg")).unwrap();
+    for name in ["left01.jpg", "left03.jpg"] {
+        std::fs::copy(data().join(name), dir.join(name)).unwrap();
+    }
+    let e = calibrate(&["--images", dir.to_str().unwrap(), "--board", "7x5"], &out).unwrap_err();
+    assert!(
+        e.contains("found in 0 of 2 views") && e.contains("no board in left01.jpg, left03.jpg"),
+        "{e}"
+    );
+    let e = calibrate(&["--images", dir.to_str().unwrap()], &out).unwrap_err();
+    assert!(
+        e.contains("found in 2 of 2 views; at least 5 are needed"),
+        "{e}"
+    );
+    let e = calibrate(
+        &["--images", dir.to_str().unwrap(), "--board", "9by6"],
+        &out,
+    )
+    .unwrap_err();
+    assert!(e.contains("expected WxH inner corners"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
