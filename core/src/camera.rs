@@ -19,6 +19,20 @@
 //! All fields little-endian. A reader refuses a header that breaks any rule (it
 //! names which: [`HeaderError`]) and, the stream being unframed past it, drops the
 //! connection.
+//!
+//! In lock-step only, a simulated camera also writes a [`ClockMark`] before each
+//! frame: the onboard clock's reading when the frame arrives. A lock-step run has no
+//! onboard clock of its own (the robot's clock stands in for it), so without the
+//! mark a reader could not stamp a frame's arrival between two 10 ms ticks, nor
+//! repeatably. A real camera never writes one.
+//!
+//! ```text
+//! offset  size  field
+//! 0       4     magic "UTCK"
+//! 4       1     stream version (VERSION = 1)
+//! 5       3     zero
+//! 8       8     the onboard clock at the next frame's arrival, µs
+//! ```
 
 /// The first four bytes of every frame.
 pub const MAGIC: [u8; 4] = *b"UTCF";
@@ -28,6 +42,47 @@ pub const VERSION: u8 = 1;
 pub const HEADER_LEN: usize = 28;
 /// The largest side of a frame, pixels.
 pub const MAX_SIDE: u16 = 4096;
+
+/// The first four bytes of a lock-step clock mark.
+pub const MARK_MAGIC: [u8; 4] = *b"UTCK";
+/// Bytes of a clock mark.
+pub const MARK_LEN: usize = 16;
+
+/// In lock-step, the onboard clock's reading when the frame that follows arrives.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ClockMark {
+    /// The onboard clock, µs (in lock-step, the robot's clock).
+    pub onboard_us: u64,
+}
+
+impl ClockMark {
+    /// The mark's bytes.
+    pub fn encode(&self) -> [u8; MARK_LEN] {
+        let mut b = [0u8; MARK_LEN];
+        b[0..4].copy_from_slice(&MARK_MAGIC);
+        b[4] = VERSION;
+        b[8..16].copy_from_slice(&self.onboard_us.to_le_bytes());
+        b
+    }
+
+    /// Reads a mark, checking every rule.
+    pub fn decode(b: &[u8; MARK_LEN]) -> Result<ClockMark, HeaderError> {
+        if b[0..4] != MARK_MAGIC {
+            return Err(HeaderError::BadMagic);
+        }
+        if b[4] != VERSION {
+            return Err(HeaderError::UnsupportedVersion(b[4]));
+        }
+        if b[5..8] != [0, 0, 0] {
+            return Err(HeaderError::BadPadding);
+        }
+        let mut t = [0u8; 8];
+        t.copy_from_slice(&b[8..16]);
+        Ok(ClockMark {
+            onboard_us: u64::from_le_bytes(t),
+        })
+    }
+}
 
 /// How the pixels are laid out.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -84,6 +139,8 @@ pub enum HeaderError {
     BadFlags(u16),
     /// The payload length is not width × height × bytes per pixel.
     BadLength(u32),
+    /// A clock mark's zero bytes are not zero.
+    BadPadding,
 }
 
 impl core::fmt::Display for HeaderError {
@@ -100,6 +157,7 @@ impl core::fmt::Display for HeaderError {
                     "frame size {width} × {height} (each side 1 … {MAX_SIDE})"
                 )
             }
+            HeaderError::BadPadding => f.write_str("a clock mark's bytes 5 … 7 are not zero"),
             HeaderError::BadFlags(b) => write!(f, "unknown or inconsistent flags {b:#06x}"),
             HeaderError::BadLength(n) => {
                 write!(
@@ -225,6 +283,27 @@ mod tests {
         };
         assert_eq!(FrameHeader::decode(&grey.encode()), Ok(grey));
         assert_eq!(grey.payload_len(), 640 * 480);
+    }
+
+    #[test]
+    fn a_clock_mark_encodes_to_its_bytes_and_back() {
+        let mark = ClockMark {
+            onboard_us: 5_060_000,
+        };
+        let b = mark.encode();
+        assert_eq!(
+            b,
+            [
+                0x55, 0x54, 0x43, 0x4b, 0x01, 0, 0, 0, 0xa0, 0x35, 0x4d, 0x00, 0, 0, 0, 0
+            ]
+        );
+        assert_eq!(ClockMark::decode(&b), Ok(mark));
+        let mut bad = b;
+        bad[6] = 1;
+        assert_eq!(ClockMark::decode(&bad), Err(HeaderError::BadPadding));
+        bad = b;
+        bad[3] = b'F';
+        assert_eq!(ClockMark::decode(&bad), Err(HeaderError::BadMagic));
     }
 
     #[test]

@@ -97,10 +97,30 @@ enum CalibrateAction {
 /// What `untether calibrate intrinsics` was asked.
 #[cfg(feature = "opencv")]
 #[derive(clap::Args)]
+#[command(group(clap::ArgGroup::new("input").required(true).args(["images", "camera", "scenario"])))]
 struct IntrinsicsArgs {
-    /// A folder of chessboard views (images, sorted by name).
+    /// A folder of chessboard views (images, sorted by name): every one with the
+    /// board is a view.
     #[arg(long, value_name = "DIR")]
-    images: PathBuf,
+    images: Option<PathBuf>,
+    /// A camera (tcp:HOST:PORT, v4l2:N, /dev/videoN, a video file) in front of
+    /// which the board is waved: a view is a frame with the board held still,
+    /// unlike every view before it.
+    #[arg(long, value_name = "SOURCE")]
+    camera: Option<String>,
+    /// Instead: start `untether-hil --lockstep` on this scenario (with a `[camera]`
+    /// and a waved `[chessboard]`) and capture there, the robot standing.
+    #[arg(long, value_name = "FILE")]
+    scenario: Option<PathBuf>,
+    /// With --scenario: the HIL's seed.
+    #[arg(long, default_value_t = 1, requires = "scenario")]
+    seed: u64,
+    /// With --camera or --scenario: views to capture.
+    #[arg(long, default_value_t = 20)]
+    views: usize,
+    /// With --scenario: the longest the capture runs, s.
+    #[arg(long = "for", value_name = "SECONDS", default_value_t = 60.0)]
+    limit: f64,
     /// Inner corners of the board, WIDTHxHEIGHT.
     #[arg(long, default_value = "9x6")]
     board: String,
@@ -414,16 +434,55 @@ fn odometry_eval(args: &EvalArgs) -> Result<ExitCode> {
 
 #[cfg(feature = "opencv")]
 fn calibrate_intrinsics(args: &IntrinsicsArgs) -> Result<ExitCode> {
-    use untether_shell::calibrate::intrinsics::{self, Board, Options};
+    use untether_shell::calibrate::capture::HilCapture;
+    use untether_shell::calibrate::intrinsics::{self, Board, Options, Selection, Views};
+    use untether_shell::camera::{ImageFolder, SourceSpec};
     let board = Board::parse(&args.board, args.square)?;
-    let paths = intrinsics::images_in(&args.images)?;
-    let (views, without, size) = intrinsics::detect(&paths, &board)?;
     let options = Options {
         fix_aspect_ratio: args.fix_aspect_ratio,
         k3: args.k3,
         keep_all: args.keep_all,
     };
-    let found = intrinsics::calibrate(&views, without, size, &board, options)?;
+    if args.views < intrinsics::MIN_VIEWS {
+        bail!(
+            "--views {}: a calibration takes at least {}",
+            args.views,
+            intrinsics::MIN_VIEWS
+        );
+    }
+    use untether_shell::plan::MAX_SECONDS;
+    if !(args.limit.is_finite() && args.limit > 0.0 && args.limit <= MAX_SECONDS) {
+        bail!(
+            "--for {}: seconds, more than 0 and at most {MAX_SECONDS}",
+            args.limit
+        );
+    }
+    let still = Selection::Still { wanted: args.views };
+    let found = if let Some(dir) = &args.images {
+        let mut views = Views::new(board, Selection::Every);
+        intrinsics::collect(&mut ImageFolder::open(dir)?, &mut views)?;
+        views.calibrate(options)?
+    } else if let Some(camera) = &args.camera {
+        let mut source = SourceSpec::parse(camera)
+            .map_err(anyhow::Error::msg)?
+            .open()?;
+        let mut views = Views::new(board, still);
+        intrinsics::collect(source.as_mut(), &mut views)?;
+        views.calibrate(options)?
+    } else {
+        let scenario = args.scenario.as_deref().unwrap_or(Path::new(""));
+        let mut views = Views::new(board, still);
+        let capture = HilCapture {
+            hil: &untether_shell::lockstep::hil_beside_this_program(),
+            scenario,
+            seed: args.seed,
+            plan: &["stand".to_string()],
+            limit_s: args.limit,
+            record: None,
+        };
+        intrinsics::collect_on_hil(&capture, &mut views)?;
+        views.calibrate(options)?
+    };
     found.write_yaml(&args.out)?;
     let info = args.out.with_extension("camera_info.yaml");
     found.write_camera_info(&info, "camera")?;

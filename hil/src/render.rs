@@ -401,12 +401,10 @@ pub fn snapshot(scenario: &Scenario, seed: u64) -> Option<Image> {
     let spec = scenario.camera.as_ref()?;
     let mut sim = crate::sim::Simulation::new(scenario, seed);
     let body = sim.tick().truth.body;
-    let board = scenario.chessboard.as_ref().map(|c| {
-        na::Isometry3::from_parts(
-            na::Translation3::new(c.position[0], c.position[1], c.position[2]),
-            na::UnitQuaternion::from_euler_angles(c.rpy[0], c.rpy[1], c.rpy[2]),
-        )
-    });
+    let board = scenario
+        .chessboard
+        .as_ref()
+        .map(|c| crate::board::BoardMotion::new(c, seed).pose_at(0.0));
     let renderer = Renderer::new(CameraModel::new(spec));
     Some(renderer.render(&Scene::new(scenario), &body, board.as_ref()))
 }
@@ -513,6 +511,8 @@ mod tests {
                 std::f64::consts::FRAC_PI_2,
             ],
             body_id: 2,
+            waypoint: Vec::new(),
+            wave: None,
         };
         let pose = na::Isometry3::from_parts(
             na::Translation3::new(0.5, -0.1, 0.05),

@@ -33,7 +33,7 @@ use std::time::{Duration, Instant};
 
 use untether_core::protocol::{self, Command, MAX_FRAME, Message, Refused, VERSION};
 
-use crate::camera::stream::{FrameStream, StreamCounters};
+use crate::camera::stream::{FrameStream, LOCKSTEP_WRITE_TIMEOUT, StreamCounters, WRITE_TIMEOUT};
 use crate::faults::{FaultCounters, FaultInjector};
 use crate::record::Recorder;
 use crate::scenario::Scenario;
@@ -159,7 +159,13 @@ impl Server {
             .scenario
             .camera
             .is_some()
-            .then(|| FrameStream::bind(config.camera_addr))
+            .then(|| {
+                let timeout = match config.pace {
+                    Pace::Lockstep => LOCKSTEP_WRITE_TIMEOUT,
+                    Pace::Realtime => WRITE_TIMEOUT,
+                };
+                FrameStream::bind(config.camera_addr, timeout)
+            })
             .transpose()?;
         mocap.set_nonblocking(true)?;
         let faults = &config.scenario.link;
@@ -470,10 +476,13 @@ impl Server {
     /// Sends the tick's state (through the faults) and its motion-capture frames.
     fn publish(&mut self, tick: &Tick, started: Instant) -> io::Result<()> {
         // The tick's camera frames first: a lock-step onboard computer reading on
-        // the state finds them there, so a run repeats.
+        // the state finds them there, so a run repeats. In lock-step each carries
+        // the onboard clock of its arrival (the robot's clock stands in for it).
         if let Some(stream) = &mut self.camera {
             for frame in &tick.frames {
-                stream.send(frame)?;
+                let arrival = (self.pace == Pace::Lockstep)
+                    .then(|| self.sim.robot_clock_us(frame.deliver_us));
+                stream.send(frame, arrival)?;
             }
         }
         let mut buffer = [0u8; MAX_FRAME];

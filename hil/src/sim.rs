@@ -12,6 +12,7 @@
 use nalgebra as na;
 use untether_core::protocol::{Faults, Hello, Message, MocapFrame, Peer, State, VERSION};
 
+use crate::board::BoardMotion;
 use crate::camera::{CameraFeed, CameraModel, CameraTruth, Captured};
 use crate::lowlevel::{Counters, LowLevel, Rejection};
 use crate::mocap::MocapEmulator;
@@ -99,7 +100,8 @@ pub struct Simulation {
     session: u32,
     state_sequence: u32,
     motor_angles: [f64; 12],
-    tracked: Vec<(u16, na::Isometry3<f64>)>,
+    /// The calibration chessboard's motion-capture id and motion.
+    board: Option<(u16, BoardMotion)>,
     camera: Option<CameraFeed>,
 }
 
@@ -137,15 +139,10 @@ impl Simulation {
         let sensors = SensorSuite::new(&scenario.sensors, seed, model.total_mass() * GRAVITY);
         let mut clock = Rng::stream(seed, "robot.clock");
         let clock_offset_us = 1_000_000 + (clock.next_u64() % 1_000_000_000);
-        let mut tracked = Vec::new();
-        if let Some(board) = &scenario.chessboard {
-            let [roll, pitch, yaw] = board.rpy;
-            let pose = na::Isometry3::from_parts(
-                na::Translation3::new(board.position[0], board.position[1], board.position[2]),
-                na::UnitQuaternion::from_euler_angles(roll, pitch, yaw),
-            );
-            tracked.push((board.body_id, pose));
-        }
+        let board = scenario
+            .chessboard
+            .as_ref()
+            .map(|c| (c.body_id, BoardMotion::new(c, seed)));
         let camera = CameraFeed::new(scenario, seed, clock_offset_us);
         Simulation {
             camera,
@@ -158,8 +155,13 @@ impl Simulation {
             clock_offset_us,
             session: random_session(),
             state_sequence: 0,
-            tracked,
+            board,
         }
+    }
+
+    /// The robot's clock at simulated time `sim_us`, µs.
+    pub fn robot_clock_us(&self, sim_us: u64) -> u64 {
+        self.clock_offset_us + sim_us
     }
 
     /// Simulated time since the start, µs.
@@ -216,17 +218,16 @@ impl Simulation {
             self.physics.step(&torques);
             let body = self.physics.body_pose();
             let step_us = self.time_us();
+            let board = self
+                .board
+                .as_ref()
+                .map(|(id, motion)| (*id, motion.pose_at(self.now())));
             let mut bodies = vec![(self.scenario.mocap.robot_body_id, body)];
-            bodies.extend_from_slice(&self.tracked);
-            mocap.extend(self.mocap.poll(self.time_us(), &bodies));
+            bodies.extend(board);
+            mocap.extend(self.mocap.poll(step_us, &bodies));
             if let Some(camera) = &mut self.camera {
-                let board = self.scenario.chessboard.as_ref().and_then(|c| {
-                    self.tracked
-                        .iter()
-                        .find(|(id, _)| *id == c.body_id)
-                        .map(|(_, pose)| pose)
-                });
-                camera.step(step_us, &body, board);
+                let board = board.map(|(_, pose)| pose);
+                camera.step(step_us, &body, board.as_ref());
             }
         }
         let now_us = self.time_us();

@@ -77,54 +77,86 @@ pub fn hil_beside_this_program() -> PathBuf {
         .unwrap_or_else(|| PathBuf::from("untether-hil"))
 }
 
-/// Kills the HIL however the walk ends.
-struct Hil(Child);
+/// `untether-hil --lockstep` on a scenario, killed however the run ends.
+pub struct LockstepHil {
+    child: Child,
+    /// Its robot link.
+    pub robot: std::net::SocketAddr,
+    /// Its motion capture.
+    pub mocap: std::net::SocketAddr,
+    /// Its camera stream, if the scenario has a camera.
+    pub camera: Option<std::net::SocketAddr>,
+}
 
-impl Drop for Hil {
+impl Drop for LockstepHil {
     fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl LockstepHil {
+    /// Starts `hil` on `scenario` with `seed`, on ports of the system's choosing,
+    /// and reads where it listens from its start line.
+    pub fn start(hil: &Path, scenario: &Path, seed: u64) -> Result<LockstepHil, WalkError> {
+        let mut child = Command::new(hil)
+            .arg("--scenario")
+            .arg(scenario)
+            .args([
+                "--lockstep",
+                "--no-record",
+                "--robot-port",
+                "0",
+                "--mocap-port",
+                "0",
+                "--camera-port",
+                "0",
+            ])
+            .args(["--seed", &seed.to_string()])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .map_err(|source| WalkError::Start {
+                hil: hil.to_path_buf(),
+                source,
+            })?;
+        let mut line = String::new();
+        let read = match child.stdout.take() {
+            Some(out) => io::BufReader::new(out).read_line(&mut line).map(|_| ()),
+            None => Ok(()),
+        };
+        let found = |what: &str| banner::listens_on(&line, what).and_then(|a| a.parse().ok());
+        let (robot, mocap, camera) = (
+            found(banner::ROBOT_LINK),
+            found(banner::MOCAP),
+            found(banner::CAMERA),
+        );
+        match (read, robot, mocap) {
+            (Ok(()), Some(robot), Some(mocap)) => Ok(LockstepHil {
+                child,
+                robot,
+                mocap,
+                camera,
+            }),
+            (read, _, _) => {
+                let _ = child.kill();
+                let _ = child.wait();
+                Err(match read {
+                    Err(source) => WalkError::Io {
+                        what: "reading untether-hil's start line",
+                        source,
+                    },
+                    Ok(()) => WalkError::Banner { line },
+                })
+            }
+        }
     }
 }
 
 /// Walks `walk` and records it to `walk.record`.
 pub fn walk(walk: &Walk<'_>) -> Result<(), WalkError> {
-    let mut hil = Hil(Command::new(walk.hil)
-        .arg("--scenario")
-        .arg(walk.scenario)
-        .args([
-            "--lockstep",
-            "--no-record",
-            "--robot-port",
-            "0",
-            "--mocap-port",
-            "0",
-            "--camera-port",
-            "0",
-        ])
-        .args(["--seed", &walk.seed.to_string()])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .map_err(|source| WalkError::Start {
-            hil: walk.hil.to_path_buf(),
-            source,
-        })?);
-    let mut line = String::new();
-    if let Some(out) = hil.0.stdout.take() {
-        io::BufReader::new(out)
-            .read_line(&mut line)
-            .map_err(|source| WalkError::Io {
-                what: "reading untether-hil's start line",
-                source,
-            })?;
-    }
-    let address = |what: &str| {
-        banner::listens_on(&line, what)
-            .and_then(|a| a.parse().ok())
-            .ok_or_else(|| WalkError::Banner { line: line.clone() })
-    };
-    let (robot, mocap) = (address(banner::ROBOT_LINK)?, address(banner::MOCAP)?);
+    let hil = LockstepHil::start(walk.hil, walk.scenario, walk.seed)?;
+    let (robot, mocap) = (hil.robot, hil.mocap);
 
     let config = Config::default();
     let plan = [

@@ -8,7 +8,7 @@ use std::process::Command;
 use opencv::core::{FileStorage, FileStorage_Mode};
 use opencv::prelude::*;
 use untether_tests::binary;
-use untether_tests::trial::temp;
+use untether_tests::trial::{scenario, temp};
 
 fn data() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("data/opencv-chessboard-left")
@@ -131,4 +131,78 @@ fn bad_inputs_are_named() {
     .unwrap_err();
     assert!(e.contains("expected WxH inner corners"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The HIL's calibration scenario: the robot stands while the chessboard is waved
+/// in front of its default camera (fx = fy = 550, cx 319.5, cy 239.5, k1 −0.12).
+#[test]
+fn the_hils_camera_is_calibrated_to_its_scenarios_optics() {
+    let out = temp("hil-intrinsics.yml");
+    let found = calibrate(
+        &[
+            "--scenario",
+            &scenario("calibration.toml"),
+            "--seed",
+            "3",
+            "--views",
+            "30",
+            "--for",
+            "40",
+        ],
+        &out,
+    )
+    .unwrap();
+    let near = |key: &str, truth: f64, tolerance: f64| {
+        let got = found[key].as_f64().unwrap();
+        assert!(
+            ((got - truth) / truth).abs() <= tolerance,
+            "{key} {got}, the scenario's {truth}: {found}"
+        );
+    };
+    near("fx", 550.0, 0.003);
+    near("fy", 550.0, 0.003);
+    near("cx", 319.5, 0.003);
+    near("cy", 239.5, 0.003);
+    let k1 = found["distortion"][0].as_f64().unwrap();
+    assert!(
+        ((k1 + 0.12) / 0.12).abs() <= 0.03,
+        "k1 {k1}, the scenario's -0.12"
+    );
+    assert!(found["used"].as_u64().unwrap() >= 12, "{found}");
+    let (camera, _, width) = read_back(&out);
+    assert_eq!(width, 640);
+    assert!((camera[0] - found["fx"].as_f64().unwrap()).abs() < 1e-9);
+    let _ = std::fs::remove_file(&out);
+}
+
+#[test]
+fn a_missing_or_silent_camera_and_a_scenario_without_one_are_named() {
+    let out = temp("silent.yml");
+    let e = calibrate(&["--scenario", &scenario("flat.toml")], &out).unwrap_err();
+    assert!(e.contains("flat.toml: the scenario has no [camera]"), "{e}");
+    // A still board: one pose, one view.
+    let e = calibrate(
+        &["--scenario", &scenario("camera.toml"), "--for", "2"],
+        &out,
+    )
+    .unwrap_err();
+    assert!(
+        e.contains("found in 1 of 1 views; at least 5 are needed"),
+        "{e}"
+    );
+    // Nothing listens there.
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let at = listener.local_addr().unwrap();
+    drop(listener);
+    let e = calibrate(&["--camera", &format!("tcp:{at}")], &out).unwrap_err();
+    assert!(e.contains(&format!("camera tcp:{at}")), "{e}");
+    // A camera that connects and sends nothing.
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let at = listener.local_addr().unwrap();
+    let held = std::thread::spawn(move || listener.accept().map(|(s, _)| s));
+    let e = calibrate(&["--camera", &format!("tcp:{at}")], &out).unwrap_err();
+    assert!(e.contains("no frame for a long time"), "{e}");
+    drop(held.join());
+    let e = calibrate(&["--camera", "/no/such/camera"], &out).unwrap_err();
+    assert!(e.contains("no such folder or file"), "{e}");
 }

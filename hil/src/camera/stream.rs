@@ -1,19 +1,23 @@
 //! The camera's frames to the onboard computer over TCP (docs/camera.md): one
 //! client at a time; each frame a header (`untether_core::camera`) and its pixels,
-//! written in the order the camera hands them over. A client that stops reading for
-//! [`WRITE_TIMEOUT`] is dropped (a camera does not wait either); a second client is
-//! refused while one is connected.
+//! written in the order the camera hands them over (in lock-step, each after a
+//! clock mark of its arrival). A client that stops reading for
+//! [`WRITE_TIMEOUT`] is dropped (a camera does not wait either; in lock-step the
+//! simulation waits for it up to [`LOCKSTEP_WRITE_TIMEOUT`], as it waits for the
+//! onboard computer's commands); a second client is refused while one is connected.
 
 use std::io::{self, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::time::Duration;
 
-use untether_core::camera::{FrameHeader, PixelFormat};
+use untether_core::camera::{ClockMark, FrameHeader, PixelFormat};
 
 use super::Captured;
 
 /// The longest a frame's write may block before the client is dropped.
 pub const WRITE_TIMEOUT: Duration = Duration::from_secs(2);
+/// The same in lock-step, where a slow reader slows the simulation down.
+pub const LOCKSTEP_WRITE_TIMEOUT: Duration = Duration::from_secs(60);
 
 /// What the stream did, counted.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -31,17 +35,20 @@ pub struct StreamCounters {
 /// The camera's TCP server.
 pub struct FrameStream {
     listener: TcpListener,
+    write_timeout: Duration,
     client: Option<TcpStream>,
     counters: StreamCounters,
 }
 
 impl FrameStream {
-    /// Listens on `addr`.
-    pub fn bind(addr: SocketAddr) -> io::Result<FrameStream> {
+    /// Listens on `addr`; a client whose reading holds a write up for
+    /// `write_timeout` is dropped.
+    pub fn bind(addr: SocketAddr, write_timeout: Duration) -> io::Result<FrameStream> {
         let listener = TcpListener::bind(addr)?;
         listener.set_nonblocking(true)?;
         Ok(FrameStream {
             listener,
+            write_timeout,
             client: None,
             counters: StreamCounters::default(),
         })
@@ -64,7 +71,7 @@ impl FrameStream {
             match self.listener.accept() {
                 Ok((socket, _)) if self.client.is_none() => {
                     socket.set_nodelay(true)?;
-                    socket.set_write_timeout(Some(WRITE_TIMEOUT))?;
+                    socket.set_write_timeout(Some(self.write_timeout))?;
                     self.client = Some(socket);
                 }
                 // Closed at once: one reader of the camera at a time.
@@ -75,8 +82,9 @@ impl FrameStream {
         }
     }
 
-    /// Writes `frame` to the client, if one is connected.
-    pub fn send(&mut self, frame: &Captured) -> io::Result<()> {
+    /// Writes `frame` to the client, if one is connected, after a clock mark of
+    /// its `arrival` on the onboard clock if given (lock-step).
+    pub fn send(&mut self, frame: &Captured, arrival: Option<u64>) -> io::Result<()> {
         self.accept()?;
         let Some(client) = &mut self.client else {
             self.counters.unseen += 1;
@@ -91,8 +99,10 @@ impl FrameStream {
             sequence: frame.sequence,
             device_stamp_us: frame.device_stamp_us,
         };
+        let mark = arrival.map(|onboard_us| ClockMark { onboard_us }.encode());
         let written = client
-            .write_all(&header.encode())
+            .write_all(mark.as_ref().map_or(&[][..], |m| &m[..]))
+            .and_then(|()| client.write_all(&header.encode()))
             .and_then(|()| client.write_all(&image.rgb));
         match written {
             Ok(()) => self.counters.sent += 1,

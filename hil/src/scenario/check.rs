@@ -157,6 +157,39 @@ impl Scenario {
             c.above("chessboard.square", board.square, 0.0);
             c.finite("chessboard.position", &board.position);
             c.finite("chessboard.rpy", &board.rpy);
+            let mut last = 0.0;
+            for (i, w) in board.waypoint.iter().enumerate() {
+                let key = format!("chessboard.waypoint[{i}]");
+                c.finite(&format!("{key}.position"), &w.position);
+                c.finite(&format!("{key}.rpy"), &w.rpy);
+                if !(w.at_s.is_finite() && w.at_s > last) {
+                    c.problems.push((
+                        format!("{key}.at_s"),
+                        format!("must come after {last} s (the one before), got {}", w.at_s),
+                    ));
+                } else {
+                    last = w.at_s;
+                }
+            }
+            if let Some(wave) = &board.wave {
+                if !board.waypoint.is_empty() {
+                    c.problems.push((
+                        "chessboard.wave".into(),
+                        "a board is waved or carried through waypoints, not both".into(),
+                    ));
+                }
+                c.at_least("chessboard.wave.start_s", wave.start_s, 0.0);
+                if wave.views == 0 {
+                    c.problems
+                        .push(("chessboard.wave.views".into(), "must be at least 1".into()));
+                }
+                c.at_least("chessboard.wave.hold_s", wave.hold_s, 0.0);
+                c.above("chessboard.wave.move_s", wave.move_s, 0.0);
+                for (k, v) in wave.spread.iter().enumerate() {
+                    c.at_least(&format!("chessboard.wave.spread[{k}]"), *v, 0.0);
+                }
+                c.within("chessboard.wave.tilt", wave.tilt, 0.0, 1.2);
+            }
             if board.body_id == self.mocap.robot_body_id {
                 c.problems.push((
                     "chessboard.body_id".into(),

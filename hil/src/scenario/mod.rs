@@ -232,10 +232,66 @@ pub struct Chessboard {
     /// Its motion-capture body id.
     #[serde(default = "chessboard_id")]
     pub body_id: u16,
+    /// Poses it is carried through, in time order (`[[chessboard.waypoint]]`).
+    #[serde(default)]
+    pub waypoint: Vec<BoardWaypoint>,
+    /// A person waving it in front of the camera (`[chessboard.wave]`).
+    pub wave: Option<BoardWave>,
 }
 
 fn chessboard_id() -> u16 {
     2
+}
+
+/// `[[chessboard.waypoint]]`: a pose the board reaches at a time. It moves there
+/// smoothly from the previous one (from its resting `position` and `rpy` first) and
+/// holds the last.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoardWaypoint {
+    /// When it is there, s since the start.
+    pub at_s: f64,
+    /// Its origin, world frame, m.
+    pub position: [f64; 3],
+    /// Its orientation, roll-pitch-yaw (rad, z-y-x).
+    #[serde(default)]
+    pub rpy: [f64; 3],
+}
+
+/// `[chessboard.wave]`: the board held still at `views` seeded poses around its
+/// resting pose, moved between them, and put back: what a person does for an
+/// intrinsic calibration. The poses are spread evenly over the ranges (a Latin
+/// hypercube), so every part of the image and every tilt is visited.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BoardWave {
+    /// When the first move starts, s.
+    pub start_s: f64,
+    /// Poses it is held at.
+    pub views: u32,
+    /// How long it is held still at each, s.
+    pub hold_s: f64,
+    /// How long each move takes, s.
+    pub move_s: f64,
+    /// How far its centre moves from the resting pose along the world's x, y, z, m
+    /// (either way).
+    pub spread: [f64; 3],
+    /// How far it tilts about its own x and y axes, through its centre, rad (either
+    /// way).
+    pub tilt: f64,
+}
+
+impl Default for BoardWave {
+    fn default() -> Self {
+        BoardWave {
+            start_s: 1.0,
+            views: 24,
+            hold_s: 0.5,
+            move_s: 0.6,
+            spread: [0.08, 0.14, 0.08],
+            tilt: 0.5,
+        }
+    }
 }
 
 /// How the frames a camera hands over are stamped.

@@ -13,6 +13,37 @@ mod errors {
     }
 
     #[test]
+    fn a_boards_motion_is_checked_key_by_key() {
+        let board =
+            "[chessboard]\ninner_corners = [9, 6]\nsquare = 0.025\nposition = [0.5, 0, 0.1]\n";
+        let e = refused(&format!(
+            "{board}[[chessboard.waypoint]]\nat_s = 2\nposition = [0, 0, 0]\n\
+             [[chessboard.waypoint]]\nat_s = 1\nposition = [0, 0, 0]\n"
+        ));
+        assert!(
+            e.contains("chessboard.waypoint[1].at_s") && e.contains("after 2 s"),
+            "{e}"
+        );
+        let e = refused(&format!(
+            "{board}[chessboard.wave]\nviews = 0\ntilt = 2\nspread = [0.1, -0.1, 0]\n"
+        ));
+        for key in [
+            "chessboard.wave.views",
+            "chessboard.wave.tilt",
+            "chessboard.wave.spread[1]",
+        ] {
+            assert!(e.contains(key), "{key} in {e}");
+        }
+        let e = refused(&format!(
+            "{board}[chessboard.wave]\n[[chessboard.waypoint]]\nat_s = 1\nposition = [0, 0, 0]\n"
+        ));
+        assert!(
+            e.contains("waved or carried through waypoints, not both"),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn unknown_keys_and_wrong_types_are_named() {
         let e = refused("[ground]\nfrction = 0.3\n");
         assert!(e.contains("frction"), "{e}");
@@ -117,6 +148,24 @@ mod shipped {
     }
 
     #[test]
+    fn the_documented_wave_is_the_default() {
+        let doc = include_str!("../../../docs/scenarios.md");
+        let start = doc
+            .find("<!-- scenario: chessboard.wave defaults -->\n```toml\n")
+            .expect("marker");
+        let body = &doc[start..];
+        let body = &body[body.find("```toml\n").unwrap_or(0) + 8..];
+        let text = &body[..body.find("```").expect("closing fence")];
+        let board =
+            "[chessboard]\ninner_corners = [9, 6]\nsquare = 0.025\nposition = [0.5, 0, 0.1]\n";
+        let written = Scenario::parse(&format!("{board}{text}"), "docs/scenarios.md").unwrap();
+        let bare = Scenario::parse(&format!("{board}[chessboard.wave]\n"), "t").unwrap();
+        let wave = |s: &Scenario| s.chessboard.as_ref().and_then(|c| c.wave.clone());
+        assert_eq!(wave(&written), Some(BoardWave::default()));
+        assert_eq!(wave(&bare), Some(BoardWave::default()));
+    }
+
+    #[test]
     fn every_shipped_scenario_loads() {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
         let mut names = Vec::new();
@@ -131,6 +180,7 @@ mod shipped {
             [
                 "backlash-3deg",
                 "boxes",
+                "calibration",
                 "camera",
                 "flat",
                 "low-friction",

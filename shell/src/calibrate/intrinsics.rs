@@ -8,7 +8,11 @@ use std::path::{Path, PathBuf};
 
 use opencv::core::{self, Mat, Point2f, Point3f, Size, TermCriteria, Vector};
 use opencv::prelude::*;
-use opencv::{calib3d, imgcodecs, imgproc};
+use opencv::{calib3d, imgproc};
+use untether_core::camera::PixelFormat;
+
+use super::capture::{self, CaptureError, FRAME_WAIT, HilCapture, Progress};
+use crate::camera::{CameraError, Frame, FrameSource};
 
 /// A chessboard: its inner corners along its two sides, and its squares' side.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -83,21 +87,21 @@ pub enum CalibrationError {
     /// The board's description is wrong.
     #[error("board: {0}")]
     BadBoard(String),
-    /// No image in the folder.
-    #[error("{0}: no images (.png, .jpg, .jpeg, .bmp, .pgm, .ppm, .tif)")]
-    NoImages(PathBuf),
-    /// A file that is not an image OpenCV can read.
-    #[error("{0}: not an image OpenCV can read")]
-    Unreadable(PathBuf),
+    /// The camera could not be read.
+    #[error("{0}")]
+    Camera(#[from] CameraError),
+    /// The capture failed.
+    #[error("{0}")]
+    Capture(#[from] CaptureError),
     /// A view of another size than the first.
-    #[error("{path}: {got:?} pixels, the first view is {expected:?}: one camera's views only")]
+    #[error("{name}: {got:?} pixels, the first view is {expected:?}: one camera's views only")]
     SizeMismatch {
         /// The view.
-        path: PathBuf,
+        name: String,
         /// The first view's size.
-        expected: (i32, i32),
+        expected: (u32, u32),
         /// This one's.
-        got: (i32, i32),
+        got: (u32, u32),
     },
     /// Too few views with the board found.
     #[error("the board ({w}x{h} inner corners) was found in {found} of {views} views; at least {needed} are needed{}", without(.without_board))]
@@ -185,68 +189,279 @@ pub struct Intrinsics {
     pub coverage: [[u32; 3]; 3],
 }
 
-/// The images in `dir`, sorted by name.
-pub fn images_in(dir: &Path) -> Result<Vec<PathBuf>, CalibrationError> {
-    let entries =
-        std::fs::read_dir(dir).map_err(|_| CalibrationError::NoImages(dir.to_path_buf()))?;
-    let mut paths: Vec<PathBuf> = entries
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
-                ["png", "jpg", "jpeg", "bmp", "pgm", "ppm", "tif", "tiff"]
-                    .contains(&e.to_ascii_lowercase().as_str())
-            })
-        })
-        .collect();
-    paths.sort();
-    if paths.is_empty() {
-        return Err(CalibrationError::NoImages(dir.to_path_buf()));
-    }
-    Ok(paths)
+/// Which frames of a source become views.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Selection {
+    /// Every frame with the board (a folder of chosen images).
+    Every,
+    /// A frame of a scene held still (it differs from the frame before by at most
+    /// [`STILL_LEVELS`]: no motion blur on a real camera), the first of its pose,
+    /// with the board, and unlike every view kept (its corners on average more
+    /// than [`DISTINCT_PX`] from theirs), until `wanted` are kept (a live camera,
+    /// or the HIL's). The board is looked for once per still pose: a view that
+    /// does not show it whole takes OpenCV seconds to give up on.
+    Still {
+        /// Views wanted.
+        wanted: usize,
+    },
 }
 
-/// Finds and refines the board in each image; returns the views with a board, the
-/// names of those without, and the images' size.
-pub fn detect(
-    paths: &[PathBuf],
-    board: &Board,
-) -> Result<(Vec<View>, Vec<String>, Size), CalibrationError> {
-    let mut views = Vec::new();
-    let mut without = Vec::new();
-    let mut size: Option<Size> = None;
-    for path in paths {
-        let name = path.file_name().map_or_else(
-            || path.display().to_string(),
-            |n| n.to_string_lossy().into_owned(),
-        );
-        let grey = imgcodecs::imread(path, imgcodecs::IMREAD_GRAYSCALE)?;
-        if grey.empty() {
-            return Err(CalibrationError::Unreadable(path.clone()));
+/// Most two frames' 8 × 8-pixel block means may differ (mean over the blocks, grey
+/// levels) for the scene to be held still between them.
+pub const STILL_LEVELS: f64 = 0.75;
+/// Least a view's corners must differ from every kept view's, px (mean).
+pub const DISTINCT_PX: f64 = 25.0;
+/// The side of the blocks frames are compared by, pixels.
+const BLOCK: usize = 8;
+
+/// A frame's 8 × 8 block means (of every second pixel of every second row, all
+/// channels): small, and nearly free of pixel noise.
+fn thumbnail(frame: &Frame) -> Vec<f32> {
+    let (w, h) = (frame.width as usize, frame.height as usize);
+    let (bw, bh) = (w / BLOCK, h / BLOCK);
+    let step = frame.format.bytes();
+    let mut blocks = vec![0u32; bw * bh];
+    for v in (0..bh * BLOCK).step_by(2) {
+        let row = &frame.pixels[v * w * step..(v + 1) * w * step];
+        let line = &mut blocks[(v / BLOCK) * bw..(v / BLOCK + 1) * bw];
+        for (u, block) in line.iter_mut().enumerate() {
+            let mut sum = 0u32;
+            for i in (u * BLOCK..(u + 1) * BLOCK).step_by(2) {
+                for c in 0..step {
+                    sum += u32::from(row[i * step + c]);
+                }
+            }
+            *block += sum;
         }
-        let this = grey.size()?;
-        match size {
+    }
+    let n = (BLOCK * BLOCK / 4 * step) as f32;
+    blocks.iter().map(|&b| b as f32 / n).collect()
+}
+
+fn mean_abs_difference(a: &[f32], b: &[f32]) -> f64 {
+    let n = a.len().max(1) as f64;
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| f64::from((x - y).abs()))
+        .sum::<f64>()
+        / n
+}
+
+/// Views of the board collected from a camera's frames.
+pub struct Views {
+    board: Board,
+    selection: Selection,
+    size: Option<(u32, u32)>,
+    views: Vec<View>,
+    without_board: Vec<String>,
+    frames: usize,
+    with_board: usize,
+    /// The frame before's thumbnail, and whether its pose was looked at already.
+    previous: Option<(Vec<f32>, bool)>,
+}
+
+fn mean_distance(a: &Vector<Point2f>, b: &Vector<Point2f>) -> f64 {
+    let n = a.len().max(1) as f64;
+    a.iter()
+        .zip(b.iter())
+        .map(|(p, q)| f64::from(((p.x - q.x).powi(2) + (p.y - q.y).powi(2)).sqrt()))
+        .sum::<f64>()
+        / n
+}
+
+/// A frame's pixels as an 8-bit grey image.
+pub fn grey(frame: &Frame) -> Result<Mat, CalibrationError> {
+    let flat = Mat::from_slice(&frame.pixels)?;
+    let channels = frame.format.bytes() as i32;
+    let shaped = flat.reshape(channels, frame.height as i32)?;
+    let mut grey = Mat::default();
+    match frame.format {
+        PixelFormat::Grey8 => shaped.copy_to(&mut grey)?,
+        PixelFormat::Rgb8 => imgproc::cvt_color_def(&shaped, &mut grey, imgproc::COLOR_RGB2GRAY)?,
+    }
+    Ok(grey)
+}
+
+impl Views {
+    /// No views yet of `board`, chosen by `selection`.
+    pub fn new(board: Board, selection: Selection) -> Views {
+        Views {
+            board,
+            selection,
+            size: None,
+            views: Vec::new(),
+            without_board: Vec::new(),
+            frames: 0,
+            with_board: 0,
+            previous: None,
+        }
+    }
+
+    /// Looks for the board in `frame` and keeps it as a view if the selection
+    /// wants it; whether it was kept.
+    pub fn offer(&mut self, frame: &Frame) -> Result<bool, CalibrationError> {
+        self.frames += 1;
+        let this = (frame.width, frame.height);
+        match self.size {
             Some(first) if first != this => {
                 return Err(CalibrationError::SizeMismatch {
-                    path: path.clone(),
-                    expected: (first.width, first.height),
-                    got: (this.width, this.height),
+                    name: frame.name(),
+                    expected: first,
+                    got: this,
                 });
             }
-            _ => size = Some(this),
+            _ => self.size = Some(this),
         }
-        if let Some(corners) = find_board(&grey, board)? {
-            views.push(View { name, corners });
-        } else {
-            without.push(name);
+        let quick = match self.selection {
+            Selection::Every => false,
+            Selection::Still { wanted } => {
+                let thumb = thumbnail(frame);
+                let still = self
+                    .previous
+                    .as_ref()
+                    .filter(|(before, _)| mean_abs_difference(before, &thumb) <= STILL_LEVELS)
+                    .map(|(_, looked)| *looked);
+                let look = still == Some(false) && self.views.len() < wanted;
+                self.previous = Some((thumb, still.is_some() && (look || still == Some(true))));
+                if !look {
+                    return Ok(false);
+                }
+                true
+            }
+        };
+        // A live stream's frames get OpenCV's quick look first.
+        let Some(corners) = find_board(&grey(frame)?, &self.board, quick)? else {
+            if self.selection == Selection::Every {
+                self.without_board.push(frame.name());
+            }
+            return Ok(false);
+        };
+        self.with_board += 1;
+        let distinct = self
+            .views
+            .iter()
+            .all(|v| mean_distance(&v.corners, &corners) > DISTINCT_PX);
+        let keep = self.selection == Selection::Every || distinct;
+        if keep {
+            self.views.push(View {
+                name: frame.name(),
+                corners,
+            });
+        }
+        Ok(keep)
+    }
+
+    /// Views kept so far.
+    pub fn kept(&self) -> usize {
+        self.views.len()
+    }
+
+    /// Frames looked at, and those with the board.
+    pub fn seen(&self) -> (usize, usize) {
+        (self.frames, self.with_board)
+    }
+
+    /// Views the selection wants (a folder: every frame it has seen).
+    pub fn wanted(&self) -> usize {
+        match self.selection {
+            Selection::Every => self.frames.max(1),
+            Selection::Still { wanted } => wanted,
         }
     }
-    Ok((views, without, size.unwrap_or_default()))
+
+    /// What has been looked at, for a progress line.
+    pub fn note(&self) -> String {
+        format!(
+            "({} frames, {} with the board)",
+            self.frames, self.with_board
+        )
+    }
+
+    /// Whether the selection has all it wants.
+    pub fn enough(&self) -> bool {
+        match self.selection {
+            Selection::Every => false,
+            Selection::Still { wanted } => self.views.len() >= wanted,
+        }
+    }
+
+    /// Fits the camera to the views kept.
+    pub fn calibrate(self, options: Options) -> Result<Intrinsics, CalibrationError> {
+        let (w, h) = self.size.unwrap_or_default();
+        let views = match self.selection {
+            Selection::Every => self.frames,
+            Selection::Still { .. } => self.views.len(),
+        };
+        calibrate(
+            &self.views,
+            self.without_board,
+            views,
+            Size::new(w as i32, h as i32),
+            &self.board,
+            options,
+        )
+    }
 }
 
-/// The board's corners in a grey image, refined to a fraction of a pixel.
-pub fn find_board(grey: &Mat, board: &Board) -> Result<Option<Vector<Point2f>>, CalibrationError> {
+/// Every frame of `source` offered to `views`, until the source ends or `views` has
+/// enough; a live source that gives no frame for [`FRAME_WAIT`] is an error.
+pub fn collect(source: &mut dyn FrameSource, views: &mut Views) -> Result<(), CalibrationError> {
+    let clock = || 0;
+    let mut progress = Progress::new("views", views.wanted());
+    while !views.enough() {
+        match source.next_frame(&clock, FRAME_WAIT) {
+            Ok(Some(frame)) => {
+                views.offer(&frame)?;
+                progress.show(views.kept(), &views.note());
+            }
+            Ok(None) => {
+                progress.finish();
+                return Err(CaptureError::Silent(source.describe()).into());
+            }
+            Err(CameraError::Ended { .. }) => break,
+            Err(e) => {
+                progress.finish();
+                return Err(e.into());
+            }
+        }
+    }
+    progress.finish();
+    Ok(())
+}
+
+/// Views of `board` captured on the HIL: the robot stands while the scenario's
+/// chessboard is waved in front of its camera.
+pub fn collect_on_hil(capture: &HilCapture<'_>, views: &mut Views) -> Result<(), CalibrationError> {
+    let mut progress = Progress::new("views", views.wanted());
+    let mut failed = None;
+    let result = capture::on_hil(capture, |frame| {
+        match views.offer(&frame) {
+            Ok(_) => {}
+            Err(e) => failed = Some(e),
+        }
+        progress.show(views.kept(), &views.note());
+        Ok(failed.is_some() || views.enough())
+    });
+    progress.finish();
+    if let Some(e) = failed {
+        return Err(e);
+    }
+    result.map(|_| ()).map_err(CalibrationError::from)
+}
+
+/// The board's corners in a grey image, refined to a fraction of a pixel; `quick`
+/// gives up at once on an image that does not look like a board at all (OpenCV's
+/// fast check: milliseconds instead of seconds on a frame without it).
+pub fn find_board(
+    grey: &Mat,
+    board: &Board,
+    quick: bool,
+) -> Result<Option<Vector<Point2f>>, CalibrationError> {
     let mut corners = Vector::<Point2f>::new();
-    let flags = calib3d::CALIB_CB_ADAPTIVE_THRESH | calib3d::CALIB_CB_NORMALIZE_IMAGE;
+    let mut flags = calib3d::CALIB_CB_ADAPTIVE_THRESH | calib3d::CALIB_CB_NORMALIZE_IMAGE;
+    if quick {
+        flags |= calib3d::CALIB_CB_FAST_CHECK;
+    }
     if !calib3d::find_chessboard_corners(grey, board.size(), &mut corners, flags)? {
         return Ok(None);
     }
@@ -261,15 +476,16 @@ pub fn find_board(grey: &Mat, board: &Board) -> Result<Option<Vector<Point2f>>, 
     Ok(Some(corners))
 }
 
-/// Fits the camera to `views` of `board` in images of `size`.
-pub fn calibrate(
+/// Fits the camera to `views` of `board` in images of `size`, out of `total` views
+/// looked at.
+fn calibrate(
     views: &[View],
     without_board: Vec<String>,
+    total: usize,
     size: Size,
     board: &Board,
     options: Options,
 ) -> Result<Intrinsics, CalibrationError> {
-    let total = views.len() + without_board.len();
     let too_few = |found: usize| CalibrationError::TooFewViews {
         w: board.corners.0,
         h: board.corners.1,

@@ -1,5 +1,7 @@
 //! Camera calibration on the host, with OpenCV (the shell's `opencv` feature):
-//! intrinsics from chessboard views ([`intrinsics`]). The board's build has none of
+//! intrinsics from chessboard views ([`intrinsics`]), captured from a folder of
+//! images, a live camera or the HIL ([`capture`]). The board's build has none of
 //! it: its vision is plain Rust.
 
+pub mod capture;
 pub mod intrinsics;

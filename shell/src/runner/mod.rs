@@ -62,6 +62,9 @@ pub struct Io<'a> {
     /// The history the estimated poses go to (clone it first to read it from
     /// another thread).
     pub poses: PoseHistory,
+    /// How long a robot-paced loop waits for a state before it decides the robot
+    /// has gone.
+    pub robot_wait: Duration,
 }
 
 impl<'a> Io<'a> {
@@ -75,6 +78,7 @@ impl<'a> Io<'a> {
             mocap_body: 1,
             recorder: None,
             poses: PoseHistory::default(),
+            robot_wait: ROBOT_WAIT,
         }
     }
 }
@@ -106,11 +110,12 @@ pub fn run(
         mocap_body,
         mut recorder,
         poses,
+        robot_wait,
     } = io;
     let estimation =
         Estimation::with_history(LITTLEDOG, config.odometry.fused(), mocap_body, poses);
     let mut tick = Tick::new(Controller::new(config.clone()), estimation);
-    let mut schedule = Schedule::new(pace, duration);
+    let mut schedule = Schedule::new(pace, duration).with_robot_wait(robot_wait);
     let mut sequence = Sequence::new(plan);
     let mut stats = Stats::new(link.counters());
     let mut states: Vec<ReadState> = Vec::new();

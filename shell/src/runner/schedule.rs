@@ -75,6 +75,7 @@ pub struct Schedule {
     slot: u32,
     ticks: u64,
     skipped: u64,
+    robot_wait: Duration,
 }
 
 impl Schedule {
@@ -88,7 +89,15 @@ impl Schedule {
             slot: 0,
             ticks: 0,
             skipped: 0,
+            robot_wait: ROBOT_WAIT,
         }
+    }
+
+    /// Waits up to `wait` for a state before a robot-paced loop decides the robot
+    /// has gone (a lock-step HIL held up by a slow camera reader, say).
+    pub fn with_robot_wait(mut self, wait: Duration) -> Self {
+        self.robot_wait = wait;
+        self
     }
 
     /// Slots skipped because the loop was woken more than a period late.
@@ -144,10 +153,13 @@ impl Schedule {
                 if self.duration.is_some_and(|d| now.micros() >= micros(d)) {
                     return Ok(None);
                 }
-                let until = WallClock::now() + ROBOT_WAIT;
+                let until = WallClock::now() + self.robot_wait;
                 while !read_states()? {
                     if WallClock::now() >= until {
-                        tracing::warn!("no robot state for {ROBOT_WAIT:?}: the robot has gone");
+                        tracing::warn!(
+                            "no robot state for {:?}: the robot has gone",
+                            self.robot_wait
+                        );
                         return Ok(None);
                     }
                     std::thread::sleep(Duration::from_micros(200));

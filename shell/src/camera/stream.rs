@@ -1,73 +1,15 @@
-//! Camera frames on the onboard computer: the frame every source hands over
-//! ([`Frame`]), and the HIL's camera stream as a [`Source`] ([`StreamCamera`]:
-//! docs/camera.md, over TCP). The loop stamps each frame with the onboard clock when
-//! it reads it, as it does every message; a frame also carries the camera's own
-//! stamp of its exposure when the camera gives one.
+//! The camera stream over TCP (docs/camera.md) as a [`FrameSource`]: the HIL's
+//! camera, or an adapter serving a real one in the same format. A lock-step HIL puts
+//! a clock mark before each frame, the onboard clock at its arrival; otherwise a
+//! frame is stamped when its last byte is read.
 
 use std::io::{self, Read};
 use std::net::{SocketAddr, TcpStream};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
-use untether_core::camera::{FrameHeader, HEADER_LEN, HeaderError, PixelFormat};
+use untether_core::camera::{ClockMark, FrameHeader, HEADER_LEN, MARK_LEN, MARK_MAGIC};
 
-use crate::link::Source;
-
-/// One camera frame, as the camera gave it.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct Frame {
-    /// The camera's frame counter (a stale duplicate repeats an old one).
-    pub sequence: u32,
-    /// Width, pixels.
-    pub width: u32,
-    /// Height, pixels.
-    pub height: u32,
-    /// The pixel layout.
-    pub format: PixelFormat,
-    /// The pixels, rows top to bottom.
-    pub pixels: Vec<u8>,
-    /// The exposure's stamp on the camera's clock, µs, if the camera gives one.
-    pub device_stamp_us: Option<u64>,
-}
-
-/// Why the camera stream was given up.
-#[derive(Debug, thiserror::Error)]
-pub enum CameraError {
-    /// A socket operation failed.
-    #[error("camera {at}: {source}")]
-    Io {
-        /// The stream's address.
-        at: SocketAddr,
-        /// Why.
-        source: io::Error,
-    },
-    /// A frame header broke the format: the stream cannot be followed past it.
-    #[error("camera {at}: frame {after} is not a camera frame: {why}")]
-    BadFrame {
-        /// The stream's address.
-        at: SocketAddr,
-        /// Frames read before it.
-        after: u64,
-        /// What is wrong.
-        why: HeaderError,
-    },
-    /// The camera closed the stream.
-    #[error("camera {at}: the stream ended")]
-    Ended {
-        /// The stream's address.
-        at: SocketAddr,
-    },
-}
-
-impl From<CameraError> for io::Error {
-    fn from(e: CameraError) -> io::Error {
-        let kind = match &e {
-            CameraError::Io { source, .. } => source.kind(),
-            CameraError::BadFrame { .. } => io::ErrorKind::InvalidData,
-            CameraError::Ended { .. } => io::ErrorKind::UnexpectedEof,
-        };
-        io::Error::new(kind, e)
-    }
-}
+use super::{CameraError, Frame, FrameSource};
 
 /// A camera stream over TCP (docs/camera.md): the HIL's camera, or an adapter
 /// that serves a real camera in the same format.
@@ -76,13 +18,17 @@ pub struct StreamCamera {
     socket: TcpStream,
     buffer: Vec<u8>,
     header: Option<FrameHeader>,
+    mark: Option<ClockMark>,
     frames: u64,
 }
 
 impl StreamCamera {
     /// Connects to the stream at `at`, waiting up to `timeout`.
     pub fn connect(at: SocketAddr, timeout: Duration) -> Result<StreamCamera, CameraError> {
-        let io = |source| CameraError::Io { at, source };
+        let io = |error| CameraError::Io {
+            source_name: format!("tcp:{at}"),
+            error,
+        };
         let socket = TcpStream::connect_timeout(&at, timeout).map_err(io)?;
         socket.set_nonblocking(true).map_err(io)?;
         Ok(StreamCamera {
@@ -90,6 +36,7 @@ impl StreamCamera {
             socket,
             buffer: Vec::new(),
             header: None,
+            mark: None,
             frames: 0,
         })
     }
@@ -99,22 +46,31 @@ impl StreamCamera {
         self.frames
     }
 
-    /// The next whole frame, if one has arrived.
-    pub fn try_frame(&mut self) -> Result<Option<Frame>, CameraError> {
+    fn name(&self) -> String {
+        format!("tcp:{}", self.at)
+    }
+
+    /// The next whole frame, if one has arrived, stamped `onboard_us` unless the
+    /// stream marked its arrival.
+    pub fn try_frame(&mut self, onboard_us: u64) -> Result<Option<Frame>, CameraError> {
         loop {
-            if let Some(frame) = self.take()? {
+            if let Some(frame) = self.take(onboard_us)? {
                 return Ok(Some(frame));
             }
             let mut chunk = [0u8; 64 * 1024];
             match self.socket.read(&mut chunk) {
-                Ok(0) => return Err(CameraError::Ended { at: self.at }),
+                Ok(0) => {
+                    return Err(CameraError::Ended {
+                        source_name: self.name(),
+                    });
+                }
                 Ok(n) => self.buffer.extend_from_slice(&chunk[..n]),
                 Err(e) if e.kind() == io::ErrorKind::WouldBlock => return Ok(None),
                 Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
-                Err(source) => {
+                Err(error) => {
                     return Err(CameraError::Io {
-                        at: self.at,
-                        source,
+                        source_name: self.name(),
+                        error,
                     });
                 }
             }
@@ -122,15 +78,25 @@ impl StreamCamera {
     }
 
     /// A frame out of the buffer, if a whole one is there.
-    fn take(&mut self) -> Result<Option<Frame>, CameraError> {
+    fn take(&mut self, onboard_us: u64) -> Result<Option<Frame>, CameraError> {
+        let bad = |this: &Self, why| CameraError::BadFrame {
+            source_name: this.name(),
+            after: this.frames,
+            why,
+        };
+        if self.header.is_none() && self.buffer.len() >= 4 && self.buffer[..4] == MARK_MAGIC {
+            if self.buffer.len() < MARK_LEN {
+                return Ok(None);
+            }
+            let mut bytes = [0u8; MARK_LEN];
+            bytes.copy_from_slice(&self.buffer[..MARK_LEN]);
+            self.mark = Some(ClockMark::decode(&bytes).map_err(|why| bad(self, why))?);
+            self.buffer.drain(..MARK_LEN);
+        }
         if self.header.is_none() && self.buffer.len() >= HEADER_LEN {
             let mut bytes = [0u8; HEADER_LEN];
             bytes.copy_from_slice(&self.buffer[..HEADER_LEN]);
-            let header = FrameHeader::decode(&bytes).map_err(|why| CameraError::BadFrame {
-                at: self.at,
-                after: self.frames,
-                why,
-            })?;
+            let header = FrameHeader::decode(&bytes).map_err(|why| bad(self, why))?;
             self.buffer.drain(..HEADER_LEN);
             self.header = Some(header);
         }
@@ -151,14 +117,33 @@ impl StreamCamera {
             height: u32::from(header.height),
             format: header.format,
             pixels,
+            arrival_us: self.mark.take().map_or(onboard_us, |m| m.onboard_us),
             device_stamp_us: header.device_stamp_us,
+            file: None,
         }))
     }
 }
 
-impl Source<Frame> for StreamCamera {
-    fn try_receive(&mut self) -> io::Result<Option<Frame>> {
-        self.try_frame().map_err(io::Error::from)
+impl FrameSource for StreamCamera {
+    fn next_frame(
+        &mut self,
+        onboard_us: &dyn Fn() -> u64,
+        wait: Duration,
+    ) -> Result<Option<Frame>, CameraError> {
+        let until = Instant::now() + wait;
+        loop {
+            if let Some(frame) = self.try_frame(onboard_us())? {
+                return Ok(Some(frame));
+            }
+            if Instant::now() >= until {
+                return Ok(None);
+            }
+            std::thread::sleep(Duration::from_micros(500));
+        }
+    }
+
+    fn describe(&self) -> String {
+        self.name()
     }
 }
 
@@ -167,6 +152,7 @@ mod tests {
     use super::*;
     use std::io::Write;
     use std::net::TcpListener;
+    use untether_core::camera::PixelFormat;
 
     fn pair() -> (StreamCamera, TcpStream) {
         let listener = TcpListener::bind("127.0.0.1:0").unwrap();
@@ -177,14 +163,9 @@ mod tests {
     }
 
     fn read_one(camera: &mut StreamCamera) -> Result<Frame, CameraError> {
-        let until = std::time::Instant::now() + Duration::from_secs(5);
-        loop {
-            if let Some(frame) = camera.try_frame()? {
-                return Ok(frame);
-            }
-            assert!(std::time::Instant::now() < until, "no frame");
-            std::thread::sleep(Duration::from_millis(1));
-        }
+        camera
+            .next_frame(&|| 42, Duration::from_secs(5))
+            .map(|f| f.expect("a frame within 5 s"))
     }
 
     #[test]
@@ -207,10 +188,19 @@ mod tests {
         assert_eq!((frame.sequence, frame.width, frame.height), (7, 4, 3));
         assert_eq!(frame.pixels, (0..12u8).collect::<Vec<_>>());
         assert_eq!(frame.device_stamp_us, Some(123));
+        assert_eq!(frame.arrival_us, 42, "stamped when read, without a mark");
         let two: Vec<u8> = bytes.iter().chain(&bytes).copied().collect();
         server.write_all(&two).unwrap();
         assert_eq!(read_one(&mut camera).unwrap(), frame);
         assert_eq!(read_one(&mut camera).unwrap(), frame);
+        // A clock mark stamps the frame after it, and only that one.
+        let mark = ClockMark { onboard_us: 9_000 }.encode();
+        let marked: Vec<u8> = mark.iter().chain(&bytes).chain(&bytes).copied().collect();
+        for b in &marked {
+            server.write_all(&[*b]).unwrap();
+        }
+        assert_eq!(read_one(&mut camera).unwrap().arrival_us, 9_000);
+        assert_eq!(read_one(&mut camera).unwrap().arrival_us, 42);
     }
 
     #[test]

@@ -1,0 +1,251 @@
+//! A calibration's capture: the robot carries out a plan (stand, wiggle, sway)
+//! while the camera's frames are handed, as they arrive, to what the calibration
+//! does with them, until it has enough or the time is up. On the HIL it starts
+//! `untether-hil --lockstep` on a scenario itself, so a capture repeats; the camera
+//! is read on its own thread, so the control loop never waits for the vision.
+
+use std::io::IsTerminal;
+use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+use std::time::Duration;
+
+use crate::camera::{CameraError, Frame, FrameSource, StreamCamera};
+use crate::config::Config;
+use crate::link::{MocapLink, UdpRobotLink};
+use crate::lockstep::{LockstepHil, WalkError};
+use crate::plan::parse_step;
+use crate::record::{OffLoop, Recorder};
+use crate::runner::{self, Io, Pace};
+
+/// Longest a capture waits for a frame before it calls the camera missing.
+pub const FRAME_WAIT: Duration = Duration::from_secs(3);
+/// Frames the camera thread may hold while the calibration is busy (then it waits,
+/// and in lock-step so does the HIL).
+const QUEUE: usize = 4;
+/// How long the control loop waits for the lock-step HIL's next state: the HIL
+/// waits in turn on the camera's reader, which waits on the calibration.
+pub const HIL_WAIT: Duration = Duration::from_secs(60);
+
+/// Why a capture failed.
+#[derive(Debug, thiserror::Error)]
+pub enum CaptureError {
+    /// The HIL, its link or the run failed.
+    #[error("{0}")]
+    Hil(#[from] WalkError),
+    /// The scenario has no `[camera]`.
+    #[error("{0}: the scenario has no [camera] (docs/scenarios.md)")]
+    NoCamera(String),
+    /// The camera failed.
+    #[error("{0}")]
+    Camera(#[from] CameraError),
+    /// The camera gave no frame for [`FRAME_WAIT`] ([`HIL_WAIT`] on the HIL).
+    #[error("camera {0}: no frame for a long time: it is frozen or gone")]
+    Silent(String),
+    /// The control loop failed.
+    #[error("the control loop: {0}")]
+    Loop(std::io::Error),
+}
+
+/// What a capture on the HIL runs.
+#[derive(Clone, Debug)]
+pub struct HilCapture<'a> {
+    /// The HIL program.
+    pub hil: &'a Path,
+    /// The scenario (it needs a `[camera]`).
+    pub scenario: &'a Path,
+    /// The HIL's seed.
+    pub seed: u64,
+    /// The plan's items (`untether run --plan` syntax).
+    pub plan: &'a [String],
+    /// The longest the capture runs, s of the robot's clock.
+    pub limit_s: f64,
+    /// Where the run is recorded (states, motion capture), if anywhere.
+    pub record: Option<&'a Path>,
+}
+
+/// Runs `capture` on the HIL, handing each frame to `take` until it says it has
+/// enough (`Ok(true)`), the plan ends, or the limit is reached; returns the frames
+/// handed over.
+pub fn on_hil(
+    capture: &HilCapture<'_>,
+    mut take: impl FnMut(Frame) -> Result<bool, CaptureError>,
+) -> Result<u64, CaptureError> {
+    let hil = LockstepHil::start(capture.hil, capture.scenario, capture.seed)?;
+    let at = hil
+        .camera
+        .ok_or_else(|| CaptureError::NoCamera(capture.scenario.display().to_string()))?;
+    let mut camera = StreamCamera::connect(at, Duration::from_secs(5))?;
+    let config = Config::default();
+    let plan = capture
+        .plan
+        .iter()
+        .map(|item| parse_step(item, &config))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(WalkError::from)?;
+    let session = crate::link::random_session();
+    let mut link = UdpRobotLink::connect(hil.robot, Duration::from_secs(5), session)
+        .map_err(WalkError::from)?;
+    let mut mocap = MocapLink::subscribe(hil.mocap, session).map_err(|source| WalkError::Io {
+        what: "motion capture",
+        source,
+    })?;
+    let mut recorder = match capture.record {
+        Some(path) => Some(
+            Recorder::create(
+                path,
+                concat!("untether ", env!("CARGO_PKG_VERSION")),
+                OffLoop::none(),
+            )
+            .map_err(|source| WalkError::Io {
+                what: "recording",
+                source,
+            })?,
+        ),
+        None => None,
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let (send, frames) = mpsc::sync_channel::<Result<Frame, CameraError>>(QUEUE);
+    let limit = Duration::from_secs_f64(capture.limit_s.max(0.0));
+    std::thread::scope(|scope| {
+        let reader_stop = Arc::clone(&stop);
+        let source = camera.describe();
+        scope.spawn(move || {
+            // Frames in lock-step carry their arrival mark; nothing else is stamped.
+            let clock = || 0;
+            while !reader_stop.load(Ordering::Relaxed) {
+                match camera.next_frame(&clock, Duration::from_millis(50)) {
+                    Ok(Some(frame)) => {
+                        if send.send(Ok(frame)).is_err() {
+                            return;
+                        }
+                    }
+                    Ok(None) => {}
+                    Err(e) => {
+                        let _ = send.send(Err(e));
+                        return;
+                    }
+                }
+            }
+        });
+        let loop_stop = Arc::clone(&stop);
+        let control = scope.spawn(move || {
+            let io = Io {
+                pace: Pace::Robot,
+                mocap: Some(&mut mocap),
+                recorder: recorder.as_mut(),
+                robot_wait: HIL_WAIT,
+                ..Io::robot(&mut link)
+            };
+            let result = runner::run(&config, io, &plan, Some(limit), &loop_stop);
+            loop_stop.store(true, Ordering::Relaxed);
+            let finished = recorder.map_or(Ok(()), |r| r.finish().map(|_| ()));
+            result.map(|_| ()).and(finished)
+        });
+        let mut handed = 0u64;
+        let mut silent = 0;
+        let outcome = loop {
+            match frames.recv_timeout(Duration::from_millis(100)) {
+                Ok(Ok(frame)) => {
+                    silent = 0;
+                    handed += 1;
+                    match take(frame) {
+                        Ok(false) => {}
+                        Ok(true) => break Ok(handed),
+                        Err(e) => break Err(e),
+                    }
+                }
+                Ok(Err(e)) => break Err(e.into()),
+                Err(mpsc::RecvTimeoutError::Timeout) => {
+                    if stop.load(Ordering::Relaxed) {
+                        break Ok(handed);
+                    }
+                    silent += 1;
+                    if silent * 100 >= HIL_WAIT.as_millis() {
+                        break Err(CaptureError::Silent(source.clone()));
+                    }
+                }
+                Err(mpsc::RecvTimeoutError::Disconnected) => break Ok(handed),
+            }
+        };
+        stop.store(true, Ordering::Relaxed);
+        // Unblock the reader if it waits on a full queue.
+        drop(frames);
+        let ran = control
+            .join()
+            .unwrap_or_else(|_| Err(std::io::Error::other("the control loop panicked")));
+        match (outcome, ran) {
+            (Err(e), _) => Err(e),
+            (Ok(_), Err(e)) => Err(CaptureError::Loop(e)),
+            (Ok(n), Ok(())) => Ok(n),
+        }
+    })
+}
+
+/// A one-line progress bar on standard error, drawn only on a terminal.
+pub struct Progress {
+    what: &'static str,
+    total: usize,
+    shown: Option<usize>,
+    terminal: bool,
+}
+
+impl Progress {
+    /// A bar counting `what` up to `total`.
+    pub fn new(what: &'static str, total: usize) -> Progress {
+        Progress {
+            what,
+            total: total.max(1),
+            shown: None,
+            terminal: std::io::stderr().is_terminal(),
+        }
+    }
+
+    /// The bar's text at `done`, with a note (frames seen, say).
+    pub fn line(&self, done: usize, note: &str) -> String {
+        const WIDTH: usize = 30;
+        let filled = (done.min(self.total) * WIDTH) / self.total;
+        format!(
+            "[{}{}] {done}/{} {} {note}",
+            "#".repeat(filled),
+            "-".repeat(WIDTH - filled),
+            self.total,
+            self.what
+        )
+    }
+
+    /// Redraws the bar if `done` changed.
+    pub fn show(&mut self, done: usize, note: &str) {
+        if self.terminal && self.shown != Some(done) {
+            eprint!("\r{}\x1b[K", self.line(done, note));
+            self.shown = Some(done);
+        }
+    }
+
+    /// Ends the bar's line.
+    pub fn finish(&mut self) {
+        if self.terminal && self.shown.is_some() {
+            eprintln!();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_progress_bar_fills_with_the_count() {
+        let p = Progress::new("views", 20);
+        assert_eq!(
+            p.line(10, "(300 frames)"),
+            format!(
+                "[{}{}] 10/20 views (300 frames)",
+                "#".repeat(15),
+                "-".repeat(15)
+            )
+        );
+        assert!(p.line(25, "").starts_with(&format!("[{}]", "#".repeat(30))));
+    }
+}
