@@ -92,6 +92,55 @@ enum Command {
 enum CalibrateAction {
     /// Intrinsics (pinhole and distortion) from chessboard views.
     Intrinsics(IntrinsicsArgs),
+    /// The camera's place on the body, from frames of a motion-capture-tracked
+    /// chessboard while the robot wiggles (RANSAC, and OpenCV's hand-eye).
+    Extrinsics(ExtrinsicsArgs),
+}
+
+/// What `untether calibrate extrinsics` was asked.
+#[cfg(feature = "opencv")]
+#[derive(clap::Args)]
+struct ExtrinsicsArgs {
+    /// Start `untether-hil --lockstep` on this scenario (a `[camera]` and a
+    /// tracked `[chessboard]` in view) and capture there, the robot wiggling.
+    #[arg(long, value_name = "FILE")]
+    scenario: PathBuf,
+    /// The HIL's seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// The camera's intrinsic calibration (`untether calibrate intrinsics`).
+    #[arg(long, value_name = "FILE")]
+    intrinsics: PathBuf,
+    /// How far a frame's stamp follows its exposure, ms (`untether calibrate
+    /// latency`).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    lag_ms: f64,
+    /// Inner corners of the board, WIDTHxHEIGHT.
+    #[arg(long, default_value = "9x6")]
+    board: String,
+    /// A square's side, m.
+    #[arg(long, default_value_t = 0.025)]
+    square: f64,
+    /// The robot's and the board's motion-capture body ids.
+    #[arg(long, num_args = 2, value_names = ["ROBOT", "BOARD"], default_values_t = [1, 2])]
+    bodies: Vec<u16>,
+    /// Frames with the board to capture.
+    #[arg(long, default_value_t = 150)]
+    frames: usize,
+    /// The longest the capture runs, s.
+    #[arg(long = "for", value_name = "SECONDS", default_value_t = 60.0)]
+    limit: f64,
+    /// Where to write the calibration (OpenCV FileStorage YAML).
+    #[arg(
+        short = 'o',
+        long,
+        value_name = "FILE",
+        default_value = "extrinsics.yml"
+    )]
+    out: PathBuf,
+    /// Print exactly one JSON object.
+    #[arg(long)]
+    json: bool,
 }
 
 /// What `untether calibrate intrinsics` was asked.
@@ -265,6 +314,10 @@ fn main() -> ExitCode {
         Command::Calibrate {
             action: CalibrateAction::Intrinsics(args),
         } => calibrate_intrinsics(&args),
+        #[cfg(feature = "opencv")]
+        Command::Calibrate {
+            action: CalibrateAction::Extrinsics(args),
+        } => calibrate_extrinsics(&args),
         Command::Ctl {
             to,
             action,
@@ -495,6 +548,58 @@ fn calibrate_intrinsics(args: &IntrinsicsArgs) -> Result<ExitCode> {
             args.out.display(),
             info.display()
         );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(feature = "opencv")]
+fn calibrate_extrinsics(args: &ExtrinsicsArgs) -> Result<ExitCode> {
+    use untether_shell::calibrate::capture::HilCapture;
+    use untether_shell::calibrate::extrinsics::{self, Collector, MIN_FRAMES};
+    use untether_shell::calibrate::intrinsics::{Board, Lens};
+    use untether_shell::plan::MAX_SECONDS;
+    let board = Board::parse(&args.board, args.square)?;
+    let lens = Lens::read_yaml(&args.intrinsics)?;
+    if !(args.lag_ms.is_finite() && args.lag_ms.abs() <= 1000.0) {
+        bail!("--lag-ms {}: milliseconds, within ±1000", args.lag_ms);
+    }
+    if args.frames < MIN_FRAMES {
+        bail!(
+            "--frames {}: a calibration takes at least {MIN_FRAMES}",
+            args.frames
+        );
+    }
+    if !(args.limit.is_finite() && args.limit > 0.0 && args.limit <= MAX_SECONDS) {
+        bail!(
+            "--for {}: seconds, more than 0 and at most {MAX_SECONDS}",
+            args.limit
+        );
+    }
+    let bodies = (args.bodies[0], args.bodies[1]);
+    if bodies.0 == bodies.1 {
+        bail!(
+            "--bodies {} {}: the robot and the board are two bodies",
+            bodies.0,
+            bodies.1
+        );
+    }
+    let mut collector = Collector::new(board, lens, args.lag_ms, bodies, args.frames);
+    let capture = HilCapture {
+        hil: &untether_shell::lockstep::hil_beside_this_program(),
+        scenario: &args.scenario,
+        seed: args.seed,
+        plan: &["stand,for=1".to_string(), "wiggle".to_string()],
+        limit_s: args.limit,
+        record: None,
+    };
+    extrinsics::collect_on_hil(&capture, &mut collector)?;
+    let found = extrinsics::calibrate(&collector.samples())?;
+    found.write_yaml(&args.out)?;
+    if args.json {
+        println!("{}", found.json());
+    } else {
+        print!("{}", found.report());
+        println!("written: {} (OpenCV FileStorage)", args.out.display());
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -133,10 +133,11 @@ fn bad_inputs_are_named() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// The HIL's calibration scenario: the robot stands while the chessboard is waved
-/// in front of its default camera (fx = fy = 550, cx 319.5, cy 239.5, k1 −0.12).
+/// The HIL's calibration scenarios, one calibration feeding the next: the robot
+/// stands while the chessboard is waved in front of its default camera (fx = fy =
+/// 550, cx 319.5, cy 239.5, k1 −0.12); then it wiggles in front of the board.
 #[test]
-fn the_hils_camera_is_calibrated_to_its_scenarios_optics() {
+fn the_hils_camera_is_calibrated_to_its_scenarios_optics_and_mount() {
     let out = temp("hil-intrinsics.yml");
     let found = calibrate(
         &[
@@ -172,7 +173,76 @@ fn the_hils_camera_is_calibrated_to_its_scenarios_optics() {
     let (camera, _, width) = read_back(&out);
     assert_eq!(width, 640);
     assert!((camera[0] - found["fx"].as_f64().unwrap()).abs() < 1e-9);
-    let _ = std::fs::remove_file(&out);
+
+    // The extrinsics with that calibration: the robot wiggles in front of the
+    // tracked board while a fifth of the frames are stale duplicates; the mount is
+    // the default's, 14 cm up the boom and 0.45 rad down.
+    let placed = temp("hil-extrinsics.yml");
+    let output = Command::new(binary("untether"))
+        .args(["calibrate", "extrinsics", "--json", "--scenario"])
+        .arg(scenario("extrinsics.toml"))
+        .arg("--intrinsics")
+        .arg(&out)
+        .args(["--lag-ms", "60", "--seed", "2", "--for", "30", "-o"])
+        .arg(&placed)
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let found: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    let truth = ([0.0, 0.0, 0.14], [0.0, 0.45, 0.0]);
+    let mount = &found["camera_in_body"];
+    for k in 0..3 {
+        let p = mount["position_m"][k].as_f64().unwrap();
+        let a = mount["rpy_rad"][k].as_f64().unwrap();
+        assert!((p - truth.0[k]).abs() <= 0.002, "position {k}: {found}");
+        assert!(
+            (a - truth.1[k]).abs() <= 0.2f64.to_radians(),
+            "angle {k}: {found}"
+        );
+    }
+    let (frames, inliers) = (
+        found["frames"].as_u64().unwrap(),
+        found["inliers"].as_u64().unwrap(),
+    );
+    assert!(
+        inliers < frames && inliers as f64 >= 0.6 * frames as f64,
+        "the stale frames are left out: {found}"
+    );
+    assert!(found["hand_eye"]["position_m"][2].as_f64().is_some());
+    let fs = FileStorage::new(&placed, FileStorage_Mode::READ as i32, "").unwrap();
+    let z = fs.get("camera_in_body_position_m").unwrap().mat().unwrap();
+    assert!(
+        (z.data_typed::<f64>().unwrap()[2] - mount["position_m"][2].as_f64().unwrap()).abs() < 1e-9
+    );
+    for path in [out, placed] {
+        let _ = std::fs::remove_file(path);
+    }
+}
+
+#[test]
+fn extrinsics_refuse_what_they_cannot_use() {
+    let run = |args: &[&str]| {
+        let output = Command::new(binary("untether"))
+            .args(["calibrate", "extrinsics", "--scenario"])
+            .arg(scenario("extrinsics.toml"))
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(!output.status.success());
+        String::from_utf8_lossy(&output.stderr).into_owned()
+    };
+    let e = run(&["--intrinsics", "/no/camera.yml"]);
+    assert!(e.contains("intrinsics /no/camera.yml: no such file"), "{e}");
+    let intrinsics = data().join("left_intrinsics.yml");
+    let intrinsics = intrinsics.to_str().unwrap();
+    let e = run(&["--intrinsics", intrinsics, "--lag-ms", "5000"]);
+    assert!(e.contains("--lag-ms 5000"), "{e}");
+    let e = run(&["--intrinsics", intrinsics, "--bodies", "2", "2"]);
+    assert!(e.contains("two bodies"), "{e}");
 }
 
 #[test]

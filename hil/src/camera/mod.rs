@@ -8,4 +8,4 @@ pub mod model;
 pub mod stream;
 
 pub use feed::{CameraFeed, CameraTruth, Captured};
-pub use model::{CameraModel, optical_in_link};
+pub use model::CameraModel;

@@ -11,6 +11,7 @@
 //! is `(0, 0)`).
 
 use nalgebra as na;
+use untether_core::camera::optical_in_link;
 
 use crate::scenario::CameraSpec;
 
@@ -33,14 +34,6 @@ pub struct CameraModel {
     pub distortion: [f64; 5],
     /// The optical frame in the body frame.
     pub optical_in_body: na::Isometry3<f64>,
-}
-
-/// The optical frame (z forward, x right, y down) in `camera_link` (x forward,
-/// y left, z up).
-pub fn optical_in_link() -> na::UnitQuaternion<f64> {
-    // Columns: the optical axes in link coordinates.
-    let m = na::Matrix3::new(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0);
-    na::UnitQuaternion::from_rotation_matrix(&na::Rotation3::from_matrix_unchecked(m))
 }
 
 impl CameraModel {

@@ -182,6 +182,7 @@ mod shipped {
                 "boxes",
                 "calibration",
                 "camera",
+                "extrinsics",
                 "flat",
                 "low-friction",
                 "patches"

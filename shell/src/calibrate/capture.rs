@@ -7,13 +7,15 @@
 use std::io::IsTerminal;
 use std::path::Path;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc;
 use std::time::Duration;
 
 use crate::camera::{CameraError, Frame, FrameSource, StreamCamera};
 use crate::config::Config;
-use crate::link::{MocapLink, UdpRobotLink};
+use untether_core::protocol::{Message, MocapFrame, State};
+
+use crate::link::{LinkCounters, MocapLink, RobotLink, Source, UdpRobotLink};
 use crate::lockstep::{LockstepHil, WalkError};
 use crate::plan::parse_step;
 use crate::record::{OffLoop, Recorder};
@@ -65,12 +67,101 @@ pub struct HilCapture<'a> {
     pub record: Option<&'a Path>,
 }
 
+/// What a capture hands over, each with the onboard clock at its arrival.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Captured {
+    /// A camera frame (its arrival stamp is in it).
+    Frame(Frame),
+    /// A robot state.
+    State {
+        /// The onboard clock when it arrived, µs.
+        onboard_us: u64,
+        /// The state.
+        state: State,
+    },
+    /// A motion-capture frame.
+    Mocap {
+        /// The onboard clock when it arrived, µs.
+        onboard_us: u64,
+        /// The frame.
+        frame: MocapFrame,
+    },
+}
+
+/// The robot link, each state also handed to the capture, stamped. Paced by the
+/// robot, the onboard clock is the latest state's robot time (as the loop's).
+struct TeeLink<'a> {
+    link: &'a mut dyn RobotLink,
+    clock: Arc<AtomicU64>,
+    out: mpsc::Sender<Captured>,
+}
+
+impl Source<State> for TeeLink<'_> {
+    fn try_receive(&mut self) -> std::io::Result<Option<State>> {
+        let state = self.link.try_receive()?;
+        if let Some(state) = state {
+            self.clock.store(state.robot_time, Ordering::Relaxed);
+            let _ = self.out.send(Captured::State {
+                onboard_us: state.robot_time,
+                state,
+            });
+        }
+        Ok(state)
+    }
+}
+
+impl RobotLink for TeeLink<'_> {
+    fn send(&mut self, message: &Message) -> std::io::Result<()> {
+        self.link.send(message)
+    }
+    fn counters(&self) -> LinkCounters {
+        self.link.counters()
+    }
+    fn take_restart(&mut self) -> bool {
+        self.link.take_restart()
+    }
+}
+
+/// The motion capture, each frame also handed to the capture, stamped with the
+/// onboard clock.
+struct TeeMocap<'a> {
+    source: &'a mut dyn Source<MocapFrame>,
+    clock: Arc<AtomicU64>,
+    out: mpsc::Sender<Captured>,
+}
+
+impl Source<MocapFrame> for TeeMocap<'_> {
+    fn try_receive(&mut self) -> std::io::Result<Option<MocapFrame>> {
+        let frame = self.source.try_receive()?;
+        if let Some(frame) = frame {
+            let _ = self.out.send(Captured::Mocap {
+                onboard_us: self.clock.load(Ordering::Relaxed),
+                frame,
+            });
+        }
+        Ok(frame)
+    }
+}
+
 /// Runs `capture` on the HIL, handing each frame to `take` until it says it has
 /// enough (`Ok(true)`), the plan ends, or the limit is reached; returns the frames
 /// handed over.
 pub fn on_hil(
     capture: &HilCapture<'_>,
     mut take: impl FnMut(Frame) -> Result<bool, CaptureError>,
+) -> Result<u64, CaptureError> {
+    on_hil_with_states(capture, |item| match item {
+        Captured::Frame(frame) => take(frame),
+        _ => Ok(false),
+    })
+}
+
+/// Runs `capture` on the HIL, handing over every frame, state and motion-capture
+/// frame as it arrives until `take` says it has enough (`Ok(true)`), the plan
+/// ends, or the limit is reached; returns the frames handed over.
+pub fn on_hil_with_states(
+    capture: &HilCapture<'_>,
+    mut take: impl FnMut(Captured) -> Result<bool, CaptureError>,
 ) -> Result<u64, CaptureError> {
     let hil = LockstepHil::start(capture.hil, capture.scenario, capture.seed)?;
     let at = hil
@@ -107,6 +198,7 @@ pub fn on_hil(
     };
     let stop = Arc::new(AtomicBool::new(false));
     let (send, frames) = mpsc::sync_channel::<Result<Frame, CameraError>>(QUEUE);
+    let (states, stamped) = mpsc::channel::<Captured>();
     let limit = Duration::from_secs_f64(capture.limit_s.max(0.0));
     std::thread::scope(|scope| {
         let reader_stop = Arc::clone(&stop);
@@ -131,6 +223,17 @@ pub fn on_hil(
         });
         let loop_stop = Arc::clone(&stop);
         let control = scope.spawn(move || {
+            let clock = Arc::new(AtomicU64::new(0));
+            let mut link = TeeLink {
+                link: &mut link,
+                clock: Arc::clone(&clock),
+                out: states.clone(),
+            };
+            let mut mocap = TeeMocap {
+                source: &mut mocap,
+                clock,
+                out: states,
+            };
             let io = Io {
                 pace: Pace::Robot,
                 mocap: Some(&mut mocap),
@@ -145,12 +248,20 @@ pub fn on_hil(
         });
         let mut handed = 0u64;
         let mut silent = 0;
-        let outcome = loop {
+        let outcome = 'capture: loop {
+            // What arrived before the frame first (its states are small and many).
+            while let Ok(item) = stamped.try_recv() {
+                match take(item) {
+                    Ok(false) => {}
+                    Ok(true) => break 'capture Ok(handed),
+                    Err(e) => break 'capture Err(e),
+                }
+            }
             match frames.recv_timeout(Duration::from_millis(100)) {
                 Ok(Ok(frame)) => {
                     silent = 0;
                     handed += 1;
-                    match take(frame) {
+                    match take(Captured::Frame(frame)) {
                         Ok(false) => {}
                         Ok(true) => break Ok(handed),
                         Err(e) => break Err(e),

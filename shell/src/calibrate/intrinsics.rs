@@ -55,7 +55,7 @@ impl Board {
     }
 
     /// The inner corners on the board, m (z = 0), row by row as OpenCV finds them.
-    fn points(&self) -> Vector<Point3f> {
+    pub(crate) fn points(&self) -> Vector<Point3f> {
         let (w, h) = self.corners;
         (0..h)
             .flat_map(|j| (0..w).map(move |i| (i, j)))
@@ -93,6 +93,17 @@ pub enum CalibrationError {
     /// The capture failed.
     #[error("{0}")]
     Capture(#[from] CaptureError),
+    /// The extrinsic calibration failed.
+    #[error("{0}")]
+    Extrinsics(#[from] super::extrinsics::ExtrinsicsError),
+    /// An intrinsic calibration that cannot be used.
+    #[error("intrinsics {path}: {why}")]
+    BadIntrinsics {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        why: String,
+    },
     /// A view of another size than the first.
     #[error("{name}: {got:?} pixels, the first view is {expected:?}: one camera's views only")]
     SizeMismatch {
@@ -187,6 +198,93 @@ pub struct Intrinsics {
     pub flags: i32,
     /// Corners found in each third of the image (rows, then columns: top-left first).
     pub coverage: [[u32; 3]; 3],
+}
+
+/// A camera's model: what the other calibrations and the vision need of an
+/// intrinsic calibration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Lens {
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+    /// Focal length along x, pixels.
+    pub fx: f64,
+    /// Focal length along y, pixels.
+    pub fy: f64,
+    /// Principal point, pixels.
+    pub cx: f64,
+    /// Principal point, pixels.
+    pub cy: f64,
+    /// `[k1, k2, p1, p2, k3]`.
+    pub distortion: [f64; 5],
+}
+
+impl Lens {
+    /// Reads an intrinsic calibration (OpenCV FileStorage: `camera_matrix`,
+    /// `distortion_coefficients`, `image_width`, `image_height`).
+    pub fn read_yaml(path: &Path) -> Result<Lens, CalibrationError> {
+        let bad = |why: String| CalibrationError::BadIntrinsics {
+            path: path.to_path_buf(),
+            why,
+        };
+        if !path.is_file() {
+            return Err(bad("no such file".into()));
+        }
+        let fs = core::FileStorage::new(path, core::FileStorage_Mode::READ as i32, "")
+            .map_err(|e| bad(e.to_string()))?;
+        if !fs.is_opened()? {
+            return Err(bad("not OpenCV FileStorage".into()));
+        }
+        let mat = |key: &str, n: usize| -> Result<Vec<f64>, CalibrationError> {
+            let node = fs.get(key)?;
+            if node.empty()? {
+                return Err(bad(format!("no {key}")));
+            }
+            let m = node.mat()?;
+            let values = m
+                .data_typed::<f64>()
+                .map(<[f64]>::to_vec)
+                .unwrap_or_default();
+            if values.len() != n || values.iter().any(|v| !v.is_finite()) {
+                return Err(bad(format!("{key} is not {n} finite numbers")));
+            }
+            Ok(values)
+        };
+        let k = mat("camera_matrix", 9)?;
+        let d = mat("distortion_coefficients", 5)?;
+        let side = |key: &str| -> Result<u32, CalibrationError> {
+            let v = fs.get(key)?.to_i32()?;
+            u32::try_from(v)
+                .ok()
+                .filter(|&v| v > 0)
+                .ok_or_else(|| bad(format!("{key} {v}")))
+        };
+        let lens = Lens {
+            width: side("image_width")?,
+            height: side("image_height")?,
+            fx: k[0],
+            fy: k[4],
+            cx: k[2],
+            cy: k[5],
+            distortion: [d[0], d[1], d[2], d[3], d[4]],
+        };
+        if !(lens.fx > 0.0 && lens.fy > 0.0) {
+            return Err(bad(format!("focal lengths {} and {}", lens.fx, lens.fy)));
+        }
+        Ok(lens)
+    }
+
+    /// The camera matrix and distortion, as OpenCV takes them.
+    pub fn mats(&self) -> Result<(Mat, Mat), opencv::Error> {
+        let camera = Mat::from_slice_2d(&[
+            [self.fx, 0.0, self.cx],
+            [0.0, self.fy, self.cy],
+            [0.0, 0.0, 1.0],
+        ])?;
+        let distortion = Mat::from_slice(&self.distortion)?.try_clone()?;
+        Ok((camera, distortion))
+    }
 }
 
 /// Which frames of a source become views.
@@ -473,7 +571,75 @@ pub fn find_board(
         Size::new(-1, -1),
         criteria,
     )?;
-    Ok(Some(corners))
+    Ok(Some(in_board_order(grey, board, corners)?))
+}
+
+/// The corners in the board's own order, so that its pose comes out in the board's
+/// own frame: OpenCV may start at any corner of the pattern and run either way. The
+/// board's frame has its origin at the inner corner whose outer diagonal square is
+/// dark, x along its side of `w` inner corners, y along the other, and z out of the
+/// printed face (seen from the front, x to the right and y up). Without the dark
+/// square to tell the ends apart (both sides' square counts even or both odd), the
+/// origin is whichever end OpenCV gave.
+fn in_board_order(
+    grey: &Mat,
+    board: &Board,
+    corners: Vector<Point2f>,
+) -> Result<Vector<Point2f>, CalibrationError> {
+    let (w, h) = (board.corners.0 as usize, board.corners.1 as usize);
+    if corners.len() != w * h {
+        return Ok(corners);
+    }
+    let mut p: Vec<(f64, f64)> = corners
+        .iter()
+        .map(|c| (f64::from(c.x), f64::from(c.y)))
+        .collect();
+    // Seen from the front, x then y turn counter-clockwise on the screen (whose
+    // rows run down): reverse the rows' order if they turn the other way.
+    let (a, b) = (
+        (p[1].0 - p[0].0, p[1].1 - p[0].1),
+        (p[w].0 - p[0].0, p[w].1 - p[0].1),
+    );
+    if a.0 * b.1 - a.1 * b.0 > 0.0 {
+        p = (0..h)
+            .rev()
+            .flat_map(|j| p[j * w..(j + 1) * w].to_vec())
+            .collect();
+    }
+    if (w + h) % 2 == 1 {
+        // The centre of the outer square diagonal to corner `c`, away from its
+        // neighbours `a` (along the row) and `b` (along the column).
+        let outside = |c: (f64, f64), a: (f64, f64), b: (f64, f64)| {
+            (
+                c.0 - 0.5 * (a.0 - c.0) - 0.5 * (b.0 - c.0),
+                c.1 - 0.5 * (a.1 - c.1) - 0.5 * (b.1 - c.1),
+            )
+        };
+        let last = w * h - 1;
+        let first = outside(p[0], p[1], p[w]);
+        let other = outside(p[last], p[last - 1], p[last - w]);
+        let level = |(x, y): (f64, f64)| -> Result<Option<f64>, CalibrationError> {
+            let (u, v) = (x.round() as i32, y.round() as i32);
+            if u < 1 || v < 1 || u + 1 >= grey.cols() || v + 1 >= grey.rows() {
+                return Ok(None);
+            }
+            let mut sum = 0.0;
+            for dv in -1..=1 {
+                for du in -1..=1 {
+                    sum += f64::from(*grey.at_2d::<u8>(v + dv, u + du)?);
+                }
+            }
+            Ok(Some(sum / 9.0))
+        };
+        if let (Some(a), Some(b)) = (level(first)?, level(other)?)
+            && a > b
+        {
+            p.reverse();
+        }
+    }
+    Ok(p.into_iter()
+        .map(|(x, y)| Point2f::new(x as f32, y as f32))
+        .collect())
 }
 
 /// Fits the camera to `views` of `board` in images of `size`, out of `total` views
@@ -628,6 +794,19 @@ impl Intrinsics {
             "cy": self.cy,
             "distortion": self.distortion,
         })
+    }
+
+    /// The model alone.
+    pub fn lens(&self) -> Lens {
+        Lens {
+            width: self.width,
+            height: self.height,
+            fx: self.fx,
+            fy: self.fy,
+            cx: self.cx,
+            cy: self.cy,
+            distortion: self.distortion,
+        }
     }
 
     /// Writes OpenCV FileStorage YAML with the keys of OpenCV's calibration sample.
