@@ -95,6 +95,34 @@ enum CalibrateAction {
     /// The camera's place on the body, from frames of a motion-capture-tracked
     /// chessboard while the robot wiggles (RANSAC, and OpenCV's hand-eye).
     Extrinsics(ExtrinsicsArgs),
+    /// How late the camera's frame stamps are, from the robot swaying in front of
+    /// a still scene: the image's motion against the feet's.
+    Latency(LatencyArgs),
+}
+
+/// What `untether calibrate latency` was asked.
+#[cfg(feature = "opencv")]
+#[derive(clap::Args)]
+struct LatencyArgs {
+    /// Start `untether-hil --lockstep` on this scenario (a `[camera]` facing
+    /// something with corners to track) and capture there, the robot swaying.
+    #[arg(long, value_name = "FILE")]
+    scenario: PathBuf,
+    /// The HIL's seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// How long the capture runs, s.
+    #[arg(long = "for", value_name = "SECONDS", default_value_t = 12.0)]
+    limit: f64,
+    /// Draw the two signals and the correlation against the lag as a PNG.
+    #[arg(long, value_name = "PNG")]
+    plot: Option<PathBuf>,
+    /// Where to write the result (OpenCV FileStorage YAML).
+    #[arg(short = 'o', long, value_name = "FILE", default_value = "latency.yml")]
+    out: PathBuf,
+    /// Print exactly one JSON object.
+    #[arg(long)]
+    json: bool,
 }
 
 /// What `untether calibrate extrinsics` was asked.
@@ -318,6 +346,10 @@ fn main() -> ExitCode {
         Command::Calibrate {
             action: CalibrateAction::Extrinsics(args),
         } => calibrate_extrinsics(&args),
+        #[cfg(feature = "opencv")]
+        Command::Calibrate {
+            action: CalibrateAction::Latency(args),
+        } => calibrate_latency(&args),
         Command::Ctl {
             to,
             action,
@@ -600,6 +632,52 @@ fn calibrate_extrinsics(args: &ExtrinsicsArgs) -> Result<ExitCode> {
     } else {
         print!("{}", found.report());
         println!("written: {} (OpenCV FileStorage)", args.out.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(feature = "opencv")]
+fn calibrate_latency(args: &LatencyArgs) -> Result<ExitCode> {
+    use untether_shell::calibrate::capture::HilCapture;
+    use untether_shell::calibrate::latency::{self, Collector};
+    use untether_shell::plan::MAX_SECONDS;
+    if !(args.limit.is_finite() && args.limit >= 3.0 && args.limit <= MAX_SECONDS) {
+        bail!(
+            "--for {}: seconds, at least 3 and at most {MAX_SECONDS}",
+            args.limit
+        );
+    }
+    if args.plot.is_some() && !untether_shell::odometry::PLOTTING {
+        bail!("--plot: this build draws no plots (the `plot` feature)");
+    }
+    let mut collector = Collector::new();
+    let capture = HilCapture {
+        hil: &untether_shell::lockstep::hil_beside_this_program(),
+        scenario: &args.scenario,
+        seed: args.seed,
+        plan: &["stand,for=1".to_string(), "sway".to_string()],
+        limit_s: args.limit,
+        record: None,
+    };
+    latency::collect_on_hil(&capture, &mut collector)?;
+    let fit = latency::fit_lag(&collector.frames, &collector.states)?;
+    latency::write_yaml(&args.out, &fit, collector.frames.len(), collector.stamp())?;
+    #[cfg(feature = "plot")]
+    if let Some(plot) = &args.plot {
+        latency::plot(plot, &collector, &fit)?;
+    }
+    if args.json {
+        println!("{}", latency::json(&fit, &collector));
+    } else {
+        println!(
+            "stamp lag {:.2} ms ({} stamps; correlation {:.4}) from {} frames ({} duplicates skipped)\nwritten: {}",
+            fit.stamp_lag_ms,
+            collector.stamp(),
+            fit.confidence,
+            collector.frames.len(),
+            collector.duplicates(),
+            args.out.display()
+        );
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -413,7 +413,7 @@ pub const PLOTTING: bool = cfg!(feature = "plot");
 /// The font the plot's text is drawn in: DejaVu Sans (its licence beside it in
 /// shell/assets/), embedded so that a plot needs no system fonts.
 #[cfg(feature = "plot")]
-const FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+pub(crate) const FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 
 /// Without the `plot` feature there is nothing to draw with.
 #[cfg(not(feature = "plot"))]

@@ -276,3 +276,63 @@ fn a_missing_or_silent_camera_and_a_scenario_without_one_are_named() {
     let e = calibrate(&["--camera", "/no/such/camera"], &out).unwrap_err();
     assert!(e.contains("no such folder or file"), "{e}");
 }
+
+/// Runs `untether calibrate latency` on the latency scenario with `camera` keys
+/// added to its `[camera]`; its JSON.
+fn latency(camera: &str, seed: u64) -> serde_json::Value {
+    let text = std::fs::read_to_string(scenario("latency.toml")).unwrap();
+    let file = temp(&format!("latency-{seed}.toml"));
+    std::fs::write(
+        &file,
+        text.replace("[camera]\n", &format!("[camera]\n{camera}")),
+    )
+    .unwrap();
+    let out = temp(&format!("latency-{seed}.yml"));
+    let output = Command::new(binary("untether"))
+        .args(["calibrate", "latency", "--json", "--scenario"])
+        .arg(&file)
+        .args(["--seed", &seed.to_string(), "-o"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let _ = std::fs::remove_file(&file);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let fs = FileStorage::new(&out, FileStorage_Mode::READ as i32, "").unwrap();
+    let written = fs.get("stamp_lag_ms").unwrap().real().unwrap();
+    let _ = std::fs::remove_file(&out);
+    let found: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    assert!((written - found["stamp_lag_ms"].as_f64().unwrap()).abs() < 1e-9);
+    found
+}
+
+/// The thesis's two cameras: a USB camera at 15 fps stamped on arrival 60 ms after
+/// the exposure, and a Firewire camera at 30 fps whose own stamps lead the robot's
+/// clock by 30 ms. The lag is found between frames, with its sign and its kind of
+/// stamp. The bound is 5 ms, not the 3 ms the figure aims at: the joints' backlash
+/// lets the body lag the encoders the feet are computed from by 0.4–3.4 ms (see
+/// the README's figures), which the measurement cannot tell from the camera's lag.
+#[test]
+fn the_stamps_lag_is_found_for_an_arrival_and_a_device_stamped_camera() {
+    let usb = latency("", 1);
+    let firewire = latency(
+        "fps = 30.0\nstamp = \"device\"\ndevice_offset_ms = -30.0\nlatency_ms = 40.0\n",
+        1,
+    );
+    for (found, truth, stamp) in [(&usb, 60.0, "arrival"), (&firewire, -30.0, "device")] {
+        let lag = found["stamp_lag_ms"].as_f64().unwrap();
+        assert!(
+            (lag - truth).abs() <= 5.0,
+            "{lag} ms against {truth}: {found}"
+        );
+        assert_eq!(found["stamp"], stamp);
+        assert!(found["confidence"].as_f64().unwrap() > 0.99, "{found}");
+    }
+    assert!(
+        firewire["frames"].as_u64() > usb["frames"].as_u64(),
+        "30 fps against 15"
+    );
+}

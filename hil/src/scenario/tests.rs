@@ -184,6 +184,7 @@ mod shipped {
                 "camera",
                 "extrinsics",
                 "flat",
+                "latency",
                 "low-friction",
                 "patches"
             ]
