@@ -168,20 +168,8 @@ pub struct View {
 /// What a calibration found.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Intrinsics {
-    /// Image size, pixels.
-    pub width: u32,
-    /// Image height, pixels.
-    pub height: u32,
-    /// Focal length along x, pixels.
-    pub fx: f64,
-    /// Focal length along y, pixels.
-    pub fy: f64,
-    /// Principal point, pixels.
-    pub cx: f64,
-    /// Principal point, pixels.
-    pub cy: f64,
-    /// `[k1, k2, p1, p2, k3]`.
-    pub distortion: [f64; 5],
+    /// The camera's model.
+    pub lens: Lens,
     /// RMS reprojection error over the views used, pixels.
     pub rms_px: f64,
     /// Each view used and its RMS reprojection error, pixels.
@@ -701,13 +689,15 @@ fn calibrate(
                     }
                 }
                 return Ok(Intrinsics {
-                    width: size.width as u32,
-                    height: size.height as u32,
-                    fx: k[0],
-                    fy: k[4],
-                    cx: k[2],
-                    cy: k[5],
-                    distortion: *d,
+                    lens: Lens {
+                        width: size.width as u32,
+                        height: size.height as u32,
+                        fx: k[0],
+                        fy: k[4],
+                        cx: k[2],
+                        cy: k[5],
+                        distortion: *d,
+                    },
                     rms_px: fit.rms,
                     per_view: used
                         .iter()
@@ -788,25 +778,12 @@ impl Intrinsics {
             "rejected": self.rejected,
             "without_board": self.without_board,
             "rms_px": self.rms_px,
-            "fx": self.fx,
-            "fy": self.fy,
-            "cx": self.cx,
-            "cy": self.cy,
-            "distortion": self.distortion,
+            "fx": self.lens.fx,
+            "fy": self.lens.fy,
+            "cx": self.lens.cx,
+            "cy": self.lens.cy,
+            "distortion": self.lens.distortion,
         })
-    }
-
-    /// The model alone.
-    pub fn lens(&self) -> Lens {
-        Lens {
-            width: self.width,
-            height: self.height,
-            fx: self.fx,
-            fy: self.fy,
-            cx: self.cx,
-            cy: self.cy,
-            distortion: self.distortion,
-        }
     }
 
     /// Writes OpenCV FileStorage YAML with the keys of OpenCV's calibration sample.
@@ -820,16 +797,16 @@ impl Intrinsics {
             return Err(fail("cannot be created".into()));
         }
         let camera = Mat::from_slice_2d(&[
-            [self.fx, 0.0, self.cx],
-            [0.0, self.fy, self.cy],
+            [self.lens.fx, 0.0, self.lens.cx],
+            [0.0, self.lens.fy, self.lens.cy],
             [0.0, 0.0, 1.0],
         ])?;
-        let distortion = Mat::from_slice(&self.distortion)?.t()?.to_mat()?;
+        let distortion = Mat::from_slice(&self.lens.distortion)?.t()?.to_mat()?;
         let errors: Vec<f64> = self.per_view.iter().map(|(_, e)| *e).collect();
         let errors = Mat::from_slice(&errors)?.t()?.to_mat()?;
         fs.write_i32("nframes", self.per_view.len() as i32)?;
-        fs.write_i32("image_width", self.width as i32)?;
-        fs.write_i32("image_height", self.height as i32)?;
+        fs.write_i32("image_width", self.lens.width as i32)?;
+        fs.write_i32("image_height", self.lens.height as i32)?;
         fs.write_i32("board_width", self.board.corners.0 as i32)?;
         fs.write_i32("board_height", self.board.corners.1 as i32)?;
         fs.write_f64("square_size", self.board.square)?;
@@ -850,13 +827,13 @@ impl Intrinsics {
                 .collect::<Vec<_>>()
                 .join(", ")
         };
-        let (fx, fy, cx, cy) = (self.fx, self.fy, self.cx, self.cy);
+        let (fx, fy, cx, cy) = (self.lens.fx, self.lens.fy, self.lens.cx, self.lens.cy);
         let text = format!(
             "image_width: {}\nimage_height: {}\ncamera_name: {name}\ncamera_matrix:\n  rows: 3\n  cols: 3\n  data: [{}]\ndistortion_model: plumb_bob\ndistortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [{}]\nrectification_matrix:\n  rows: 3\n  cols: 3\n  data: [1, 0, 0, 0, 1, 0, 0, 0, 1]\nprojection_matrix:\n  rows: 3\n  cols: 4\n  data: [{}]\n",
-            self.width,
-            self.height,
+            self.lens.width,
+            self.lens.height,
             row(&[fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0]),
-            row(&self.distortion),
+            row(&self.lens.distortion),
             row(&[fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0]),
         );
         std::fs::write(path, text).map_err(|e| CalibrationError::Write {
@@ -872,15 +849,15 @@ impl Intrinsics {
             "intrinsics from {} of {} views: fx {:.2} fy {:.2} cx {:.2} cy {:.2} px; k1 {:.5} k2 {:.5} p1 {:.5} p2 {:.5} k3 {:.5}; RMS reprojection error {:.3} px\n",
             self.per_view.len(),
             self.views,
-            self.fx,
-            self.fy,
-            self.cx,
-            self.cy,
-            self.distortion[0],
-            self.distortion[1],
-            self.distortion[2],
-            self.distortion[3],
-            self.distortion[4],
+            self.lens.fx,
+            self.lens.fy,
+            self.lens.cx,
+            self.lens.cy,
+            self.lens.distortion[0],
+            self.lens.distortion[1],
+            self.lens.distortion[2],
+            self.lens.distortion[3],
+            self.lens.distortion[4],
             self.rms_px
         );
         for name in &self.rejected {
