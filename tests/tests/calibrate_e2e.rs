@@ -312,9 +312,10 @@ fn latency(camera: &str, seed: u64) -> serde_json::Value {
 /// The thesis's two cameras: a USB camera at 15 fps stamped on arrival 60 ms after
 /// the exposure, and a Firewire camera at 30 fps whose own stamps lead the robot's
 /// clock by 30 ms. The lag is found between frames, with its sign and its kind of
-/// stamp. The bound is 5 ms, not the 3 ms the figure aims at: the joints' backlash
-/// lets the body lag the encoders the feet are computed from by 0.4–3.4 ms (see
-/// the README's figures), which the measurement cannot tell from the camera's lag.
+/// stamp. The bound is 5 ms, not the 3 ms the figure aims at: the joints' backlash,
+/// drawn apart joint by joint, lets the body trail the encoders the feet are
+/// computed from by 0.4–3.4 ms (the README's figures), which the measurement
+/// cannot tell from the camera's lag.
 #[test]
 fn the_stamps_lag_is_found_for_an_arrival_and_a_device_stamped_camera() {
     let usb = latency("", 1);
