@@ -273,6 +273,32 @@ fn a_missing_or_silent_camera_and_a_scenario_without_one_are_named() {
     let e = calibrate(&["--camera", &format!("tcp:{at}")], &out).unwrap_err();
     assert!(e.contains("no frame for a long time"), "{e}");
     drop(held.join());
+    // A camera that sends one frame over and over.
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let at = listener.local_addr().unwrap();
+    let sender = std::thread::spawn(move || {
+        use std::io::Write;
+        use untether_core::camera::{FrameHeader, PixelFormat};
+        let (mut socket, _) = listener.accept().unwrap();
+        let header = FrameHeader {
+            format: PixelFormat::Grey8,
+            width: 64,
+            height: 48,
+            sequence: 7,
+            device_stamp_us: None,
+        };
+        for _ in 0..100 {
+            let sent = socket
+                .write_all(&header.encode())
+                .and_then(|()| socket.write_all(&[128u8; 64 * 48]));
+            if sent.is_err() {
+                break;
+            }
+        }
+    });
+    let e = calibrate(&["--camera", &format!("tcp:{at}")], &out).unwrap_err();
+    assert!(e.contains("frozen: frame 7 came 45 times in a row"), "{e}");
+    drop(sender.join());
     let e = calibrate(&["--camera", "/no/such/camera"], &out).unwrap_err();
     assert!(e.contains("no such folder or file"), "{e}");
 }

@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc;
 use std::time::Duration;
 
-use crate::camera::{CameraError, Frame, FrameSource, StreamCamera};
+use crate::camera::{CameraError, Frame, FrameSource, FreezeWatch, StreamCamera};
 use crate::config::Config;
 use untether_core::protocol::{Message, MocapFrame, State};
 
@@ -203,12 +203,18 @@ pub fn on_hil_with_states(
     std::thread::scope(|scope| {
         let reader_stop = Arc::clone(&stop);
         let source = camera.describe();
+        let source_name = source.clone();
         scope.spawn(move || {
             // Frames in lock-step carry their arrival mark; nothing else is stamped.
             let clock = || 0;
+            let mut freeze = FreezeWatch::default();
             while !reader_stop.load(Ordering::Relaxed) {
                 match camera.next_frame(&clock, Duration::from_millis(50)) {
                     Ok(Some(frame)) => {
+                        if let Err(e) = freeze.watch(&frame, &source_name) {
+                            let _ = send.send(Err(e));
+                            return;
+                        }
                         if send.send(Ok(frame)).is_err() {
                             return;
                         }

@@ -12,7 +12,7 @@ use opencv::{calib3d, imgproc};
 use untether_core::camera::PixelFormat;
 
 use super::capture::{self, CaptureError, FRAME_WAIT, HilCapture, Progress};
-use crate::camera::{CameraError, Frame, FrameSource};
+use crate::camera::{CameraError, Frame, FrameSource, FreezeWatch};
 
 /// A chessboard: its inner corners along its two sides, and its squares' side.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -494,9 +494,14 @@ impl Views {
 pub fn collect(source: &mut dyn FrameSource, views: &mut Views) -> Result<(), CalibrationError> {
     let clock = || 0;
     let mut progress = Progress::new("views", views.wanted());
+    let mut freeze = FreezeWatch::default();
     while !views.enough() {
         match source.next_frame(&clock, FRAME_WAIT) {
             Ok(Some(frame)) => {
+                if let Err(e) = freeze.watch(&frame, &source.describe()) {
+                    progress.finish();
+                    return Err(e.into());
+                }
                 views.offer(&frame)?;
                 progress.show(views.kept(), &views.note());
             }

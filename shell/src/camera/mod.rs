@@ -109,6 +109,44 @@ impl From<CameraError> for io::Error {
     }
 }
 
+/// Consecutive frames with one counter and the same pixels after which a camera is
+/// frozen (3 s at 15 fps).
+pub const FROZEN_FRAMES: u32 = 45;
+
+/// Notices a frozen camera: one that hands over the same frame again and again.
+#[derive(Clone, Debug, Default)]
+pub struct FreezeWatch {
+    last: Option<(u32, u64)>,
+    repeats: u32,
+}
+
+impl FreezeWatch {
+    /// Watches `frame`; an error once the same frame came [`FROZEN_FRAMES`] times
+    /// in a row.
+    pub fn watch(&mut self, frame: &Frame, source: &str) -> Result<(), CameraError> {
+        use std::hash::{Hash, Hasher};
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        frame.pixels.hash(&mut h);
+        let this = (frame.sequence, h.finish());
+        if self.last == Some(this) {
+            self.repeats += 1;
+        } else {
+            self.repeats = 1;
+            self.last = Some(this);
+        }
+        if self.repeats >= FROZEN_FRAMES {
+            return Err(CameraError::Unusable {
+                source_name: source.to_string(),
+                why: format!(
+                    "frozen: frame {} came {} times in a row",
+                    frame.sequence, self.repeats
+                ),
+            });
+        }
+        Ok(())
+    }
+}
+
 /// What every camera source does: hand over its next frame.
 pub trait FrameSource: Send {
     /// The next frame, waiting up to `wait` for it; `Ok(None)` if none came in time,
@@ -225,6 +263,34 @@ mod tests {
             SourceSpec::parse("v4l2:x")
                 .unwrap_err()
                 .contains("device number")
+        );
+    }
+
+    #[test]
+    fn a_camera_repeating_one_frame_is_frozen_and_stale_duplicates_are_not() {
+        let frame = |sequence: u32, v: u8| Frame {
+            sequence,
+            width: 1,
+            height: 1,
+            format: PixelFormat::Grey8,
+            pixels: vec![v],
+            arrival_us: 0,
+            device_stamp_us: None,
+            file: None,
+        };
+        let mut watch = FreezeWatch::default();
+        for i in 0..100 {
+            // A stale duplicate now and then, between fresh frames.
+            watch.watch(&frame(i, 1), "cam").unwrap();
+            watch.watch(&frame(i.saturating_sub(3), 1), "cam").unwrap();
+        }
+        for _ in 1..FROZEN_FRAMES {
+            watch.watch(&frame(500, 9), "cam").unwrap();
+        }
+        let e = watch.watch(&frame(500, 9), "cam").unwrap_err().to_string();
+        assert!(
+            e.contains("camera cam: frozen: frame 500 came 45 times"),
+            "{e}"
         );
     }
 
