@@ -329,28 +329,25 @@ pub fn board_in_camera(
     let (camera, distortion) = lens.mats()?;
     let (mut rvec, mut tvec) = (Mat::default(), Mat::default());
     let object = board.points();
-    if !calib3d::solve_pnp(
-        &object,
-        &corners,
-        &camera,
-        &distortion,
-        &mut rvec,
-        &mut tvec,
-        false,
-        calib3d::SOLVEPNP_IPPE,
-    )? {
-        return Ok(None);
+    // IPPE's planar solution, then refined from it.
+    for (refine, method) in [
+        (false, calib3d::SOLVEPNP_IPPE),
+        (true, calib3d::SOLVEPNP_ITERATIVE),
+    ] {
+        let solved = calib3d::solve_pnp(
+            &object,
+            &corners,
+            &camera,
+            &distortion,
+            &mut rvec,
+            &mut tvec,
+            refine,
+            method,
+        )?;
+        if !solved {
+            return Ok(None);
+        }
     }
-    calib3d::solve_pnp(
-        &object,
-        &corners,
-        &camera,
-        &distortion,
-        &mut rvec,
-        &mut tvec,
-        true,
-        calib3d::SOLVEPNP_ITERATIVE,
-    )?;
     let r = na::Vector3::new(
         *rvec.at::<f64>(0)?,
         *rvec.at::<f64>(1)?,
