@@ -14,6 +14,9 @@
 //! mean translation and their quaternion average (the principal eigenvector of
 //! Σ q qᵀ, Markley et al. 2007). OpenCV's `calibrateHandEye` on the inlier frames,
 //! which uses only the body's and the board-in-camera motions, is the cross-check.
+//!
+//! One file with its tests (over 600 lines): pairing, RANSAC and hand-eye are the
+//! steps of one calibration, each used only by the next.
 
 use nalgebra as na;
 use opencv::calib3d;

@@ -5,6 +5,7 @@
 //! frames' stamps are ([`latency`]). The board's build has none of
 //! it: its vision is plain Rust.
 
+pub mod board;
 pub mod capture;
 pub mod extrinsics;
 pub mod intrinsics;
