@@ -285,6 +285,10 @@ pub fn walk(
     })
 }
 
+/// How long a started program may take to print its start line (the board's build
+/// under qemu included) before the test gives up on it.
+pub const START_WAIT: std::time::Duration = std::time::Duration::from_secs(60);
+
 /// A child process that is killed when dropped, so a failing test leaves nothing
 /// running.
 pub struct Process {
@@ -330,18 +334,28 @@ impl Process {
             .unwrap_or_else(|e| panic!("cannot start {command:?}: {e}"));
         let stdout = child.stdout.take().expect("piped");
         let mut reader = std::io::BufReader::new(stdout);
-        let mut first_line = String::new();
-        reader
-            .read_line(&mut first_line)
-            .expect("reads the start line");
-        // Keep reading the rest so the child never blocks on a full pipe.
         let rest = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
         let lines = rest.clone();
+        let (first, started) = std::sync::mpsc::channel();
+        // Keep reading after the start line so the child never blocks on a full pipe.
         std::thread::spawn(move || {
+            let mut first_line = String::new();
+            let read = reader.read_line(&mut first_line).map(|_| first_line);
+            if first.send(read).is_err() {
+                return;
+            }
             for line in reader.lines().map_while(Result::ok) {
                 lines.lock().expect("not poisoned").push(line);
             }
         });
+        let first_line = match started.recv_timeout(START_WAIT) {
+            Ok(read) => read.expect("reads the start line"),
+            Err(_) => {
+                let _ = child.kill();
+                let _ = child.wait();
+                panic!("{command:?} printed no start line within {START_WAIT:?}");
+            }
+        };
         Process {
             child,
             first_line,

@@ -16,7 +16,8 @@ pub enum Onboard {
     Host,
     /// The board's i586 build at this path, under the emulator
     /// `UNTETHER_BOARD_RUNNER` names with its arguments (`cargo xtask board-trial`
-    /// sets both: `qemu-i386 -cpu pentium2 -L /usr/i686-linux-gnu`).
+    /// sets both: `qemu-i386 -cpu pentium2 -L /usr/i686-linux-gnu -E
+    /// LD_LIBRARY_PATH=/usr/i686-linux-gnu/lib`).
     Board(PathBuf),
 }
 

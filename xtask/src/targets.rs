@@ -11,9 +11,18 @@ use crate::{gate, report};
 
 /// How the board's build runs here: a Pentium II (the closest qemu has to the GX1
 /// that runs no i686-only instruction of ours: the gate checks), Debian's i386
-/// libraries.
-pub(crate) const QEMU_I386: [&str; 5] =
-    ["qemu-i386", "-cpu", "pentium2", "-L", "/usr/i686-linux-gnu"];
+/// cross libraries, and only those: the cross loader also searches `/lib32`, where
+/// `libc6-i386` (pulled in by libclang) puts a libc of another build, and a loader
+/// and libc of different builds hang in the first `pthread_create`.
+pub(crate) const QEMU_I386: [&str; 7] = [
+    "qemu-i386",
+    "-cpu",
+    "pentium2",
+    "-L",
+    "/usr/i686-linux-gnu",
+    "-E",
+    "LD_LIBRARY_PATH=/usr/i686-linux-gnu/lib",
+];
 
 /// The tolerance of the cross-target comparison (the foundation issue's 1e-5).
 pub(crate) const RELATIVE_TOLERANCE: f64 = 1e-5;
