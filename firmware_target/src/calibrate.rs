@@ -13,6 +13,7 @@ pub(crate) fn run(action: &CalibrateAction) -> Result<ExitCode> {
         CalibrateAction::Intrinsics(args) => calibrate_intrinsics(args),
         CalibrateAction::Extrinsics(args) => calibrate_extrinsics(args),
         CalibrateAction::Latency(args) => calibrate_latency(args),
+        CalibrateAction::Compensation(args) => compensation(args),
     }
 }
 
@@ -26,6 +27,45 @@ pub(crate) enum CalibrateAction {
     /// How late the camera's frame stamps are, from the robot swaying in front of
     /// a still scene: the image's motion against the feet's.
     Latency(LatencyArgs),
+    /// The three calibrations at work: how still a point on the floor stays when
+    /// each frame is paired with its exposure's pose, against its arrival's.
+    Compensation(CompensationArgs),
+}
+
+/// What `untether calibrate compensation` was asked.
+#[derive(clap::Args)]
+pub(crate) struct CompensationArgs {
+    /// Start `untether-hil --lockstep` on this scenario (a `[camera]` and a
+    /// `[chessboard]` lying on the floor ahead) and walk towards the board.
+    #[arg(long, value_name = "FILE")]
+    scenario: PathBuf,
+    /// The HIL's seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// The camera's intrinsic calibration (`untether calibrate intrinsics`).
+    #[arg(long, value_name = "FILE")]
+    intrinsics: PathBuf,
+    /// Its extrinsic calibration (`untether calibrate extrinsics`).
+    #[arg(long, value_name = "FILE")]
+    extrinsics: PathBuf,
+    /// Its latency calibration (`untether calibrate latency`).
+    #[arg(long, value_name = "FILE")]
+    latency: PathBuf,
+    /// Inner corners of the board, WIDTHxHEIGHT.
+    #[arg(long, default_value = "9x6")]
+    board: String,
+    /// A square's side, m.
+    #[arg(long, default_value_t = 0.04)]
+    square: f64,
+    /// The floor's height in the world, m.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    ground_z: f64,
+    /// Crawl steps towards the board.
+    #[arg(long, default_value_t = 6)]
+    steps: u32,
+    /// Print exactly one JSON object.
+    #[arg(long)]
+    json: bool,
 }
 
 /// What `untether calibrate latency` was asked.
@@ -193,6 +233,8 @@ fn calibrate_intrinsics(args: &IntrinsicsArgs) -> Result<ExitCode> {
             plan: &["stand".to_string()],
             limit_s: args.limit,
             record: None,
+            hil_record: None,
+            poses: Default::default(),
         };
         intrinsics::collect_on_hil(&capture, &mut views)?;
         views.calibrate(options)?
@@ -251,6 +293,8 @@ fn calibrate_extrinsics(args: &ExtrinsicsArgs) -> Result<ExitCode> {
         plan: &["stand,for=1".to_string(), "wiggle".to_string()],
         limit_s: args.limit,
         record: None,
+        hil_record: None,
+        poses: Default::default(),
     };
     extrinsics::collect_on_hil(&capture, &mut collector)?;
     let found = extrinsics::calibrate(&collector.samples())?;
@@ -285,6 +329,8 @@ fn calibrate_latency(args: &LatencyArgs) -> Result<ExitCode> {
         plan: &["stand,for=1".to_string(), "sway".to_string()],
         limit_s: args.limit,
         record: None,
+        hil_record: None,
+        poses: Default::default(),
     };
     latency::collect_on_hil(&capture, &mut collector)?;
     let fit = latency::fit_lag(&collector.frames, &collector.states)?;
@@ -299,12 +345,51 @@ fn calibrate_latency(args: &LatencyArgs) -> Result<ExitCode> {
         println!(
             "stamp lag {:.2} ms ({} stamps; correlation {:.4}) from {} frames ({} duplicates skipped)\nwritten: {}",
             fit.stamp_lag_ms,
-            collector.stamp(),
+            collector.stamp().name(),
             fit.confidence,
             collector.frames.len(),
             collector.duplicates(),
             args.out.display()
         );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn compensation(args: &CompensationArgs) -> Result<ExitCode> {
+    use untether_shell::calibrate::compensation::{self, Setup};
+    use untether_shell::calibrate::extrinsics::Mount;
+    use untether_shell::calibrate::intrinsics::{Board, Lens};
+    use untether_shell::calibrate::latency;
+    let board = Board::parse(&args.board, args.square)?;
+    if !(1..=100).contains(&args.steps) {
+        bail!("--steps {}: 1 to 100 crawl steps", args.steps);
+    }
+    if !(args.ground_z.is_finite() && args.ground_z.abs() <= 10.0) {
+        bail!("--ground-z {}: metres, within ±10", args.ground_z);
+    }
+    let plan = [
+        "stand,for=2".to_string(),
+        format!("walk,gait=crawl,steps={}", args.steps),
+        "stand,for=1".to_string(),
+    ];
+    let hil = untether_shell::lockstep::hil_beside_this_program();
+    let found = compensation::measure(&Setup {
+        hil: &hil,
+        scenario: &args.scenario,
+        seed: args.seed,
+        plan: &plan,
+        // The crawl's step takes under 2.5 s; the stands 3 s.
+        limit_s: 3.0 + 2.5 * f64::from(args.steps) + 2.0,
+        lens: Lens::read_yaml(&args.intrinsics)?,
+        mount: Mount::read_yaml(&args.extrinsics)?,
+        lag: latency::read_yaml(&args.latency)?,
+        board,
+        ground_z: args.ground_z,
+    })?;
+    if args.json {
+        println!("{}", found.json());
+    } else {
+        print!("{}", found.report());
     }
     Ok(ExitCode::SUCCESS)
 }

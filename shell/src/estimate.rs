@@ -86,7 +86,7 @@ impl PoseHistory {
             .newest()
     }
 
-    fn push(&self, time: Instant, pose: Isometry3) -> Result<(), HistoryError> {
+    pub(crate) fn push(&self, time: Instant, pose: Isometry3) -> Result<(), HistoryError> {
         self.0
             .lock()
             .unwrap_or_else(PoisonError::into_inner)

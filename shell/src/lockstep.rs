@@ -88,6 +88,36 @@ pub struct LockstepHil {
     pub camera: Option<std::net::SocketAddr>,
 }
 
+/// How long a HIL asked to stop may take to close its recording.
+const FINISH_WAIT: Duration = Duration::from_secs(20);
+
+impl LockstepHil {
+    /// Stops the HIL as Ctrl-C would (SIGTERM), so that it closes its recording,
+    /// and waits for it to exit.
+    pub fn finish(mut self) -> Result<(), WalkError> {
+        let fail = |why: String| WalkError::Io {
+            what: "stopping untether-hil",
+            source: io::Error::other(why),
+        };
+        let signalled = Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status()
+            .map_err(|e| fail(format!("kill: {e}")))?;
+        if !signalled.success() {
+            return Err(fail(format!("kill -TERM: {signalled}")));
+        }
+        let until = std::time::Instant::now() + FINISH_WAIT;
+        while std::time::Instant::now() < until {
+            match self.child.try_wait() {
+                Ok(Some(_)) => return Ok(()),
+                Ok(None) => std::thread::sleep(Duration::from_millis(20)),
+                Err(e) => return Err(fail(e.to_string())),
+            }
+        }
+        Err(fail(format!("it did not exit within {FINISH_WAIT:?}")))
+    }
+}
+
 impl Drop for LockstepHil {
     fn drop(&mut self) {
         let _ = self.child.kill();
@@ -99,12 +129,26 @@ impl LockstepHil {
     /// Starts `hil` on `scenario` with `seed`, on ports of the system's choosing,
     /// and reads where it listens from its start line.
     pub fn start(hil: &Path, scenario: &Path, seed: u64) -> Result<LockstepHil, WalkError> {
-        let mut child = Command::new(hil)
-            .arg("--scenario")
-            .arg(scenario)
+        LockstepHil::start_recording(hil, scenario, seed, None)
+    }
+
+    /// As [`LockstepHil::start`], the HIL recording to `record` if given (its truth
+    /// among it: [`LockstepHil::finish`] closes the file).
+    pub fn start_recording(
+        hil: &Path,
+        scenario: &Path,
+        seed: u64,
+        record: Option<&Path>,
+    ) -> Result<LockstepHil, WalkError> {
+        let mut command = Command::new(hil);
+        command.arg("--scenario").arg(scenario);
+        match record {
+            Some(path) => command.arg("--record").arg(path),
+            None => command.arg("--no-record"),
+        };
+        let mut child = command
             .args([
                 "--lockstep",
-                "--no-record",
                 "--robot-port",
                 "0",
                 "--mocap-port",

@@ -135,7 +135,8 @@ fn bad_inputs_are_named() {
 
 /// The HIL's calibration scenarios, one calibration feeding the next: the robot
 /// stands while the chessboard is waved in front of its default camera (fx = fy =
-/// 550, cx 319.5, cy 239.5, k1 −0.12); then it wiggles in front of the board.
+/// 550, cx 319.5, cy 239.5, k1 −0.12); then it wiggles in front of the board; then
+/// it sways (the latency); then, with all three, it walks to a board on the floor.
 #[test]
 fn the_hils_camera_is_calibrated_to_its_scenarios_optics_and_mount() {
     let out = temp("hil-intrinsics.yml");
@@ -218,7 +219,53 @@ fn the_hils_camera_is_calibrated_to_its_scenarios_optics_and_mount() {
     assert!(
         (z.data_typed::<f64>().unwrap()[2] - mount["position_m"][2].as_f64().unwrap()).abs() < 1e-9
     );
-    for path in [out, placed] {
+
+    // The latency of the same camera (the USB camera: 15 fps, stamped on arrival
+    // 60 ms after the exposure), then the three at work while the robot walks to a
+    // board on the floor with one frame in ten a stale duplicate.
+    let (usb, lag) = latency("", 1);
+    let stamp_lag = usb["stamp_lag_ms"].as_f64().unwrap();
+    assert!((stamp_lag - 60.0).abs() <= 5.0, "{usb}");
+    assert_eq!(usb["stamp"], "arrival");
+    assert!(usb["confidence"].as_f64().unwrap() > 0.99, "{usb}");
+    let output = Command::new(binary("untether"))
+        .args(["calibrate", "compensation", "--json", "--scenario"])
+        .arg(scenario("compensation.toml"))
+        .arg("--intrinsics")
+        .arg(&out)
+        .arg("--extrinsics")
+        .arg(&placed)
+        .arg("--latency")
+        .arg(&lag)
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let found: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    let count = |key: &str| found[key].as_u64().unwrap();
+    assert!(count("stale_true") > 0, "{found}");
+    assert_eq!(count("stale_caught"), count("stale_true"), "{found}");
+    assert_eq!(count("fresh_dropped"), 0, "{found}");
+    let spread = |which: &str| {
+        let s = &found[which];
+        (s["frames"].as_u64().unwrap(), s["rms_m"].as_f64().unwrap())
+    };
+    let (with, without) = (spread("compensated"), spread("uncompensated"));
+    assert!(with.0 >= 30, "the board is seen while walking: {found}");
+    assert!(
+        with.1 <= 0.01 && with.1 * 2.0 < without.1,
+        "a point on the floor holds still with compensation, not without: {found}"
+    );
+    // The pairing's exposure times are as good as the lag it was given.
+    let mean_error = found["exposure_error_ms"]["mean"].as_f64().unwrap();
+    assert!(
+        mean_error <= (stamp_lag - 60.0).abs() + 2.0,
+        "{mean_error} ms with a lag {stamp_lag} ms: {found}"
+    );
+    for path in [out, placed, lag] {
         let _ = std::fs::remove_file(path);
     }
 }
@@ -243,6 +290,40 @@ fn extrinsics_refuse_what_they_cannot_use() {
     assert!(e.contains("--lag-ms 5000"), "{e}");
     let e = run(&["--intrinsics", intrinsics, "--bodies", "2", "2"]);
     assert!(e.contains("two bodies"), "{e}");
+
+    // The compensation's three files: each one read, and named when it is not one.
+    let compensate = |extrinsics: &str, latency: &str| {
+        let output = Command::new(binary("untether"))
+            .args(["calibrate", "compensation", "--scenario"])
+            .arg(scenario("compensation.toml"))
+            .args(["--intrinsics", intrinsics, "--extrinsics", extrinsics])
+            .args(["--latency", latency])
+            .output()
+            .unwrap();
+        assert!(!output.status.success());
+        String::from_utf8_lossy(&output.stderr).into_owned()
+    };
+    let e = compensate(intrinsics, "/no/lag.yml");
+    assert!(
+        e.contains("no camera_in_body_position_m"),
+        "intrinsics are no mount: {e}"
+    );
+    let mount = temp("mount.yml");
+    std::fs::write(
+        &mount,
+        "%YAML:1.0\n---\ncamera_in_body_position_m: !!opencv-matrix\n   rows: 3\n   cols: 1\n   dt: d\n   data: [ 0., 0., 0.14 ]\ncamera_in_body_rpy_rad: !!opencv-matrix\n   rows: 3\n   cols: 1\n   dt: d\n   data: [ 0., 0.45, 0. ]\n",
+    )
+    .unwrap();
+    let mount_path = mount.to_str().unwrap();
+    let e = compensate(mount_path, "/no/lag.yml");
+    assert!(e.contains("latency /no/lag.yml: no such file"), "{e}");
+    let lag = temp("lag.yml");
+    std::fs::write(&lag, "%YAML:1.0\n---\nstamp_lag_ms: 60.\nstamp: sideways\n").unwrap();
+    let e = compensate(mount_path, lag.to_str().unwrap());
+    assert!(e.contains("stamp \"sideways\""), "{e}");
+    for file in [mount, lag] {
+        let _ = std::fs::remove_file(file);
+    }
 }
 
 #[test]
@@ -304,8 +385,8 @@ fn a_missing_or_silent_camera_and_a_scenario_without_one_are_named() {
 }
 
 /// Runs `untether calibrate latency` on the latency scenario with `camera` keys
-/// added to its `[camera]`; its JSON.
-fn latency(camera: &str, seed: u64) -> serde_json::Value {
+/// added to its `[camera]`; its JSON and the file it wrote.
+fn latency(camera: &str, seed: u64) -> (serde_json::Value, PathBuf) {
     let text = std::fs::read_to_string(scenario("latency.toml")).unwrap();
     let file = temp(&format!("latency-{seed}.toml"));
     std::fs::write(
@@ -329,37 +410,29 @@ fn latency(camera: &str, seed: u64) -> serde_json::Value {
     );
     let fs = FileStorage::new(&out, FileStorage_Mode::READ as i32, "").unwrap();
     let written = fs.get("stamp_lag_ms").unwrap().real().unwrap();
-    let _ = std::fs::remove_file(&out);
     let found: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
     assert!((written - found["stamp_lag_ms"].as_f64().unwrap()).abs() < 1e-9);
-    found
+    (found, out)
 }
 
-/// The thesis's two cameras: a USB camera at 15 fps stamped on arrival 60 ms after
-/// the exposure, and a Firewire camera at 30 fps whose own stamps lead the robot's
-/// clock by 30 ms. The lag is found between frames, with its sign and its kind of
-/// stamp. The bound is 5 ms, not the 3 ms the figure aims at: the joints' backlash,
-/// drawn apart joint by joint, lets the body trail the encoders the feet are
-/// computed from by 0.4–3.4 ms (the README's figures), which the measurement
-/// cannot tell from the camera's lag.
+/// The thesis's Firewire camera: 30 fps, its own stamps leading the robot's clock
+/// by 30 ms (the USB camera's lag, stamped on arrival, is found in the chain
+/// above). The lag is found between frames, with its sign and its kind of stamp.
+/// The bound is 5 ms, not the 3 ms the figure aims at: the joints' backlash, drawn
+/// apart joint by joint, lets the body trail the encoders the feet are computed
+/// from by 0.4–3.4 ms (the README's figures), which the measurement cannot tell
+/// from the camera's lag.
 #[test]
-fn the_stamps_lag_is_found_for_an_arrival_and_a_device_stamped_camera() {
-    let usb = latency("", 1);
-    let firewire = latency(
+fn the_stamps_lag_is_found_for_a_device_stamped_camera() {
+    let (found, file) = latency(
         "fps = 30.0\nstamp = \"device\"\ndevice_offset_ms = -30.0\nlatency_ms = 40.0\n",
         1,
     );
-    for (found, truth, stamp) in [(&usb, 60.0, "arrival"), (&firewire, -30.0, "device")] {
-        let lag = found["stamp_lag_ms"].as_f64().unwrap();
-        assert!(
-            (lag - truth).abs() <= 5.0,
-            "{lag} ms against {truth}: {found}"
-        );
-        assert_eq!(found["stamp"], stamp);
-        assert!(found["confidence"].as_f64().unwrap() > 0.99, "{found}");
-    }
-    assert!(
-        firewire["frames"].as_u64() > usb["frames"].as_u64(),
-        "30 fps against 15"
-    );
+    let _ = std::fs::remove_file(file);
+    let lag = found["stamp_lag_ms"].as_f64().unwrap();
+    assert!((lag + 30.0).abs() <= 5.0, "{lag} ms against -30: {found}");
+    assert_eq!(found["stamp"], "device");
+    assert!(found["confidence"].as_f64().unwrap() > 0.99, "{found}");
+    // 12 s at 30 fps, less the settling.
+    assert!(found["frames"].as_u64().unwrap() > 200, "{found}");
 }

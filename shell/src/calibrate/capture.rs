@@ -13,6 +13,7 @@ use std::time::Duration;
 
 use crate::camera::{CameraError, Frame, FrameSource, FreezeWatch, StreamCamera};
 use crate::config::Config;
+use crate::estimate::PoseHistory;
 use untether_core::protocol::{Message, MocapFrame, State};
 
 use crate::link::{LinkCounters, MocapLink, RobotLink, Source, UdpRobotLink};
@@ -65,6 +66,32 @@ pub struct HilCapture<'a> {
     pub limit_s: f64,
     /// Where the run is recorded (states, motion capture), if anywhere.
     pub record: Option<&'a Path>,
+    /// Where the HIL records its own run (its truth among it), if anywhere.
+    pub hil_record: Option<&'a Path>,
+    /// The history the control loop's pose estimates go to (a clone is shared).
+    pub poses: PoseHistory,
+}
+
+impl<'a> HilCapture<'a> {
+    /// `plan` on `scenario` with `seed`, for at most `limit_s`, nothing recorded.
+    pub fn new(
+        hil: &'a Path,
+        scenario: &'a Path,
+        seed: u64,
+        plan: &'a [String],
+        limit_s: f64,
+    ) -> HilCapture<'a> {
+        HilCapture {
+            hil,
+            scenario,
+            seed,
+            plan,
+            limit_s,
+            record: None,
+            hil_record: None,
+            poses: PoseHistory::default(),
+        }
+    }
 }
 
 /// What a capture hands over, each with the onboard clock at its arrival.
@@ -163,7 +190,12 @@ pub fn on_hil_with_states(
     capture: &HilCapture<'_>,
     mut take: impl FnMut(Captured) -> Result<bool, CaptureError>,
 ) -> Result<u64, CaptureError> {
-    let hil = LockstepHil::start(capture.hil, capture.scenario, capture.seed)?;
+    let hil = LockstepHil::start_recording(
+        capture.hil,
+        capture.scenario,
+        capture.seed,
+        capture.hil_record,
+    )?;
     let at = hil
         .camera
         .ok_or_else(|| CaptureError::NoCamera(capture.scenario.display().to_string()))?;
@@ -200,7 +232,7 @@ pub fn on_hil_with_states(
     let (send, frames) = mpsc::sync_channel::<Result<Frame, CameraError>>(QUEUE);
     let (states, stamped) = mpsc::channel::<Captured>();
     let limit = Duration::from_secs_f64(capture.limit_s.max(0.0));
-    std::thread::scope(|scope| {
+    let handed = std::thread::scope(|scope| {
         let reader_stop = Arc::clone(&stop);
         let source = camera.describe();
         let source_name = source.clone();
@@ -245,6 +277,7 @@ pub fn on_hil_with_states(
                 mocap: Some(&mut mocap),
                 recorder: recorder.as_mut(),
                 robot_wait: HIL_WAIT,
+                poses: capture.poses.clone(),
                 ..Io::robot(&mut link)
             };
             let result = runner::run(&config, io, &plan, Some(limit), &loop_stop);
@@ -297,7 +330,11 @@ pub fn on_hil_with_states(
             (Ok(_), Err(e)) => Err(CaptureError::Loop(e)),
             (Ok(n), Ok(())) => Ok(n),
         }
-    })
+    })?;
+    if capture.hil_record.is_some() {
+        hil.finish()?;
+    }
+    Ok(handed)
 }
 
 /// A one-line progress bar on standard error, drawn only on a terminal.

@@ -121,6 +121,18 @@ impl Mount {
         )
     }
 
+    /// Reads the mount an extrinsic calibration wrote (`untether calibrate
+    /// extrinsics -o`): its `camera_in_body_position_m` and `camera_in_body_rpy_rad`.
+    pub fn read_yaml(path: &std::path::Path) -> Result<Mount, CalibrationError> {
+        let file = super::stored::Stored::open(path, "extrinsics")?;
+        let p = file.numbers("camera_in_body_position_m", 3)?;
+        let r = file.numbers("camera_in_body_rpy_rad", 3)?;
+        Ok(Mount {
+            position_m: [p[0], p[1], p[2]],
+            rpy_rad: [r[0], r[1], r[2]],
+        })
+    }
+
     /// As JSON: `{"position_m": [x, y, z], "rpy_rad": [r, p, y]}`.
     pub fn json(&self) -> serde_json::Value {
         serde_json::json!({ "position_m": self.position_m, "rpy_rad": self.rpy_rad })

@@ -15,6 +15,7 @@ use opencv::prelude::*;
 
 pub use super::board::{Board, find_board, grey};
 use super::capture::{self, CaptureError, FRAME_WAIT, HilCapture, Progress};
+use super::stored::Stored;
 use crate::camera::{CameraError, Frame, FrameSource, FreezeWatch};
 
 /// How to fit.
@@ -43,9 +44,11 @@ pub enum CalibrationError {
     /// The extrinsic calibration failed.
     #[error("{0}")]
     Extrinsics(#[from] super::extrinsics::ExtrinsicsError),
-    /// An intrinsic calibration that cannot be used.
-    #[error("intrinsics {path}: {why}")]
-    BadIntrinsics {
+    /// A calibration's file that cannot be used.
+    #[error("{what} {path}: {why}")]
+    BadFile {
+        /// The calibration it holds: `"intrinsics"`, `"extrinsics"`, `"latency"`.
+        what: &'static str,
         /// The file.
         path: PathBuf,
         /// What is wrong.
@@ -159,45 +162,12 @@ impl Lens {
     /// Reads an intrinsic calibration (OpenCV FileStorage: `camera_matrix`,
     /// `distortion_coefficients`, `image_width`, `image_height`).
     pub fn read_yaml(path: &Path) -> Result<Lens, CalibrationError> {
-        let bad = |why: String| CalibrationError::BadIntrinsics {
-            path: path.to_path_buf(),
-            why,
-        };
-        if !path.is_file() {
-            return Err(bad("no such file".into()));
-        }
-        let fs = core::FileStorage::new(path, core::FileStorage_Mode::READ as i32, "")
-            .map_err(|e| bad(e.to_string()))?;
-        if !fs.is_opened()? {
-            return Err(bad("not OpenCV FileStorage".into()));
-        }
-        let mat = |key: &str, n: usize| -> Result<Vec<f64>, CalibrationError> {
-            let node = fs.get(key)?;
-            if node.empty()? {
-                return Err(bad(format!("no {key}")));
-            }
-            let m = node.mat()?;
-            let values = m
-                .data_typed::<f64>()
-                .map(<[f64]>::to_vec)
-                .unwrap_or_default();
-            if values.len() != n || values.iter().any(|v| !v.is_finite()) {
-                return Err(bad(format!("{key} is not {n} finite numbers")));
-            }
-            Ok(values)
-        };
-        let k = mat("camera_matrix", 9)?;
-        let d = mat("distortion_coefficients", 5)?;
-        let side = |key: &str| -> Result<u32, CalibrationError> {
-            let v = fs.get(key)?.to_i32()?;
-            u32::try_from(v)
-                .ok()
-                .filter(|&v| v > 0)
-                .ok_or_else(|| bad(format!("{key} {v}")))
-        };
+        let file = Stored::open(path, "intrinsics")?;
+        let k = file.numbers("camera_matrix", 9)?;
+        let d = file.numbers("distortion_coefficients", 5)?;
         let lens = Lens {
-            width: side("image_width")?,
-            height: side("image_height")?,
+            width: file.positive("image_width")?,
+            height: file.positive("image_height")?,
             fx: k[0],
             fy: k[4],
             cx: k[2],
@@ -205,7 +175,7 @@ impl Lens {
             distortion: [d[0], d[1], d[2], d[3], d[4]],
         };
         if !(lens.fx > 0.0 && lens.fy > 0.0) {
-            return Err(bad(format!("focal lengths {} and {}", lens.fx, lens.fy)));
+            return Err(file.bad(format!("focal lengths {} and {}", lens.fx, lens.fy)));
         }
         Ok(lens)
     }

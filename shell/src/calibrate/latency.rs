@@ -19,7 +19,7 @@ use untether_core::protocol::State;
 
 use super::capture::{Captured, HilCapture, Progress};
 use super::intrinsics::{CalibrationError, grey};
-use crate::camera::Frame;
+use crate::camera::{Frame, StampKind, StampLag};
 
 /// Lags searched, either way, ms.
 pub const SEARCH_MS: f64 = 400.0;
@@ -324,12 +324,12 @@ impl Collector {
         self.start.is_some_and(|s| t >= s + SETTLE_S)
     }
 
-    /// Which stamps the frames carried: `"device"` or `"arrival"`.
-    pub fn stamp(&self) -> &'static str {
+    /// Which stamps the frames carried.
+    pub fn stamp(&self) -> StampKind {
         if self.device == Some(true) {
-            "device"
+            StampKind::Device
         } else {
-            "arrival"
+            StampKind::Arrival
         }
     }
 
@@ -369,7 +369,7 @@ pub fn json(fit: &LagFit, collector: &Collector) -> serde_json::Value {
         "frames": collector.frames.len(),
         "stamp_lag_ms": fit.stamp_lag_ms,
         "confidence": fit.confidence,
-        "stamp": collector.stamp(),
+        "stamp": collector.stamp().name(),
         "duplicates": collector.duplicates(),
     })
 }
@@ -380,7 +380,7 @@ pub fn write_yaml(
     path: &Path,
     fit: &LagFit,
     frames: usize,
-    stamp: &str,
+    stamp: StampKind,
 ) -> Result<(), CalibrationError> {
     let mut fs = core::FileStorage::new(path, core::FileStorage_Mode::WRITE as i32, "")?;
     if !fs.is_opened()? {
@@ -392,9 +392,23 @@ pub fn write_yaml(
     fs.write_f64("stamp_lag_ms", fit.stamp_lag_ms)?;
     fs.write_f64("confidence", fit.confidence)?;
     fs.write_i32("frames", frames as i32)?;
-    fs.write_str("stamp", stamp)?;
+    fs.write_str("stamp", stamp.name())?;
     fs.release()?;
     Ok(())
+}
+
+/// Reads the lag a latency calibration wrote (`untether calibrate latency -o`): its
+/// `stamp_lag_ms` and `stamp`.
+pub fn read_yaml(path: &Path) -> Result<StampLag, CalibrationError> {
+    let file = super::stored::Stored::open(path, "latency")?;
+    let lag_ms = file.number("stamp_lag_ms")?;
+    if lag_ms.abs() > 1000.0 {
+        return Err(file.bad(format!("stamp_lag_ms {lag_ms}: more than a second")));
+    }
+    let name = file.text("stamp")?;
+    let stamp = StampKind::parse(&name)
+        .ok_or_else(|| file.bad(format!("stamp {name:?}: \"arrival\" or \"device\"")))?;
+    Ok(StampLag { lag_ms, stamp })
 }
 
 /// Draws the thesis's figure 5.5: both signals, normalised, against time, the

@@ -17,6 +17,7 @@ use std::time::Duration;
 
 use untether_core::camera::{HeaderError, PixelFormat};
 
+mod pairing;
 mod stream;
 
 #[cfg(feature = "opencv")]
@@ -24,6 +25,10 @@ mod capture;
 
 #[cfg(feature = "opencv")]
 pub use capture::{IMAGE_EXTENSIONS, ImageFolder, VideoCapture};
+pub use pairing::{
+    Paired, PairedFrame, Pairing, PairingCounts, RECENT_FRAMES, StaleWatch, Staleness, StampKind,
+    StampLag,
+};
 pub use stream::StreamCamera;
 
 /// One camera frame, as the camera gave it, stamped on arrival.
