@@ -43,6 +43,23 @@ pub enum HistoryError {
     },
 }
 
+impl core::fmt::Display for HistoryError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            HistoryError::Empty => write!(f, "no pose yet"),
+            HistoryError::BeforeOldest { oldest } => {
+                write!(f, "before the oldest pose kept ({} µs)", oldest.micros())
+            }
+            HistoryError::AfterNewest { newest } => {
+                write!(f, "after the newest pose ({} µs)", newest.micros())
+            }
+            HistoryError::NotIncreasing { newest } => {
+                write!(f, "not after the newest pose ({} µs)", newest.micros())
+            }
+        }
+    }
+}
+
 /// The newest `N` samples of type `T`, in time order.
 #[derive(Clone, Debug)]
 pub struct History<T, const N: usize> {

@@ -284,6 +284,11 @@ struct RunArgs {
     /// tick for each state, as fast as they come: `untether-hil --lockstep`).
     #[arg(long, value_enum, default_value_t = PaceArg::Wall)]
     pace: PaceArg,
+    /// The onboard camera (tcp:HOST:PORT, v4l2:N, /dev/videoN, a folder, a video
+    /// file), if not the configuration's `camera.source`: each frame is paired
+    /// with its exposure's pose and recorded (docs/recording.md).
+    #[arg(long, value_name = "SOURCE")]
+    camera: Option<String>,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -335,8 +340,12 @@ fn run(args: &RunArgs) -> Result<ExitCode> {
             PaceArg::Robot => Pace::Robot,
         },
         library: concat!("untether ", env!("CARGO_PKG_VERSION")),
+        camera: args.camera.clone(),
     })?;
     println!("{}", finished.summary_line());
+    if let Some(camera) = &finished.summary.camera {
+        println!("untether: {}", camera.line());
+    }
     if let Some(line) = finished.recording_line() {
         println!("{line}");
     }

@@ -198,6 +198,7 @@ struct ConfigFile {
     link: Link,
     operator: Operator,
     odometry: Odometry,
+    camera: Camera,
 }
 
 impl Gait {
@@ -298,6 +299,41 @@ impl Default for Operator {
     }
 }
 
+/// `[camera]`: the onboard camera (docs/calibration.md): where its frames come
+/// from, its three calibrations' files, and how often a frame is recorded.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Camera {
+    /// The frame source (`tcp:HOST:PORT`, `v4l2:N`, `/dev/videoN`, a folder, a
+    /// video file; `--camera` overrides); none: no camera.
+    pub source: Option<String>,
+    /// The intrinsic calibration (`untether calibrate intrinsics`).
+    pub intrinsics: Option<std::path::PathBuf>,
+    /// The extrinsic calibration (`untether calibrate extrinsics`).
+    pub extrinsics: Option<std::path::PathBuf>,
+    /// The latency calibration (`untether calibrate latency`); without it frames
+    /// are taken for exposed when they arrive.
+    pub latency: Option<std::path::PathBuf>,
+    /// Frames recorded a second (`/camera/image`); 0 records none (every frame's
+    /// pairing is still recorded).
+    pub record_hz: f64,
+    /// The recorded images' JPEG quality, 1–100.
+    pub jpeg_quality: f64,
+}
+
+impl Default for Camera {
+    fn default() -> Self {
+        Camera {
+            source: None,
+            intrinsics: None,
+            extrinsics: None,
+            latency: None,
+            record_hz: 1.0,
+            jpeg_quality: 80.0,
+        }
+    }
+}
+
 /// `[odometry]`: the live estimator's figures for this robot, and the estimators
 /// recorded beside it.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
@@ -372,6 +408,8 @@ pub struct Config {
     pub operator: Operator,
     /// The live odometry.
     pub odometry: Odometry,
+    /// The onboard camera.
+    pub camera: Camera,
 }
 
 impl Default for Config {
@@ -392,6 +430,7 @@ impl Default for Config {
             link: Link::default(),
             operator: Operator::default(),
             odometry: Odometry::default(),
+            camera: Camera::default(),
         }
     }
 }
@@ -423,6 +462,7 @@ impl Config {
             link: file.link,
             operator: file.operator,
             odometry: file.odometry,
+            camera: file.camera,
         };
         config.validate(origin)?;
         Ok(config)
@@ -498,6 +538,17 @@ impl Config {
             low,
             high,
         )?;
+        range("camera.record_hz", self.camera.record_hz, 0.0, 60.0)?;
+        range("camera.jpeg_quality", self.camera.jpeg_quality, 1.0, 100.0)?;
+        if self.camera.jpeg_quality.fract() != 0.0 {
+            return Err(ConfigError::OutOfRange {
+                origin: origin.into(),
+                key: "camera.jpeg_quality (a whole number)".into(),
+                low: 1.0,
+                high: 100.0,
+                value: self.camera.jpeg_quality,
+            });
+        }
         self.consistent(origin)?;
         let recordable = Odometry::RECORDABLE;
         if let Some(name) = self

@@ -26,12 +26,14 @@ use untether_core::odometry::{self, FusedParams, Model, Odometry};
 use untether_core::protocol::{Message, Refusal, Status};
 use untether_core::{Isometry3, Real};
 use untether_recording::channels::{
-    self, COMMAND, CONTROLLER, FUSED_ODOMETRY, LOG, MOCAP, MOCAP_TRANSFORM, ONBOARD, OPERATOR,
-    STATE,
+    self, CAMERA_CALIBRATION, CAMERA_FRAME, CAMERA_IMAGE, CAMERA_TRANSFORM, COMMAND, CONTROLLER,
+    FUSED_ODOMETRY, LOG, MOCAP, MOCAP_TRANSFORM, ONBOARD, OPERATOR, STATE,
 };
 pub use untether_recording::default_path;
-use untether_recording::foxglove::{FrameTransform, Log, Pose, PoseInFrame, Time};
-use untether_recording::messages::{ControllerTick, OperatorExchange};
+use untether_recording::foxglove::{
+    CameraCalibration, CompressedImage, FrameTransform, Log, Pose, PoseInFrame, Time,
+};
+use untether_recording::messages::{CameraFrame, ControllerTick, OperatorExchange};
 use untether_recording::{Channel, McapWriter, now_ns};
 
 use crate::tick::TickRecord;
@@ -47,6 +49,8 @@ pub enum Entry {
     Tick(Box<TickRecord>),
     /// An operator datagram and its reply.
     Operator(Box<Exchange>),
+    /// What the camera thread records.
+    Camera(Box<CameraEntry>),
     /// A log line.
     Log {
         /// 1 debug … 5 fatal (foxglove.Log).
@@ -60,6 +64,19 @@ pub enum Entry {
         /// Source line.
         line: u32,
     },
+}
+
+/// One of the camera thread's messages.
+#[derive(Clone, Debug)]
+pub enum CameraEntry {
+    /// A frame, compressed (`/camera/image`).
+    Image(CompressedImage),
+    /// The intrinsics beside it (`/camera/calibration`).
+    Calibration(CameraCalibration),
+    /// What became of a frame (`/camera/frame`).
+    Frame(CameraFrame),
+    /// The camera's pose at a paired exposure (`/camera/tf`).
+    Transform(FrameTransform),
 }
 
 /// An operator datagram and the reply it got.
@@ -368,6 +385,12 @@ fn write_entry(
             };
             file.write(&OPERATOR, at, &exchange)
         }
+        Entry::Camera(camera) => match camera.as_ref() {
+            CameraEntry::Image(image) => file.write(&CAMERA_IMAGE, at, image),
+            CameraEntry::Calibration(c) => file.write(&CAMERA_CALIBRATION, at, c),
+            CameraEntry::Frame(frame) => file.write(&CAMERA_FRAME, at, frame),
+            CameraEntry::Transform(t) => file.write(&CAMERA_TRANSFORM, at, t),
+        },
         Entry::Log {
             level,
             message,

@@ -13,6 +13,7 @@ use std::time::Duration;
 use tracing_subscriber::layer::SubscriberExt;
 use tracing_subscriber::util::SubscriberInitExt;
 
+use crate::camera::{Lens, Mount, OnboardCamera, SourceSpec, StampLag};
 use crate::config::Config;
 use crate::link::{LinkCounters, LinkError, MocapLink, RobotLink, Source, UdpRobotLink};
 use crate::operator::OperatorServer;
@@ -43,6 +44,8 @@ pub struct RunOptions {
     pub pace: Pace,
     /// The program's name and version, for the recording's header.
     pub library: &'static str,
+    /// The camera source, if not the configuration's (`camera.source`).
+    pub camera: Option<String>,
 }
 
 /// Why a run could not start or go on.
@@ -69,6 +72,9 @@ pub enum SessionError {
     /// The recording could not be finished.
     #[error("recording: {0}")]
     Recording(io::Error),
+    /// The camera or one of its calibrations could not be opened.
+    #[error("{0}")]
+    Camera(String),
 }
 
 /// What a finished run reports.
@@ -140,7 +146,12 @@ pub fn run(options: RunOptions) -> Result<Finished, SessionError> {
         record,
         pace,
         library,
+        camera,
     } = options;
+    let camera = open_camera(&config.camera, camera.as_deref())?;
+    let camera_name = camera
+        .as_ref()
+        .map_or("off".to_string(), |c| c.source.describe());
     let mut recorder = record
         .as_deref()
         .map(|path| Recorder::create(path, library, OffLoop::configured(&config.odometry)))
@@ -176,7 +187,7 @@ pub fn run(options: RunOptions) -> Result<Finished, SessionError> {
         .transpose()
         .map_err(SessionError::Mocap)?;
     println!(
-        "untether {}: robot {robot} (protocol {}), operator listens on udp {}, mocap {}, recording {}",
+        "untether {}: robot {robot} (protocol {}), operator listens on udp {}, mocap {}, camera {camera_name}, recording {}",
         env!("CARGO_PKG_VERSION"),
         untether_core::protocol::VERSION,
         server.local_addr().map_err(SessionError::Operator)?,
@@ -196,6 +207,7 @@ pub fn run(options: RunOptions) -> Result<Finished, SessionError> {
             .map(|m| m as &mut dyn Source<untether_core::protocol::MocapFrame>),
         mocap_body,
         recorder: recorder.as_mut(),
+        camera,
         ..Io::robot(&mut link)
     };
     let result = runner::run(&config, io, &plan, duration, &stop);
@@ -210,4 +222,77 @@ pub fn run(options: RunOptions) -> Result<Finished, SessionError> {
         link: link.counters(),
         recorded: recorded?,
     })
+}
+
+/// The configured camera (`[camera]`, its source overridden by `source`), opened,
+/// its calibrations read; `None` without a source.
+pub fn open_camera(
+    config: &crate::config::Camera,
+    source: Option<&str>,
+) -> Result<Option<OnboardCamera>, SessionError> {
+    let Some(source) = source.or(config.source.as_deref()) else {
+        return Ok(None);
+    };
+    let spec = SourceSpec::parse(source).map_err(SessionError::Camera)?;
+    let (lens, mount, lag) = calibrations(config)?;
+    let source = spec
+        .open()
+        .map_err(|e| SessionError::Camera(e.to_string()))?;
+    Ok(Some(OnboardCamera {
+        source,
+        lag: lag.unwrap_or(StampLag::NONE),
+        lens,
+        mount,
+        record_hz: config.record_hz,
+        jpeg_quality: config.jpeg_quality as u8,
+    }))
+}
+
+type Calibrations = (Option<Lens>, Option<Mount>, Option<StampLag>);
+
+/// The camera's calibration files, read with OpenCV's FileStorage.
+#[cfg(feature = "opencv")]
+fn calibrations(config: &crate::config::Camera) -> Result<Calibrations, SessionError> {
+    use crate::calibrate::latency;
+    let fail = |e: crate::calibrate::intrinsics::CalibrationError| {
+        SessionError::Camera(format!("camera: {e}"))
+    };
+    Ok((
+        config
+            .intrinsics
+            .as_deref()
+            .map(Lens::read_yaml)
+            .transpose()
+            .map_err(fail)?,
+        config
+            .extrinsics
+            .as_deref()
+            .map(Mount::read_yaml)
+            .transpose()
+            .map_err(fail)?,
+        config
+            .latency
+            .as_deref()
+            .map(latency::read_yaml)
+            .transpose()
+            .map_err(fail)?,
+    ))
+}
+
+/// Without OpenCV, no calibration file can be read: one that is named is refused.
+#[cfg(not(feature = "opencv"))]
+fn calibrations(config: &crate::config::Camera) -> Result<Calibrations, SessionError> {
+    for (key, file) in [
+        ("camera.intrinsics", &config.intrinsics),
+        ("camera.extrinsics", &config.extrinsics),
+        ("camera.latency", &config.latency),
+    ] {
+        if let Some(file) = file {
+            return Err(SessionError::Camera(format!(
+                "{key} {}: this build reads calibration files with OpenCV, which it has not (the `opencv` feature of a host build)",
+                file.display()
+            )));
+        }
+    }
+    Ok((None, None, None))
 }

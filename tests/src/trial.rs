@@ -31,6 +31,11 @@ pub fn scenario(file: &str) -> String {
     format!("{}/../hil/scenarios/{file}", env!("CARGO_MANIFEST_DIR"))
 }
 
+/// Held by the real-time trial running in this test process: one runs at a time.
+/// Real time is what these trials test, and two of them at once (a HIL and an
+/// `untether` each) on CI's two cores would be measuring the contention instead.
+static REAL_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// A HIL run and where it and the onboard computer record; the files go when it does.
 pub struct Trial {
     /// The HIL.
@@ -41,6 +46,8 @@ pub struct Trial {
     pub hil_recording: PathBuf,
     /// The onboard computer's MCAP recording.
     pub recording: PathBuf,
+    /// This process's real-time turn, held until the trial ends.
+    _turn: std::sync::MutexGuard<'static, ()>,
 }
 
 impl Drop for Trial {
@@ -52,8 +59,13 @@ impl Drop for Trial {
 }
 
 impl Trial {
-    /// Starts the HIL in real time on `scenario_path` for `seconds`.
+    /// Starts the HIL in real time on `scenario_path` for `seconds`, once no other
+    /// trial of this test process runs.
     pub fn start(scenario_path: &str, name: &str, seconds: u32) -> Trial {
+        // A trial that failed (and so poisoned the lock) has ended all the same.
+        let turn = REAL_TIME
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
         let truth = temp(&format!("{name}.csv"));
         let hil_recording = temp(&format!("{name}.hil.mcap"));
         let hil = Process::start(
@@ -80,6 +92,7 @@ impl Trial {
             truth,
             hil_recording,
             recording: temp(&format!("{name}.mcap")),
+            _turn: turn,
         }
     }
 

@@ -150,3 +150,189 @@ fn lockstep_frames_repeat_bit_for_bit_and_come_as_the_truth_says() {
         let _ = std::fs::remove_file(path);
     }
 }
+
+/// An OpenCV FileStorage matrix of doubles, as `cv::FileStorage` writes one.
+fn matrix(key: &str, rows: usize, cols: usize, data: &[f64]) -> String {
+    let data: Vec<String> = data.iter().map(|v| format!("{v:e}")).collect();
+    format!(
+        "{key}: !!opencv-matrix\n   rows: {rows}\n   cols: {cols}\n   dt: d\n   data: [ {} ]\n",
+        data.join(", ")
+    )
+}
+
+/// `untether run --camera` against the lock-step HIL with the thesis's stale
+/// frames: every frame is paired with the pose of its exposure (its arrival less
+/// the 60 ms lag) or left out as stale, as the HIL's truth says it is; the frames,
+/// the calibration and the camera's pose are recorded as Foxglove reads them.
+#[test]
+fn untether_run_pairs_and_records_the_camera() {
+    // The default camera's true calibrations, as the three `calibrate` commands
+    // write them.
+    let intrinsics = temp("run-intrinsics.yml");
+    std::fs::write(
+        &intrinsics,
+        format!(
+            "%YAML:1.0\n---\nimage_width: 640\nimage_height: 480\n{}{}",
+            matrix(
+                "camera_matrix",
+                3,
+                3,
+                &[550.0, 0.0, 319.5, 0.0, 550.0, 239.5, 0.0, 0.0, 1.0]
+            ),
+            matrix(
+                "distortion_coefficients",
+                5,
+                1,
+                &[-0.12, 0.03, 0.0, 0.0, 0.0]
+            ),
+        ),
+    )
+    .unwrap();
+    let extrinsics = temp("run-extrinsics.yml");
+    std::fs::write(
+        &extrinsics,
+        format!(
+            "%YAML:1.0\n---\n{}{}",
+            matrix("camera_in_body_position_m", 3, 1, &[0.0, 0.0, 0.14]),
+            matrix("camera_in_body_rpy_rad", 3, 1, &[0.0, 0.45, 0.0]),
+        ),
+    )
+    .unwrap();
+    let latency = temp("run-latency.yml");
+    std::fs::write(
+        &latency,
+        "%YAML:1.0\n---\nstamp_lag_ms: 60.\nstamp: arrival\n",
+    )
+    .unwrap();
+    let config = temp("run-camera.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "[camera]\nintrinsics = {:?}\nextrinsics = {:?}\nlatency = {:?}\nrecord_hz = 2.0\n",
+            intrinsics.display().to_string(),
+            extrinsics.display().to_string(),
+            latency.display().to_string()
+        ),
+    )
+    .unwrap();
+    let truth_file = temp("run-camera-hil.mcap");
+    let hil = Process::start(
+        "untether-hil",
+        &[
+            "--scenario",
+            &scenario("compensation.toml"),
+            "--lockstep",
+            "--robot-port",
+            "0",
+            "--mocap-port",
+            "0",
+            "--camera-port",
+            "0",
+            "--record",
+            truth_file.to_str().unwrap(),
+        ],
+    );
+    let camera = format!("tcp:{}", hil.address_of(untether_core::banner::CAMERA));
+    let record = temp("run-camera.mcap");
+    let mut run = Process::start(
+        "untether",
+        &[
+            "run",
+            "--robot",
+            &hil.address_of(untether_core::banner::ROBOT_LINK)
+                .to_string(),
+            "--mocap",
+            &hil.address_of(untether_core::banner::MOCAP).to_string(),
+            "--pace",
+            "robot",
+            "--operator-port",
+            "0",
+            "--camera",
+            &camera,
+            "--config",
+            config.to_str().unwrap(),
+            "--record",
+            record.to_str().unwrap(),
+            "--behaviour",
+            "stand,for=4",
+        ],
+    );
+    assert!(
+        run.first_line.contains(&format!("camera {camera},")),
+        "{}",
+        run.first_line
+    );
+    let status = run
+        .wait_for_exit(Duration::from_secs(120))
+        .expect("the run ends");
+    assert!(status.success());
+    let summary = run
+        .line_starting("untether: camera: ")
+        .expect("the camera's summary");
+    // The HIL's recording closes when it is stopped as Ctrl-C would.
+    let stopped = std::process::Command::new("kill")
+        .args(["-TERM", &hil.child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(stopped.success());
+    let mut hil = hil;
+    hil.wait_for_exit(Duration::from_secs(20))
+        .expect("the HIL stops");
+
+    let recorded = Recording::read(&record);
+    let truth = Recording::read(&truth_file);
+    let mut delivered: Vec<&serde_json::Value> = truth
+        .on("/truth/camera")
+        .filter(|t| !t["delivered_us"].is_null())
+        .collect();
+    delivered.sort_by_key(|t| t["delivered_us"].as_u64());
+    let frames: Vec<&serde_json::Value> = recorded.on("/camera/frame").collect();
+    assert!(frames.len() >= 55, "4 s at 15 fps: {} frames", frames.len());
+    let (mut stale, mut posed) = (0, 0);
+    for (frame, t) in frames.iter().zip(&delivered) {
+        let is_stale = !t["replaced_by"].is_null();
+        assert_eq!(
+            frame["outcome"] == "stale",
+            is_stale,
+            "{frame} against the truth {t}"
+        );
+        stale += usize::from(is_stale);
+        if frame["outcome"] == "posed" {
+            posed += 1;
+            let error =
+                frame["exposure_us"].as_i64().unwrap() - t["exposure_robot_time"].as_i64().unwrap();
+            assert!(error.abs() <= 10_000, "exposure {error} µs off: {frame}");
+            let z = frame["camera"]["position"]["z"].as_f64().unwrap();
+            assert!(z > 0.25 && z < 0.35, "the camera on its boom: {frame}");
+        }
+    }
+    assert!(stale > 0, "the scenario's stale frames came");
+    assert!(
+        posed + stale + 1 >= frames.len(),
+        "only the first lacks a pose"
+    );
+    assert!(
+        summary.contains(&format!("{} stale left out", stale)),
+        "{summary}"
+    );
+    let counts = recorded.counts();
+    assert_eq!(counts["/camera/tf"], posed);
+    let images = counts["/camera/image"];
+    assert!((7..=9).contains(&images), "2 a second for 4 s: {images}");
+    assert_eq!(counts["/camera/calibration"], images);
+    let calibration = recorded.on("/camera/calibration").next().unwrap();
+    assert_eq!(calibration["K"][0], 550.0);
+    assert_eq!(calibration["distortion_model"], "plumb_bob");
+    let image = recorded.on("/camera/image").next().unwrap();
+    assert_eq!(image["frame_id"], calibration["frame_id"]);
+    use base64::Engine;
+    let jpeg = base64::engine::general_purpose::STANDARD
+        .decode(image["data"].as_str().unwrap())
+        .unwrap();
+    let sof = jpeg.windows(2).position(|w| w == [0xff, 0xc0]).unwrap();
+    assert_eq!(&jpeg[sof + 5..sof + 9], &[1, 224, 2, 128], "480 × 640");
+    untether_tests::recording::check_foxglove(&recorded).unwrap_or_else(|why| panic!("{why}"));
+    for file in [intrinsics, extrinsics, latency, config, truth_file, record] {
+        let _ = std::fs::remove_file(file);
+    }
+}

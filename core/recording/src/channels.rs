@@ -4,8 +4,8 @@
 use untether_core::odometry::ESTIMATORS;
 use untether_core::protocol::{Command, MocapFrame, State};
 
-use crate::foxglove::{FrameTransform, Log, PoseInFrame};
-use crate::messages::{CameraTruth, ControllerTick, OperatorExchange, Truth};
+use crate::foxglove::{CameraCalibration, CompressedImage, FrameTransform, Log, PoseInFrame};
+use crate::messages::{CameraFrame, CameraTruth, ControllerTick, OperatorExchange, Truth};
 use crate::{AnyChannel, Channel};
 
 /// Robot states: as they arrived (`untether`), as the robot sent them (the HIL).
@@ -42,6 +42,21 @@ pub const ODOMETRY: [Channel<PoseInFrame>; ESTIMATORS.len()] = {
 /// The live fused estimate's channel (the last of [`ODOMETRY`]).
 pub const FUSED_ODOMETRY: Channel<PoseInFrame> = ODOMETRY[ESTIMATORS.len() - 1];
 
+/// Camera frames, compressed, at the rate the configuration sets
+/// (`camera.record_hz`), stamped with their exposure.
+pub const CAMERA_IMAGE: Channel<CompressedImage> =
+    Channel::new("/camera/image", "foxglove.CompressedImage");
+/// The camera's intrinsic calibration, beside each recorded image.
+pub const CAMERA_CALIBRATION: Channel<CameraCalibration> =
+    Channel::new("/camera/calibration", "foxglove.CameraCalibration");
+/// Every frame: its stamps, and the pose of its exposure it was paired with.
+pub const CAMERA_FRAME: Channel<CameraFrame> =
+    Channel::new("/camera/frame", "untether.CameraFrame");
+/// The camera's optical frame in the world at each paired exposure, for Foxglove's
+/// 3-D panel.
+pub const CAMERA_TRANSFORM: Channel<FrameTransform> =
+    Channel::new("/camera/tf", "foxglove.FrameTransform");
+
 /// The HIL's true body pose, for Foxglove's 3-D panel.
 pub const TRUTH_POSE: Channel<PoseInFrame> = Channel::new("/truth/pose", "foxglove.PoseInFrame");
 /// The HIL's ground truth of each tick.
@@ -51,7 +66,7 @@ pub const TRUTH_CAMERA: Channel<CameraTruth> =
     Channel::new("/truth/camera", "untether_hil.CameraTruth");
 
 /// Every channel `untether run` records, in the order they are registered.
-pub const ONBOARD: [AnyChannel; 12] = [
+pub const ONBOARD: [AnyChannel; 16] = [
     STATE.any(),
     COMMAND.any(),
     CONTROLLER.any(),
@@ -64,6 +79,10 @@ pub const ONBOARD: [AnyChannel; 12] = [
     ODOMETRY[2].any(),
     ODOMETRY[3].any(),
     ODOMETRY[4].any(),
+    CAMERA_IMAGE.any(),
+    CAMERA_CALIBRATION.any(),
+    CAMERA_FRAME.any(),
+    CAMERA_TRANSFORM.any(),
 ];
 
 /// Every channel an `untether-hil` recording holds.

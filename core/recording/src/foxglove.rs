@@ -158,9 +158,118 @@ pub struct Log {
     pub line: u32,
 }
 
+/// The frame name of the camera's optical frame (OpenCV's: z forward, x right, y
+/// down), which its images and calibration are given in.
+pub const CAMERA_FRAME: &str = "camera_optical";
+
+/// `foxglove.CompressedImage`: one camera frame, compressed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct CompressedImage {
+    /// The exposure.
+    pub timestamp: Time,
+    /// The camera's optical frame.
+    pub frame_id: String,
+    /// The compressed image (base64 in JSON).
+    #[serde(with = "base64_bytes")]
+    #[schemars(with = "String", extend("contentEncoding" = "base64"))]
+    pub data: Vec<u8>,
+    /// `jpeg`, `png`, `webp` or `avif`.
+    pub format: String,
+}
+
+/// `foxglove.CameraCalibration`: the camera's model, ROS `CameraInfo` style, which
+/// Foxglove's Image panel draws with and its 3-D panel projects with.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct CameraCalibration {
+    /// When it held.
+    pub timestamp: Time,
+    /// The camera's optical frame.
+    pub frame_id: String,
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+    /// `plumb_bob`: OpenCV's k1, k2, p1, p2, k3.
+    pub distortion_model: String,
+    /// The distortion coefficients.
+    #[serde(rename = "D")]
+    pub d: Vec<f64>,
+    /// The camera matrix, row by row.
+    #[serde(rename = "K")]
+    pub k: [f64; 9],
+    /// The rectification (the identity for one camera), row by row.
+    #[serde(rename = "R")]
+    pub r: [f64; 9],
+    /// The projection of the rectified image (K with a zero fourth column), row by
+    /// row.
+    #[serde(rename = "P")]
+    pub p: [f64; 12],
+}
+
+impl CameraCalibration {
+    /// A single camera's calibration: its size, `[fx, fy, cx, cy]` and OpenCV's five
+    /// distortion coefficients, at `micros`.
+    pub fn pinhole(
+        micros: u64,
+        (width, height): (u32, u32),
+        [fx, fy, cx, cy]: [f64; 4],
+        distortion: [f64; 5],
+    ) -> CameraCalibration {
+        CameraCalibration {
+            timestamp: Time::from_micros(micros),
+            frame_id: CAMERA_FRAME.into(),
+            width,
+            height,
+            distortion_model: "plumb_bob".into(),
+            d: distortion.to_vec(),
+            k: [fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
+            r: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            p: [fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+        }
+    }
+}
+
+/// Bytes as a base64 string (JSON's encoding of Foxglove's `bytes` fields).
+mod base64_bytes {
+    use base64::Engine;
+    use base64::engine::general_purpose::STANDARD;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(bytes: &[u8], s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&STANDARD.encode(bytes))
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<u8>, D::Error> {
+        let text = String::deserialize(d)?;
+        STANDARD.decode(text).map_err(serde::de::Error::custom)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_image_is_base64_in_json_and_its_calibration_projects_with_k() {
+        let image = CompressedImage {
+            timestamp: Time::from_micros(1),
+            frame_id: CAMERA_FRAME.into(),
+            data: vec![0xff, 0xd8, 0xff],
+            format: "jpeg".into(),
+        };
+        let json = serde_json::to_value(&image).unwrap();
+        assert_eq!(json["data"], "/9j/");
+        assert_eq!(
+            serde_json::from_value::<CompressedImage>(json).unwrap(),
+            image
+        );
+        let c = CameraCalibration::pinhole(0, (640, 480), [550.0, 551.0, 319.5, 239.5], [0.0; 5]);
+        assert_eq!(
+            (c.k[0], c.k[4], c.p[2], c.p[6], c.p[10]),
+            (550.0, 551.0, 319.5, 239.5, 1.0)
+        );
+        assert_eq!(serde_json::to_value(&c).unwrap()["K"][2], 319.5);
+    }
 
     #[test]
     fn foxglove_time_and_pose_order() {

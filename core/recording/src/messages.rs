@@ -47,6 +47,28 @@ pub struct OperatorExchange {
     pub reply: Status,
 }
 
+/// What became of one camera frame on the onboard computer: its stamps, and the
+/// body pose of its exposure it was paired with, or why it was not.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct CameraFrame {
+    /// The camera's frame counter.
+    pub sequence: u32,
+    /// The onboard clock when it arrived, µs.
+    pub arrival_us: u64,
+    /// The camera's own stamp of its exposure, µs, if it gives one.
+    pub device_stamp_us: Option<u64>,
+    /// Its exposure on the onboard clock (its stamp less the calibrated lag), µs.
+    pub exposure_us: u64,
+    /// `posed`, `stale` (left out) or `unposed` (no pose for its exposure).
+    pub outcome: String,
+    /// Why it was left out or unposed.
+    pub why: Option<String>,
+    /// The body's pose in the world at the exposure, if posed.
+    pub body: Option<crate::foxglove::Pose>,
+    /// The camera's optical frame in the world then, if posed and the mount is known.
+    pub camera: Option<crate::foxglove::Pose>,
+}
+
 /// One foot's ground truth.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct FootTruth {

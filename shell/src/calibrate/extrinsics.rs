@@ -22,7 +22,6 @@ use nalgebra as na;
 use opencv::calib3d;
 use opencv::core::{Mat, Vector};
 use opencv::prelude::*;
-use untether_core::camera::optical_in_link;
 
 use super::capture::{Captured, HilCapture, Progress};
 use super::intrinsics::{Board, CalibrationError, Lens, find_board, grey};
@@ -88,39 +87,9 @@ pub enum ExtrinsicsError {
 /// The fewest frames an extrinsic calibration takes.
 pub const MIN_FRAMES: usize = 10;
 
-/// A camera mount in the body frame, as the scenarios and `mount_xyz` / `mount_rpy`
-/// give it: `camera_link` (x along the optical axis, y left, z up), roll-pitch-yaw
-/// applied z-y-x.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Mount {
-    /// Position, m.
-    pub position_m: [f64; 3],
-    /// Roll, pitch, yaw, rad.
-    pub rpy_rad: [f64; 3],
-}
+pub use crate::camera::Mount;
 
 impl Mount {
-    /// The mount of an optical frame given in the body.
-    pub fn of_optical(optical_in_body: &na::Isometry3<f64>) -> Mount {
-        let link = optical_in_body.rotation * optical_in_link().inverse();
-        let (r, p, y) = link.euler_angles();
-        let t = optical_in_body.translation.vector;
-        Mount {
-            position_m: [t.x, t.y, t.z],
-            rpy_rad: [r, p, y],
-        }
-    }
-
-    /// The optical frame in the body.
-    pub fn optical_in_body(&self) -> na::Isometry3<f64> {
-        let [x, y, z] = self.position_m;
-        let [r, p, yaw] = self.rpy_rad;
-        na::Isometry3::from_parts(
-            na::Translation3::new(x, y, z),
-            na::UnitQuaternion::from_euler_angles(r, p, yaw) * optical_in_link(),
-        )
-    }
-
     /// Reads the mount an extrinsic calibration wrote (`untether calibrate
     /// extrinsics -o`): its `camera_in_body_position_m` and `camera_in_body_rpy_rad`.
     pub fn read_yaml(path: &std::path::Path) -> Result<Mount, CalibrationError> {
@@ -131,11 +100,6 @@ impl Mount {
             position_m: [p[0], p[1], p[2]],
             rpy_rad: [r[0], r[1], r[2]],
         })
-    }
-
-    /// As JSON: `{"position_m": [x, y, z], "rpy_rad": [r, p, y]}`.
-    pub fn json(&self) -> serde_json::Value {
-        serde_json::json!({ "position_m": self.position_m, "rpy_rad": self.rpy_rad })
     }
 }
 

@@ -138,25 +138,7 @@ pub struct Intrinsics {
     pub coverage: [[u32; 3]; 3],
 }
 
-/// A camera's model: what the other calibrations and the vision need of an
-/// intrinsic calibration.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Lens {
-    /// Image width, pixels.
-    pub width: u32,
-    /// Image height, pixels.
-    pub height: u32,
-    /// Focal length along x, pixels.
-    pub fx: f64,
-    /// Focal length along y, pixels.
-    pub fy: f64,
-    /// Principal point, pixels.
-    pub cx: f64,
-    /// Principal point, pixels.
-    pub cy: f64,
-    /// `[k1, k2, p1, p2, k3]`.
-    pub distortion: [f64; 5],
-}
+pub use crate::camera::Lens;
 
 impl Lens {
     /// Reads an intrinsic calibration (OpenCV FileStorage: `camera_matrix`,

@@ -17,6 +17,8 @@ use std::time::Duration;
 
 use untether_core::camera::{HeaderError, PixelFormat};
 
+mod model;
+mod onboard;
 mod pairing;
 mod stream;
 
@@ -25,6 +27,8 @@ mod capture;
 
 #[cfg(feature = "opencv")]
 pub use capture::{IMAGE_EXTENSIONS, ImageFolder, VideoCapture};
+pub use model::{Lens, Mount};
+pub use onboard::{CameraSummary, CameraThread, OnboardCamera, calibration, jpeg};
 pub use pairing::{
     Paired, PairedFrame, Pairing, PairingCounts, RECENT_FRAMES, StaleWatch, Staleness, StampKind,
     StampLag,

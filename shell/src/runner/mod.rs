@@ -17,7 +17,7 @@ pub mod stats;
 
 use std::net::SocketAddr;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
 
 use untether_core::kinematics::LITTLEDOG;
@@ -31,6 +31,7 @@ pub use schedule::{OnboardClock, Pace, ROBOT_WAIT, Schedule, Wake};
 pub use stats::RunSummary;
 use stats::{Marks, Stats};
 
+use crate::camera::{CameraThread, OnboardCamera};
 use crate::config::Config;
 use crate::controller::{Controller, Event};
 use crate::estimate::{Estimation, PoseHistory};
@@ -65,6 +66,8 @@ pub struct Io<'a> {
     /// How long a robot-paced loop waits for a state before it decides the robot
     /// has gone.
     pub robot_wait: Duration,
+    /// The onboard camera, read on a thread of its own, if there is one.
+    pub camera: Option<OnboardCamera>,
 }
 
 impl<'a> Io<'a> {
@@ -79,6 +82,7 @@ impl<'a> Io<'a> {
             recorder: None,
             poses: PoseHistory::default(),
             robot_wait: ROBOT_WAIT,
+            camera: None,
         }
     }
 }
@@ -111,7 +115,9 @@ pub fn run(
         mut recorder,
         poses,
         robot_wait,
+        camera,
     } = io;
+    let camera_poses = poses.clone();
     let estimation =
         Estimation::with_history(LITTLEDOG, config.odometry.fused(), mocap_body, poses);
     let mut tick = Tick::new(Controller::new(config.clone()), estimation);
@@ -119,6 +125,26 @@ pub fn run(
     let mut sequence = Sequence::new(plan);
     let mut stats = Stats::new(link.counters());
     let mut states: Vec<ReadState> = Vec::new();
+    // The camera stamps a frame without a clock mark by the onboard clock: the wall's
+    // since the start, or paced by the robot, the newest state's robot time.
+    let newest_robot_us = Arc::new(AtomicU64::new(0));
+    let camera = match camera {
+        Some(camera) => {
+            let onboard_us: Arc<dyn Fn() -> u64 + Send + Sync> = match pace {
+                Pace::Wall => {
+                    let clock = schedule.clock();
+                    Arc::new(move || clock.wall_us())
+                }
+                Pace::Robot | Pace::Stepped => {
+                    let newest = Arc::clone(&newest_robot_us);
+                    Arc::new(move || newest.load(Ordering::Relaxed))
+                }
+            };
+            let sink = recorder.as_deref().map(Recorder::sink);
+            Some(CameraThread::spawn(camera, onboard_us, camera_poses, sink)?)
+        }
+        None => None,
+    };
     loop {
         states.clear();
         let clock = schedule.clock();
@@ -146,6 +172,9 @@ pub fn run(
             ..Marks::default()
         };
         read_states(link, &clock, &mut states)?;
+        if let Some(newest) = states.last() {
+            newest_robot_us.store(newest.state.robot_time, Ordering::Relaxed);
+        }
         if link.take_restart() {
             tracing::warn!(
                 "the robot restarted: nothing is commanded until a behaviour is requested again"
@@ -223,7 +252,9 @@ pub fn run(
         stats.counted(&wake, &schedule, &tick, link.counters());
         stats.timed(&wake, work.elapsed(), &marks);
     }
-    Ok(stats.summary())
+    let mut summary = stats.summary();
+    summary.camera = camera.map(CameraThread::finish);
+    Ok(summary)
 }
 
 /// Logs what the controller did by itself, and why.

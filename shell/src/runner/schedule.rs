@@ -46,6 +46,11 @@ pub struct OnboardClock {
 }
 
 impl OnboardClock {
+    /// The wall clock's µs since the run started.
+    pub fn wall_us(&self) -> u64 {
+        micros(self.started.elapsed())
+    }
+
     /// The onboard time of `state`, read now.
     pub fn read(&self, state: &State) -> Instant {
         match self.pace {

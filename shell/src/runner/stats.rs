@@ -17,7 +17,7 @@ use crate::link::LinkCounters;
 use crate::tick::Tick;
 
 /// What a run did.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct RunSummary {
     /// Ticks run.
     pub ticks: u64,
@@ -41,6 +41,8 @@ pub struct RunSummary {
     pub behaviour: BehaviourKind,
     /// The last body pose estimate, if any state was estimated.
     pub pose: Option<BodyPose>,
+    /// What the camera thread did, if the run had a camera.
+    pub camera: Option<crate::camera::CameraSummary>,
 }
 
 /// One second's statistics, for the status line and status replies.
@@ -112,6 +114,7 @@ impl Stats {
                 violations: 0,
                 behaviour: BehaviourKind::Idle,
                 pose: None,
+                camera: None,
             },
             window: Window::default(),
             last_window: Window::default(),
@@ -120,7 +123,7 @@ impl Stats {
     }
 
     pub fn summary(&self) -> RunSummary {
-        self.summary
+        self.summary.clone()
     }
 
     /// A tick started.

@@ -1,0 +1,278 @@
+//! The onboard camera's thread: it reads frames from the source as they come, pairs
+//! each with the body pose of its exposure ([`Pairing`]), and records what became
+//! of it (`/camera/frame`), the camera's pose then (`/camera/tf`), and at the
+//! configured rate the frame itself as JPEG (`/camera/image`) beside the intrinsic
+//! calibration (`/camera/calibration`). It never holds up the control loop: it
+//! reads the pose history the loop writes, and hands the recorder entries it may
+//! drop.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use nalgebra as na;
+use untether_core::camera::PixelFormat;
+use untether_recording::foxglove::{
+    CAMERA_FRAME, CameraCalibration, CompressedImage, FrameTransform, Pose, Time, WORLD_FRAME,
+};
+use untether_recording::messages::CameraFrame;
+
+use super::{
+    Frame, FrameSource, FreezeWatch, Lens, Mount, Paired, Pairing, PairingCounts, StampLag,
+};
+use crate::estimate::PoseHistory;
+use crate::record::{CameraEntry, Entry, Sink};
+
+/// Longest a frame waits for the control loop's estimate to reach its exposure.
+pub const POSE_WAIT: Duration = Duration::from_millis(200);
+
+/// What the camera thread runs with.
+pub struct OnboardCamera {
+    /// Where frames come from.
+    pub source: Box<dyn FrameSource>,
+    /// How late its stamps are.
+    pub lag: StampLag,
+    /// Its optics, recorded beside its images.
+    pub lens: Option<Lens>,
+    /// Where it sits on the body.
+    pub mount: Option<Mount>,
+    /// Frames recorded a second; 0: none.
+    pub record_hz: f64,
+    /// Their JPEG quality, 1–100.
+    pub jpeg_quality: u8,
+}
+
+/// What the camera thread did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CameraSummary {
+    /// Frames read.
+    pub frames: u64,
+    /// What the pairing made of them.
+    pub pairing: PairingCounts,
+    /// Frames recorded as images.
+    pub images: u64,
+    /// Why the camera stopped before the run did, if it did.
+    pub failed: Option<String>,
+}
+
+impl CameraSummary {
+    /// One line for the run's summary.
+    pub fn line(&self) -> String {
+        let mut line = format!(
+            "camera: {} frames, {} paired with their exposure's pose, {} stale left out, {} without a pose, {} recorded",
+            self.frames, self.pairing.posed, self.pairing.stale, self.pairing.unposed, self.images
+        );
+        if let Some(why) = &self.failed {
+            line.push_str(&format!("; stopped: {why}"));
+        }
+        line
+    }
+}
+
+/// The running camera thread.
+pub struct CameraThread {
+    stop: Arc<AtomicBool>,
+    handle: Option<JoinHandle<CameraSummary>>,
+}
+
+impl CameraThread {
+    /// Starts reading `camera`: `onboard_us` reads the onboard clock (the
+    /// arrival stamp of a frame without a clock mark), `poses` is the control
+    /// loop's history, `sink` the recorder's, if it records.
+    pub fn spawn(
+        camera: OnboardCamera,
+        onboard_us: Arc<dyn Fn() -> u64 + Send + Sync>,
+        poses: PoseHistory,
+        sink: Option<Sink>,
+    ) -> std::io::Result<CameraThread> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let stopped = Arc::clone(&stop);
+        let handle = std::thread::Builder::new()
+            .name("camera".into())
+            .spawn(move || read(camera, &*onboard_us, poses, sink, &stopped))?;
+        Ok(CameraThread {
+            stop,
+            handle: Some(handle),
+        })
+    }
+
+    /// Stops the thread and says what it did.
+    pub fn finish(mut self) -> CameraSummary {
+        self.stop.store(true, Ordering::Relaxed);
+        let failed = || CameraSummary {
+            failed: Some("the camera thread panicked".into()),
+            ..CameraSummary::default()
+        };
+        match self.handle.take() {
+            Some(handle) => handle.join().unwrap_or_else(|_| failed()),
+            None => failed(),
+        }
+    }
+}
+
+impl Drop for CameraThread {
+    /// A run that ends by an error still stops its camera thread.
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+    }
+}
+
+fn read(
+    mut camera: OnboardCamera,
+    onboard_us: &dyn Fn() -> u64,
+    poses: PoseHistory,
+    sink: Option<Sink>,
+    stop: &AtomicBool,
+) -> CameraSummary {
+    let name = camera.source.describe();
+    let mut pairing = Pairing::new(camera.lag, poses);
+    let mut freeze = FreezeWatch::default();
+    let mut summary = CameraSummary::default();
+    let mut last_image: Option<u64> = None;
+    let optical = camera.mount.map(|m| m.optical_in_body());
+    let every_us = (camera.record_hz > 0.0).then(|| (1e6 / camera.record_hz) as u64);
+    let mut frozen = false;
+    while !stop.load(Ordering::Relaxed) {
+        let frame = match camera
+            .source
+            .next_frame(onboard_us, Duration::from_millis(50))
+        {
+            Ok(Some(frame)) => frame,
+            Ok(None) => continue,
+            Err(e) => {
+                tracing::error!("{e}: the run goes on without the camera");
+                summary.failed = Some(e.to_string());
+                break;
+            }
+        };
+        summary.frames += 1;
+        match freeze.watch(&frame, &name) {
+            Err(e) if !frozen => {
+                tracing::warn!("{e}");
+                frozen = true;
+            }
+            Err(_) => {}
+            Ok(()) => frozen = false,
+        }
+        let exposure = pairing.exposure(&frame).micros();
+        let paired = pairing.pair(frame, POSE_WAIT);
+        let Some(sink) = &sink else {
+            continue;
+        };
+        let (frame, outcome, why, body) = match paired {
+            Paired::Posed(p) => (p.frame, "posed", None, Some(p.body.cast::<f64>())),
+            Paired::Stale(frame, why) => (frame, "stale", Some(why.to_string()), None),
+            Paired::Unposed(frame, why) => (frame, "unposed", Some(why.to_string()), None),
+        };
+        let camera_pose = body.zip(optical).map(|(b, o)| b * o);
+        sink.record(Entry::Camera(Box::new(CameraEntry::Frame(CameraFrame {
+            sequence: frame.sequence,
+            arrival_us: frame.arrival_us,
+            device_stamp_us: frame.device_stamp_us,
+            exposure_us: exposure,
+            outcome: outcome.into(),
+            why,
+            body: body.as_ref().map(pose),
+            camera: camera_pose.as_ref().map(pose),
+        }))));
+        if let Some(c) = &camera_pose {
+            let p = pose(c);
+            sink.record(Entry::Camera(Box::new(CameraEntry::Transform(
+                FrameTransform {
+                    timestamp: Time::from_micros(exposure),
+                    parent_frame_id: WORLD_FRAME.into(),
+                    child_frame_id: CAMERA_FRAME.into(),
+                    translation: p.position,
+                    rotation: p.orientation,
+                },
+            ))));
+        }
+        let due =
+            every_us.is_some_and(|every| last_image.is_none_or(|last| exposure >= last + every));
+        if due && outcome == "posed" {
+            match jpeg(&frame, camera.jpeg_quality) {
+                Ok(data) => {
+                    last_image = Some(exposure);
+                    summary.images += 1;
+                    sink.record(Entry::Camera(Box::new(CameraEntry::Image(
+                        CompressedImage {
+                            timestamp: Time::from_micros(exposure),
+                            frame_id: CAMERA_FRAME.into(),
+                            data,
+                            format: "jpeg".into(),
+                        },
+                    ))));
+                    if let Some(lens) = &camera.lens {
+                        sink.record(Entry::Camera(Box::new(CameraEntry::Calibration(
+                            calibration(lens, exposure),
+                        ))));
+                    }
+                }
+                Err(e) => tracing::warn!("camera {name}: frame {}: {e}", frame.sequence),
+            }
+        }
+    }
+    summary.pairing = pairing.counts();
+    summary
+}
+
+/// A pose as Foxglove gives it.
+fn pose(p: &na::Isometry3<f64>) -> Pose {
+    let t = p.translation.vector;
+    let q = p.rotation.quaternion();
+    Pose::from_wxyz([t.x, t.y, t.z], [q.w, q.i, q.j, q.k])
+}
+
+/// The intrinsics as Foxglove's camera calibration, at `micros`.
+pub fn calibration(lens: &Lens, micros: u64) -> CameraCalibration {
+    CameraCalibration::pinhole(
+        micros,
+        (lens.width, lens.height),
+        [lens.fx, lens.fy, lens.cx, lens.cy],
+        lens.distortion,
+    )
+}
+
+/// The frame as a JPEG.
+pub fn jpeg(frame: &Frame, quality: u8) -> Result<Vec<u8>, String> {
+    let (Ok(w), Ok(h)) = (u16::try_from(frame.width), u16::try_from(frame.height)) else {
+        return Err(format!(
+            "{} × {} pixels: larger than a JPEG holds",
+            frame.width, frame.height
+        ));
+    };
+    let color = match frame.format {
+        PixelFormat::Rgb8 => jpeg_encoder::ColorType::Rgb,
+        PixelFormat::Grey8 => jpeg_encoder::ColorType::Luma,
+    };
+    let mut out = Vec::new();
+    jpeg_encoder::Encoder::new(&mut out, quality)
+        .encode(&frame.pixels, w, h, color)
+        .map_err(|e| format!("JPEG: {e}"))?;
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_frame_becomes_a_jpeg_of_its_size() {
+        let frame = Frame {
+            sequence: 1,
+            width: 16,
+            height: 8,
+            format: PixelFormat::Rgb8,
+            pixels: (0..16 * 8 * 3).map(|i| (i % 251) as u8).collect(),
+            arrival_us: 0,
+            device_stamp_us: None,
+            file: None,
+        };
+        let data = jpeg(&frame, 80).unwrap();
+        assert_eq!(&data[..2], &[0xff, 0xd8], "a JPEG's start of image");
+        // The frame header (SOF0) carries the height and width.
+        let sof = data.windows(2).position(|w| w == [0xff, 0xc0]).unwrap();
+        assert_eq!(&data[sof + 5..sof + 9], &[0, 8, 0, 16]);
+    }
+}
