@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use anyhow::{Result, bail};
 use clap::Subcommand;
+use untether_shell::calibrate::capture::Target;
 
 /// Carries out `untether calibrate ACTION`.
 pub(crate) fn run(action: &CalibrateAction) -> Result<ExitCode> {
@@ -68,13 +69,68 @@ pub(crate) struct CompensationArgs {
     json: bool,
 }
 
+/// A capture on a robot: its link, its motion capture, its camera.
+#[derive(clap::Args)]
+pub(crate) struct Live {
+    /// The robot link, HOST:PORT: capture on the robot instead of the HIL.
+    #[arg(
+        long,
+        value_name = "HOST:PORT",
+        requires = "camera",
+        conflicts_with = "scenario"
+    )]
+    robot: Option<String>,
+    /// With --robot: the motion capture, HOST:PORT.
+    #[arg(long, value_name = "HOST:PORT", requires = "robot")]
+    mocap: Option<String>,
+    /// With --robot: the camera (tcp:HOST:PORT, v4l2:N, /dev/videoN, a video file).
+    #[arg(long, value_name = "SOURCE", requires = "robot")]
+    camera: Option<String>,
+}
+
+/// Where a capture runs: the HIL on `scenario`, or the robot `live` names.
+fn target<'a>(
+    hil: &'a Path,
+    scenario: Option<&'a Path>,
+    seed: u64,
+    live: &'a Live,
+    needs_mocap: bool,
+) -> Result<Target<'a>> {
+    if let Some(scenario) = scenario {
+        return Ok(Target::Hil {
+            hil,
+            scenario,
+            seed,
+        });
+    }
+    let (Some(robot), Some(camera)) = (&live.robot, &live.camera) else {
+        bail!("--scenario, or --robot with --camera: where to capture");
+    };
+    if needs_mocap && live.mocap.is_none() {
+        bail!("--mocap: this calibration pairs the frames with the motion capture");
+    }
+    Ok(Target::Robot {
+        robot: crate::resolve(robot, "--robot")?,
+        mocap: live
+            .mocap
+            .as_deref()
+            .map(|m| crate::resolve(m, "--mocap"))
+            .transpose()?,
+        camera,
+    })
+}
+
 /// What `untether calibrate latency` was asked.
 #[derive(clap::Args)]
+#[command(group(clap::ArgGroup::new("where").required(true).args(["scenario", "robot"])))]
 pub(crate) struct LatencyArgs {
     /// Start `untether-hil --lockstep` on this scenario (a `[camera]` facing
     /// something with corners to track) and capture there, the robot swaying.
     #[arg(long, value_name = "FILE")]
-    scenario: PathBuf,
+    scenario: Option<PathBuf>,
+    /// Or capture on a robot, the robot swaying.
+    #[command(flatten)]
+    live: Live,
     /// The HIL's seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -94,11 +150,15 @@ pub(crate) struct LatencyArgs {
 
 /// What `untether calibrate extrinsics` was asked.
 #[derive(clap::Args)]
+#[command(group(clap::ArgGroup::new("where").required(true).args(["scenario", "robot"])))]
 pub(crate) struct ExtrinsicsArgs {
     /// Start `untether-hil --lockstep` on this scenario (a `[camera]` and a
     /// tracked `[chessboard]` in view) and capture there, the robot wiggling.
     #[arg(long, value_name = "FILE")]
-    scenario: PathBuf,
+    scenario: Option<PathBuf>,
+    /// Or capture on a robot, the robot wiggling in front of the tracked board.
+    #[command(flatten)]
+    live: Live,
     /// The HIL's seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -188,7 +248,7 @@ pub(crate) struct IntrinsicsArgs {
 }
 
 fn calibrate_intrinsics(args: &IntrinsicsArgs) -> Result<ExitCode> {
-    use untether_shell::calibrate::capture::HilCapture;
+    use untether_shell::calibrate::capture::Capture;
     use untether_shell::calibrate::intrinsics::{self, Board, Options, Selection, Views};
     use untether_shell::camera::{ImageFolder, SourceSpec};
     let board = Board::parse(&args.board, args.square)?;
@@ -226,17 +286,10 @@ fn calibrate_intrinsics(args: &IntrinsicsArgs) -> Result<ExitCode> {
     } else {
         let scenario = args.scenario.as_deref().unwrap_or(Path::new(""));
         let mut views = Views::new(board, still);
-        let capture = HilCapture {
-            hil: &untether_shell::lockstep::hil_beside_this_program(),
-            scenario,
-            seed: args.seed,
-            plan: &["stand".to_string()],
-            limit_s: args.limit,
-            record: None,
-            hil_record: None,
-            poses: Default::default(),
-        };
-        intrinsics::collect_on_hil(&capture, &mut views)?;
+        let hil = untether_shell::lockstep::hil_beside_this_program();
+        let plan = ["stand".to_string()];
+        let capture = Capture::on_hil(&hil, scenario, args.seed, &plan, args.limit);
+        intrinsics::collect_captured(&capture, &mut views)?;
         views.calibrate(options)?
     };
     found.write_yaml(&args.out)?;
@@ -256,7 +309,7 @@ fn calibrate_intrinsics(args: &IntrinsicsArgs) -> Result<ExitCode> {
 }
 
 fn calibrate_extrinsics(args: &ExtrinsicsArgs) -> Result<ExitCode> {
-    use untether_shell::calibrate::capture::HilCapture;
+    use untether_shell::calibrate::capture::Capture;
     use untether_shell::calibrate::extrinsics::{self, Collector, MIN_FRAMES};
     use untether_shell::calibrate::intrinsics::{Board, Lens};
     use untether_shell::plan::MAX_SECONDS;
@@ -286,17 +339,14 @@ fn calibrate_extrinsics(args: &ExtrinsicsArgs) -> Result<ExitCode> {
         );
     }
     let mut collector = Collector::new(board, lens, args.lag_ms, bodies, args.frames);
-    let capture = HilCapture {
-        hil: &untether_shell::lockstep::hil_beside_this_program(),
-        scenario: &args.scenario,
-        seed: args.seed,
-        plan: &["stand,for=1".to_string(), "wiggle".to_string()],
-        limit_s: args.limit,
-        record: None,
-        hil_record: None,
-        poses: Default::default(),
-    };
-    extrinsics::collect_on_hil(&capture, &mut collector)?;
+    let hil = untether_shell::lockstep::hil_beside_this_program();
+    let plan = ["stand,for=1".to_string(), "wiggle".to_string()];
+    let capture = Capture::new(
+        target(&hil, args.scenario.as_deref(), args.seed, &args.live, true)?,
+        &plan,
+        args.limit,
+    );
+    extrinsics::collect_captured(&capture, &mut collector)?;
     let found = extrinsics::calibrate(&collector.samples())?;
     found.write_yaml(&args.out)?;
     if args.json {
@@ -309,7 +359,7 @@ fn calibrate_extrinsics(args: &ExtrinsicsArgs) -> Result<ExitCode> {
 }
 
 fn calibrate_latency(args: &LatencyArgs) -> Result<ExitCode> {
-    use untether_shell::calibrate::capture::HilCapture;
+    use untether_shell::calibrate::capture::Capture;
     use untether_shell::calibrate::latency::{self, Collector};
     use untether_shell::plan::MAX_SECONDS;
     if !(args.limit.is_finite() && args.limit >= 3.0 && args.limit <= MAX_SECONDS) {
@@ -322,17 +372,14 @@ fn calibrate_latency(args: &LatencyArgs) -> Result<ExitCode> {
         bail!("--plot: this build draws no plots (the `plot` feature)");
     }
     let mut collector = Collector::new();
-    let capture = HilCapture {
-        hil: &untether_shell::lockstep::hil_beside_this_program(),
-        scenario: &args.scenario,
-        seed: args.seed,
-        plan: &["stand,for=1".to_string(), "sway".to_string()],
-        limit_s: args.limit,
-        record: None,
-        hil_record: None,
-        poses: Default::default(),
-    };
-    latency::collect_on_hil(&capture, &mut collector)?;
+    let hil = untether_shell::lockstep::hil_beside_this_program();
+    let plan = ["stand,for=1".to_string(), "sway".to_string()];
+    let capture = Capture::new(
+        target(&hil, args.scenario.as_deref(), args.seed, &args.live, false)?,
+        &plan,
+        args.limit,
+    );
+    latency::collect_captured(&capture, &mut collector)?;
     let fit = latency::fit_lag(&collector.frames, &collector.states)?;
     latency::write_yaml(&args.out, &fit, collector.frames.len(), collector.stamp())?;
     #[cfg(feature = "plot")]

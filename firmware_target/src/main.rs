@@ -240,7 +240,7 @@ fn selftest() -> ExitCode {
     }
 }
 
-fn resolve(address: &str, what: &str) -> Result<SocketAddr> {
+pub(crate) fn resolve(address: &str, what: &str) -> Result<SocketAddr> {
     address
         .to_socket_addrs()
         .with_context(|| format!("{what} {address:?}: not HOST:PORT"))?

@@ -56,7 +56,7 @@ enum Running {
     Walk {
         gait: Box<Gait>,
         request: Walk,
-        /// The heading the walk holds (rad), from the robot's yaw when it began.
+        /// The heading the walk holds (rad), from the robot's yaw at its first tick.
         heading: Option<f64>,
         /// Cycles walked before the gait started again (a resume after a stale
         /// state), so the reported count goes on.
@@ -643,6 +643,12 @@ impl Controller {
         let elapsed = (now - active.since).secs();
         let mut sample = None;
         let targets = if elapsed < active.blend {
+            // The heading a walk holds is the robot's when the walk began: the blend
+            // into the gait can turn the body (legs twisted by a stand that dragged
+            // its feet unevenly unwind), and the hold is to steer that back.
+            if let (Running::Walk { heading, .. }, Some(state)) = (&mut active.running, fresh) {
+                heading.get_or_insert_with(|| yaw_of(state.orientation));
+            }
             let first = self.posture(&mut active, now, true);
             first.map(|(to, _)| {
                 let s = smooth(elapsed / active.blend);
@@ -790,6 +796,33 @@ mod tests {
             last = c.tick(at(t), Some(s));
         }
         last
+    }
+
+    #[test]
+    fn a_walk_holds_the_heading_it_began_with_not_the_one_after_its_blend() {
+        let mut c = Controller::new(Config::default());
+        let mut s = state();
+        c.tick(at(0), Some(&s));
+        assert_eq!(c.request(&walk(0.0, 0.033), at(10)), Outcome::Accepted);
+        // Turned 0.1 rad when the walk is asked; the blend unwinds it to 0.
+        let (half_sin, half_cos) = (0.05f64.sin() as f32, 0.05f64.cos() as f32);
+        s.orientation = [half_cos, 0.0, 0.0, half_sin];
+        c.tick(at(10), Some(&s));
+        s.orientation = [1.0, 0.0, 0.0, 0.0];
+        run(&mut c, &s, 20, 4000);
+        let Some(Active {
+            running: Running::Walk { gait, heading, .. },
+            ..
+        }) = &c.active
+        else {
+            panic!("walking")
+        };
+        assert!((heading.unwrap() - 0.1).abs() < 1e-6, "{heading:?}");
+        let steering = gait.next_params().steering;
+        assert!(
+            (steering - HEADING_GAIN * 0.1).abs() < 1e-3,
+            "steers back to the heading it began with: {steering}"
+        );
     }
 
     #[test]

@@ -543,6 +543,41 @@ mod tests {
             file: "f.rs".into(),
             line: 1,
         });
+        let pose = Pose::from_wxyz([0.0, 0.0, 0.3], [1.0, 0.0, 0.0, 0.0]);
+        let camera = [
+            CameraEntry::Image(CompressedImage {
+                timestamp: Time::from_micros(1),
+                frame_id: "camera_optical".into(),
+                data: vec![0xff, 0xd8],
+                format: "jpeg".into(),
+            }),
+            CameraEntry::Calibration(CameraCalibration::pinhole(
+                1,
+                (640, 480),
+                [550.0, 550.0, 319.5, 239.5],
+                [0.0; 5],
+            )),
+            CameraEntry::Frame(CameraFrame {
+                sequence: 1,
+                arrival_us: 61_000,
+                device_stamp_us: None,
+                exposure_us: 1_000,
+                outcome: "posed".into(),
+                why: None,
+                body: Some(pose),
+                camera: Some(pose),
+            }),
+            CameraEntry::Transform(FrameTransform {
+                timestamp: Time::from_micros(1),
+                parent_frame_id: "world".into(),
+                child_frame_id: "camera_optical".into(),
+                translation: pose.position,
+                rotation: pose.orientation,
+            }),
+        ];
+        for entry in camera {
+            recorder.record(Entry::Camera(Box::new(entry)));
+        }
         let recorded = recorder.finish().unwrap();
         assert_eq!(recorded.messages, ONBOARD.len() as u64, "{recorded:?}");
         assert_eq!(recorded.dropped, 0);

@@ -76,8 +76,10 @@ fn check_recording(trial: &Trial, steps: u64) {
             "{} not registered",
             channel.topic
         );
+        // The trial has no camera (camera_e2e records one).
         assert!(
-            counts.get(channel.topic).copied().unwrap_or(0) > 0,
+            channel.topic.starts_with("/camera/")
+                || counts.get(channel.topic).copied().unwrap_or(0) > 0,
             "nothing on {}",
             channel.topic
         );

@@ -5,13 +5,14 @@
 //! is read on its own thread, so the control loop never waits for the vision.
 
 use std::io::IsTerminal;
+use std::net::SocketAddr;
 use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc;
 use std::time::Duration;
 
-use crate::camera::{CameraError, Frame, FrameSource, FreezeWatch, StreamCamera};
+use crate::camera::{CameraError, Frame, FrameSource, FreezeWatch, SourceSpec, StreamCamera};
 use crate::config::Config;
 use crate::estimate::PoseHistory;
 use untether_core::protocol::{Message, MocapFrame, State};
@@ -20,7 +21,7 @@ use crate::link::{LinkCounters, MocapLink, RobotLink, Source, UdpRobotLink};
 use crate::lockstep::{LockstepHil, WalkError};
 use crate::plan::parse_step;
 use crate::record::{OffLoop, Recorder};
-use crate::runner::{self, Io, Pace};
+use crate::runner::{self, Io, Pace, ROBOT_WAIT};
 
 /// Longest a capture waits for a frame before it calls the camera missing.
 pub const FRAME_WAIT: Duration = Duration::from_secs(3);
@@ -51,46 +52,78 @@ pub enum CaptureError {
     Loop(std::io::Error),
 }
 
-/// What a capture on the HIL runs.
+/// Where a capture runs.
 #[derive(Clone, Debug)]
-pub struct HilCapture<'a> {
-    /// The HIL program.
-    pub hil: &'a Path,
-    /// The scenario (it needs a `[camera]`).
-    pub scenario: &'a Path,
-    /// The HIL's seed.
-    pub seed: u64,
+pub enum Target<'a> {
+    /// `untether-hil --lockstep` on a scenario (it needs a `[camera]`), started for
+    /// the capture, so that it repeats.
+    Hil {
+        /// The HIL program.
+        hil: &'a Path,
+        /// The scenario.
+        scenario: &'a Path,
+        /// The HIL's seed.
+        seed: u64,
+    },
+    /// A robot, in real time: its link, its motion capture, and its camera (a
+    /// source name: `tcp:HOST:PORT`, `v4l2:N`, ...).
+    Robot {
+        /// The robot link.
+        robot: SocketAddr,
+        /// The motion capture, if the calibration needs it.
+        mocap: Option<SocketAddr>,
+        /// The camera.
+        camera: &'a str,
+    },
+}
+
+/// What a capture runs.
+#[derive(Clone, Debug)]
+pub struct Capture<'a> {
+    /// Where.
+    pub target: Target<'a>,
     /// The plan's items (`untether run --plan` syntax).
     pub plan: &'a [String],
     /// The longest the capture runs, s of the robot's clock.
     pub limit_s: f64,
     /// Where the run is recorded (states, motion capture), if anywhere.
     pub record: Option<&'a Path>,
-    /// Where the HIL records its own run (its truth among it), if anywhere.
+    /// On the HIL: where it records its own run (its truth among it), if anywhere.
     pub hil_record: Option<&'a Path>,
     /// The history the control loop's pose estimates go to (a clone is shared).
     pub poses: PoseHistory,
 }
 
-impl<'a> HilCapture<'a> {
-    /// `plan` on `scenario` with `seed`, for at most `limit_s`, nothing recorded.
-    pub fn new(
-        hil: &'a Path,
-        scenario: &'a Path,
-        seed: u64,
-        plan: &'a [String],
-        limit_s: f64,
-    ) -> HilCapture<'a> {
-        HilCapture {
-            hil,
-            scenario,
-            seed,
+impl<'a> Capture<'a> {
+    /// `plan` on `target` for at most `limit_s`, nothing recorded.
+    pub fn new(target: Target<'a>, plan: &'a [String], limit_s: f64) -> Capture<'a> {
+        Capture {
+            target,
             plan,
             limit_s,
             record: None,
             hil_record: None,
             poses: PoseHistory::default(),
         }
+    }
+
+    /// `plan` on the lock-step HIL on `scenario` with `seed`.
+    pub fn on_hil(
+        hil: &'a Path,
+        scenario: &'a Path,
+        seed: u64,
+        plan: &'a [String],
+        limit_s: f64,
+    ) -> Capture<'a> {
+        Capture::new(
+            Target::Hil {
+                hil,
+                scenario,
+                seed,
+            },
+            plan,
+            limit_s,
+        )
     }
 }
 
@@ -115,11 +148,34 @@ pub enum Captured {
     },
 }
 
-/// The robot link, each state also handed to the capture, stamped. Paced by the
-/// robot, the onboard clock is the latest state's robot time (as the loop's).
+/// The capture's onboard clock: on a robot, the wall clock's µs since the capture
+/// began; on the lock-step HIL, the latest state's robot time (as the loop's), which
+/// the camera's clock marks also give.
+#[derive(Clone)]
+struct Clock {
+    started: Option<std::time::Instant>,
+    latest: Arc<AtomicU64>,
+}
+
+impl Clock {
+    fn now_us(&self) -> u64 {
+        match self.started {
+            Some(started) => started.elapsed().as_micros() as u64,
+            None => self.latest.load(Ordering::Relaxed),
+        }
+    }
+
+    /// A state came: its onboard stamp.
+    fn state(&self, state: &State) -> u64 {
+        self.latest.store(state.robot_time, Ordering::Relaxed);
+        self.now_us()
+    }
+}
+
+/// The robot link, each state also handed to the capture, stamped.
 struct TeeLink<'a> {
     link: &'a mut dyn RobotLink,
-    clock: Arc<AtomicU64>,
+    clock: Clock,
     out: mpsc::Sender<Captured>,
 }
 
@@ -127,9 +183,8 @@ impl Source<State> for TeeLink<'_> {
     fn try_receive(&mut self) -> std::io::Result<Option<State>> {
         let state = self.link.try_receive()?;
         if let Some(state) = state {
-            self.clock.store(state.robot_time, Ordering::Relaxed);
             let _ = self.out.send(Captured::State {
-                onboard_us: state.robot_time,
+                onboard_us: self.clock.state(&state),
                 state,
             });
         }
@@ -153,7 +208,7 @@ impl RobotLink for TeeLink<'_> {
 /// onboard clock.
 struct TeeMocap<'a> {
     source: &'a mut dyn Source<MocapFrame>,
-    clock: Arc<AtomicU64>,
+    clock: Clock,
     out: mpsc::Sender<Captured>,
 }
 
@@ -162,7 +217,7 @@ impl Source<MocapFrame> for TeeMocap<'_> {
         let frame = self.source.try_receive()?;
         if let Some(frame) = frame {
             let _ = self.out.send(Captured::Mocap {
-                onboard_us: self.clock.load(Ordering::Relaxed),
+                onboard_us: self.clock.now_us(),
                 frame,
             });
         }
@@ -170,36 +225,71 @@ impl Source<MocapFrame> for TeeMocap<'_> {
     }
 }
 
-/// Runs `capture` on the HIL, handing each frame to `take` until it says it has
-/// enough (`Ok(true)`), the plan ends, or the limit is reached; returns the frames
-/// handed over.
-pub fn on_hil(
-    capture: &HilCapture<'_>,
+/// Runs `capture`, handing each frame to `take` until it says it has enough
+/// (`Ok(true)`), the plan ends, or the limit is reached; returns the frames handed
+/// over.
+pub fn run(
+    capture: &Capture<'_>,
     mut take: impl FnMut(Frame) -> Result<bool, CaptureError>,
 ) -> Result<u64, CaptureError> {
-    on_hil_with_states(capture, |item| match item {
+    run_with_states(capture, |item| match item {
         Captured::Frame(frame) => take(frame),
         _ => Ok(false),
     })
 }
 
-/// Runs `capture` on the HIL, handing over every frame, state and motion-capture
-/// frame as it arrives until `take` says it has enough (`Ok(true)`), the plan
-/// ends, or the limit is reached; returns the frames handed over.
-pub fn on_hil_with_states(
-    capture: &HilCapture<'_>,
+/// Runs `capture`, handing over every frame, state and motion-capture frame as it
+/// arrives until `take` says it has enough (`Ok(true)`), the plan ends, or the limit
+/// is reached; returns the frames handed over.
+pub fn run_with_states(
+    capture: &Capture<'_>,
     mut take: impl FnMut(Captured) -> Result<bool, CaptureError>,
 ) -> Result<u64, CaptureError> {
-    let hil = LockstepHil::start_recording(
-        capture.hil,
-        capture.scenario,
-        capture.seed,
-        capture.hil_record,
-    )?;
-    let at = hil
-        .camera
-        .ok_or_else(|| CaptureError::NoCamera(capture.scenario.display().to_string()))?;
-    let mut camera = StreamCamera::connect(at, Duration::from_secs(5))?;
+    let (hil, robot, mocap_at, mut camera, pace, robot_wait, clock) = match capture.target {
+        Target::Hil {
+            hil,
+            scenario,
+            seed,
+        } => {
+            let hil = LockstepHil::start_recording(hil, scenario, seed, capture.hil_record)?;
+            let at = hil
+                .camera
+                .ok_or_else(|| CaptureError::NoCamera(scenario.display().to_string()))?;
+            let camera: Box<dyn FrameSource> =
+                Box::new(StreamCamera::connect(at, Duration::from_secs(5))?);
+            let (robot, mocap) = (hil.robot, Some(hil.mocap));
+            let clock = Clock {
+                started: None,
+                latest: Arc::default(),
+            };
+            (
+                Some(hil),
+                robot,
+                mocap,
+                camera,
+                Pace::Robot,
+                HIL_WAIT,
+                clock,
+            )
+        }
+        Target::Robot {
+            robot,
+            mocap,
+            camera,
+        } => {
+            let camera = SourceSpec::parse(camera)
+                .map_err(|why| CameraError::Unusable {
+                    source_name: camera.to_string(),
+                    why,
+                })?
+                .open()?;
+            let clock = Clock {
+                started: Some(std::time::Instant::now()),
+                latest: Arc::default(),
+            };
+            (None, robot, mocap, camera, Pace::Wall, ROBOT_WAIT, clock)
+        }
+    };
     let config = Config::default();
     let plan = capture
         .plan
@@ -208,12 +298,15 @@ pub fn on_hil_with_states(
         .collect::<Result<Vec<_>, _>>()
         .map_err(WalkError::from)?;
     let session = crate::link::random_session();
-    let mut link = UdpRobotLink::connect(hil.robot, Duration::from_secs(5), session)
-        .map_err(WalkError::from)?;
-    let mut mocap = MocapLink::subscribe(hil.mocap, session).map_err(|source| WalkError::Io {
-        what: "motion capture",
-        source,
-    })?;
+    let mut link =
+        UdpRobotLink::connect(robot, Duration::from_secs(5), session).map_err(WalkError::from)?;
+    let mut mocap = mocap_at
+        .map(|at| MocapLink::subscribe(at, session))
+        .transpose()
+        .map_err(|source| WalkError::Io {
+            what: "motion capture",
+            source,
+        })?;
     let mut recorder = match capture.record {
         Some(path) => Some(
             Recorder::create(
@@ -236,9 +329,11 @@ pub fn on_hil_with_states(
         let reader_stop = Arc::clone(&stop);
         let source = camera.describe();
         let source_name = source.clone();
+        let camera_clock = clock.clone();
         scope.spawn(move || {
-            // Frames in lock-step carry their arrival mark; nothing else is stamped.
-            let clock = || 0;
+            // Frames in lock-step carry their arrival mark: the clock is for a live
+            // camera's.
+            let clock = || camera_clock.now_us();
             let mut freeze = FreezeWatch::default();
             while !reader_stop.load(Ordering::Relaxed) {
                 match camera.next_frame(&clock, Duration::from_millis(50)) {
@@ -261,22 +356,21 @@ pub fn on_hil_with_states(
         });
         let loop_stop = Arc::clone(&stop);
         let control = scope.spawn(move || {
-            let clock = Arc::new(AtomicU64::new(0));
             let mut link = TeeLink {
                 link: &mut link,
-                clock: Arc::clone(&clock),
+                clock: clock.clone(),
                 out: states.clone(),
             };
-            let mut mocap = TeeMocap {
-                source: &mut mocap,
+            let mut mocap = mocap.as_mut().map(|m| TeeMocap {
+                source: m,
                 clock,
                 out: states,
-            };
+            });
             let io = Io {
-                pace: Pace::Robot,
-                mocap: Some(&mut mocap),
+                pace,
+                mocap: mocap.as_mut().map(|m| m as &mut dyn Source<MocapFrame>),
                 recorder: recorder.as_mut(),
-                robot_wait: HIL_WAIT,
+                robot_wait,
                 poses: capture.poses.clone(),
                 ..Io::robot(&mut link)
             };
@@ -312,7 +406,7 @@ pub fn on_hil_with_states(
                         break Ok(handed);
                     }
                     silent += 1;
-                    if silent * 100 >= HIL_WAIT.as_millis() {
+                    if silent * 100 >= robot_wait.as_millis().max(FRAME_WAIT.as_millis()) {
                         break Err(CaptureError::Silent(source.clone()));
                     }
                 }
@@ -331,7 +425,7 @@ pub fn on_hil_with_states(
             (Ok(n), Ok(())) => Ok(n),
         }
     })?;
-    if capture.hil_record.is_some() {
+    if let (Some(hil), Some(_)) = (hil, capture.hil_record) {
         hil.finish()?;
     }
     Ok(handed)

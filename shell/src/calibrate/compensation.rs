@@ -18,7 +18,7 @@ use untether_core::time::Instant;
 use untether_recording::Recording;
 use untether_recording::channels::TRUTH_CAMERA;
 
-use super::capture::{Captured, HilCapture, Progress};
+use super::capture::{Capture, Captured, Progress};
 use super::extrinsics::Mount;
 use super::intrinsics::{Board, CalibrationError, Lens, find_board, grey};
 use crate::camera::{Frame, Paired, Pairing, PairingCounts, StampLag};
@@ -225,11 +225,11 @@ struct Seen {
 pub fn measure(setup: &Setup<'_>) -> Result<Compensation, CalibrationError> {
     let truth_file = temp_recording();
     let poses = PoseHistory::default();
-    let capture = HilCapture {
+    let capture = Capture {
         record: None,
         hil_record: Some(&truth_file),
         poses: poses.clone(),
-        ..HilCapture::new(
+        ..Capture::on_hil(
             setup.hil,
             setup.scenario,
             setup.seed,
@@ -286,7 +286,7 @@ struct Gathered {
 
 fn run(
     setup: &Setup<'_>,
-    capture: &HilCapture<'_>,
+    capture: &Capture<'_>,
     poses: PoseHistory,
 ) -> Result<Gathered, CalibrationError> {
     let (camera, distortion) = setup.lens.mats()?;
@@ -297,7 +297,7 @@ fn run(
     let mut failed = None;
     let expected = (setup.limit_s * 15.0) as usize;
     let mut progress = Progress::new("frames", expected.max(1));
-    let result = super::capture::on_hil_with_states(capture, |item| {
+    let result = super::capture::run_with_states(capture, |item| {
         let Captured::Frame(frame) = item else {
             return Ok(false);
         };

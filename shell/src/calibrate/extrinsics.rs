@@ -23,7 +23,7 @@ use opencv::calib3d;
 use opencv::core::{Mat, Vector};
 use opencv::prelude::*;
 
-use super::capture::{Captured, HilCapture, Progress};
+use super::capture::{Capture, Captured, Progress};
 use super::intrinsics::{Board, CalibrationError, Lens, find_board, grey};
 use crate::estimate::mocap_pose;
 
@@ -474,13 +474,13 @@ impl Collector {
 
 /// Frames of the board captured on the HIL while the robot wiggles, gathered by
 /// `collector`, with a progress bar on a terminal.
-pub fn collect_on_hil(
-    capture: &HilCapture<'_>,
+pub fn collect_captured(
+    capture: &Capture<'_>,
     collector: &mut Collector,
 ) -> Result<(), CalibrationError> {
     let mut progress = Progress::new("frames with the board", collector.wanted);
     let mut failed = None;
-    let result = super::capture::on_hil_with_states(capture, |item| {
+    let result = super::capture::run_with_states(capture, |item| {
         let frame = matches!(item, Captured::Frame(_));
         let enough = match collector.take(item) {
             Ok(enough) => enough,

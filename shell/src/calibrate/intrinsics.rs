@@ -14,7 +14,7 @@ use opencv::core::{self, Mat, Point2f, Point3f, Size, TermCriteria, Vector};
 use opencv::prelude::*;
 
 pub use super::board::{Board, find_board, grey};
-use super::capture::{self, CaptureError, FRAME_WAIT, HilCapture, Progress};
+use super::capture::{self, Capture, CaptureError, FRAME_WAIT, Progress};
 use super::stored::Stored;
 use crate::camera::{CameraError, Frame, FrameSource, FreezeWatch};
 
@@ -408,10 +408,10 @@ pub fn collect(source: &mut dyn FrameSource, views: &mut Views) -> Result<(), Ca
 
 /// Views of `board` captured on the HIL: the robot stands while the scenario's
 /// chessboard is waved in front of its camera.
-pub fn collect_on_hil(capture: &HilCapture<'_>, views: &mut Views) -> Result<(), CalibrationError> {
+pub fn collect_captured(capture: &Capture<'_>, views: &mut Views) -> Result<(), CalibrationError> {
     let mut progress = Progress::new("views", views.wanted());
     let mut failed = None;
-    let result = capture::on_hil(capture, |frame| {
+    let result = capture::run(capture, |frame| {
         match views.offer(&frame) {
             Ok(_) => {}
             Err(e) => failed = Some(e),

@@ -17,7 +17,7 @@ use opencv::{core, imgproc, video};
 use untether_core::kinematics::LITTLEDOG;
 use untether_core::protocol::State;
 
-use super::capture::{Captured, HilCapture, Progress};
+use super::capture::{Capture, Captured, Progress};
 use super::intrinsics::{CalibrationError, grey};
 use crate::camera::{Frame, StampKind, StampLag};
 
@@ -341,14 +341,14 @@ impl Collector {
 
 /// The two signals captured on the HIL while the robot sways, with a progress bar
 /// on a terminal (frames tracked against the limit's).
-pub fn collect_on_hil(
-    capture: &HilCapture<'_>,
+pub fn collect_captured(
+    capture: &Capture<'_>,
     collector: &mut Collector,
 ) -> Result<(), CalibrationError> {
     let expected = (capture.limit_s * 15.0) as usize;
     let mut progress = Progress::new("frames tracked", expected.max(1));
     let mut failed = None;
-    let result = super::capture::on_hil_with_states(capture, |item| {
+    let result = super::capture::run_with_states(capture, |item| {
         if let Err(e) = collector.take(item) {
             failed = Some(e);
             return Ok(true);
