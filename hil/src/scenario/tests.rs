@@ -182,6 +182,7 @@ mod shipped {
                 "boxes",
                 "calibration",
                 "camera",
+                "compensation",
                 "extrinsics",
                 "flat",
                 "latency",
