@@ -245,6 +245,7 @@ pub fn open_camera(
         mount,
         record_hz: config.record_hz,
         jpeg_quality: config.jpeg_quality as u8,
+        wait_when_busy: false,
     }))
 }
 

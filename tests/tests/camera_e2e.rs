@@ -160,15 +160,21 @@ fn matrix(key: &str, rows: usize, cols: usize, data: &[f64]) -> String {
     )
 }
 
-/// `untether run --camera` against the lock-step HIL with the thesis's stale
-/// frames: every frame is paired with the pose of its exposure (its arrival less
-/// the 60 ms lag) or left out as stale, as the HIL's truth says it is; the frames,
-/// the calibration and the camera's pose are recorded as Foxglove reads them.
-#[test]
-fn untether_run_pairs_and_records_the_camera() {
+/// A camera run's files: `untether run --camera` against the HIL on the
+/// compensation scenario (one frame in ten stale), lock-step or in real time, with
+/// the default camera's true calibrations; its recording, the HIL's, its summary.
+struct CameraRun {
+    recorded: Recording,
+    truth: Recording,
+    summary: String,
+}
+
+fn camera_run(lockstep: bool) -> CameraRun {
+    // Each run its own files: the two tests run at once.
+    let tag = if lockstep { "lockstep" } else { "realtime" };
     // The default camera's true calibrations, as the three `calibrate` commands
     // write them.
-    let intrinsics = temp("run-intrinsics.yml");
+    let intrinsics = temp(&format!("run-{tag}-intrinsics.yml"));
     std::fs::write(
         &intrinsics,
         format!(
@@ -188,7 +194,7 @@ fn untether_run_pairs_and_records_the_camera() {
         ),
     )
     .unwrap();
-    let extrinsics = temp("run-extrinsics.yml");
+    let extrinsics = temp(&format!("run-{tag}-extrinsics.yml"));
     std::fs::write(
         &extrinsics,
         format!(
@@ -198,13 +204,13 @@ fn untether_run_pairs_and_records_the_camera() {
         ),
     )
     .unwrap();
-    let latency = temp("run-latency.yml");
+    let latency = temp(&format!("run-{tag}-latency.yml"));
     std::fs::write(
         &latency,
         "%YAML:1.0\n---\nstamp_lag_ms: 60.\nstamp: arrival\n",
     )
     .unwrap();
-    let config = temp("run-camera.toml");
+    let config = temp(&format!("run-{tag}-camera.toml"));
     std::fs::write(
         &config,
         format!(
@@ -215,25 +221,26 @@ fn untether_run_pairs_and_records_the_camera() {
         ),
     )
     .unwrap();
-    let truth_file = temp("run-camera-hil.mcap");
-    let hil = Process::start(
-        "untether-hil",
-        &[
-            "--scenario",
-            &scenario("compensation.toml"),
-            "--lockstep",
-            "--robot-port",
-            "0",
-            "--mocap-port",
-            "0",
-            "--camera-port",
-            "0",
-            "--record",
-            truth_file.to_str().unwrap(),
-        ],
-    );
+    let truth_file = temp(&format!("run-{tag}-camera-hil.mcap"));
+    let mut hil_args = vec!["--scenario".to_string(), scenario("compensation.toml")];
+    if lockstep {
+        hil_args.push("--lockstep".into());
+    }
+    let mut rest = vec![
+        "--robot-port",
+        "0",
+        "--mocap-port",
+        "0",
+        "--camera-port",
+        "0",
+        "--record",
+        truth_file.to_str().unwrap(),
+    ];
+    let hil_args: Vec<&str> = hil_args.iter().map(String::as_str).collect();
+    rest.splice(0..0, hil_args);
+    let hil = Process::start("untether-hil", &rest);
     let camera = format!("tcp:{}", hil.address_of(untether_core::banner::CAMERA));
-    let record = temp("run-camera.mcap");
+    let record = temp(&format!("run-{tag}-camera.mcap"));
     let mut run = Process::start(
         "untether",
         &[
@@ -244,7 +251,7 @@ fn untether_run_pairs_and_records_the_camera() {
             "--mocap",
             &hil.address_of(untether_core::banner::MOCAP).to_string(),
             "--pace",
-            "robot",
+            if lockstep { "robot" } else { "wall" },
             "--operator-port",
             "0",
             "--camera",
@@ -279,17 +286,66 @@ fn untether_run_pairs_and_records_the_camera() {
     hil.wait_for_exit(Duration::from_secs(20))
         .expect("the HIL stops");
 
-    let recorded = Recording::read(&record);
-    let truth = Recording::read(&truth_file);
-    let mut delivered: Vec<&serde_json::Value> = truth
+    let run = CameraRun {
+        recorded: Recording::read(&record),
+        truth: Recording::read(&truth_file),
+        summary,
+    };
+    for file in [intrinsics, extrinsics, latency, config, truth_file, record] {
+        let _ = std::fs::remove_file(file);
+    }
+    run
+}
+
+/// Each received frame beside the truth of the hand-over it was, in order: the
+/// frames handed over, by the counter each carried (a stale duplicate its old
+/// one), lined up with the frames received (in real time the first few may have
+/// gone before the camera was connected).
+fn against_truth(run: &CameraRun) -> Vec<(serde_json::Value, serde_json::Value)> {
+    let mut delivered: Vec<&serde_json::Value> = run
+        .truth
         .on("/truth/camera")
         .filter(|t| !t["delivered_us"].is_null())
         .collect();
     delivered.sort_by_key(|t| t["delivered_us"].as_u64());
-    let frames: Vec<&serde_json::Value> = recorded.on("/camera/frame").collect();
+    let carried = |t: &serde_json::Value| {
+        t["replaced_by"]
+            .as_u64()
+            .unwrap_or_else(|| t["sequence"].as_u64().unwrap())
+    };
+    let received: Vec<&serde_json::Value> = run.recorded.on("/camera/frame").collect();
+    let counters: Vec<u64> = received
+        .iter()
+        .map(|f| f["sequence"].as_u64().unwrap())
+        .collect();
+    let first = (0..delivered.len())
+        .find(|&k| {
+            delivered[k..]
+                .iter()
+                .zip(&counters)
+                .all(|(t, c)| carried(t) == *c)
+        })
+        .expect("the frames received are a run of those handed over");
+    received
+        .into_iter()
+        .zip(&delivered[first..])
+        .map(|(f, t)| (f.clone(), (*t).clone()))
+        .collect()
+}
+
+/// `untether run --camera` against the lock-step HIL with the thesis's stale
+/// frames: every frame is paired with the pose of its exposure (its arrival less
+/// the 60 ms lag) or left out as stale, as the HIL's truth says it is; the frames,
+/// the calibration and the camera's pose are recorded as Foxglove reads them.
+#[test]
+fn untether_run_pairs_and_records_the_camera() {
+    let run = camera_run(true);
+    let (recorded, summary) = (&run.recorded, &run.summary);
+    let paired = against_truth(&run);
+    let frames: Vec<&serde_json::Value> = paired.iter().map(|(f, _)| f).collect();
     assert!(frames.len() >= 55, "4 s at 15 fps: {} frames", frames.len());
     let (mut stale, mut posed) = (0, 0);
-    for (frame, t) in frames.iter().zip(&delivered) {
+    for (frame, t) in &paired {
         let is_stale = !t["replaced_by"].is_null();
         assert_eq!(
             frame["outcome"] == "stale",
@@ -331,8 +387,41 @@ fn untether_run_pairs_and_records_the_camera() {
         .unwrap();
     let sof = jpeg.windows(2).position(|w| w == [0xff, 0xc0]).unwrap();
     assert_eq!(&jpeg[sof + 5..sof + 9], &[1, 224, 2, 128], "480 × 640");
-    untether_tests::recording::check_foxglove(&recorded).unwrap_or_else(|why| panic!("{why}"));
-    for file in [intrinsics, extrinsics, latency, config, truth_file, record] {
-        let _ = std::fs::remove_file(file);
+    untether_tests::recording::check_foxglove(recorded).unwrap_or_else(|why| panic!("{why}"));
+}
+
+/// The same in real time, paced by the wall clock: the frames come and are
+/// stamped as they arrive, the stale ones are left out as the truth says, and the
+/// exposures the pairing finds keep one offset from the truth's (the onboard clock
+/// is not the robot's) but for the HIL's hand-over and its lateness.
+#[test]
+fn untether_run_pairs_the_camera_in_real_time() {
+    let run = camera_run(false);
+    let paired = against_truth(&run);
+    assert!(paired.len() >= 50, "{} frames", paired.len());
+    let mut offsets = Vec::new();
+    for (frame, t) in &paired {
+        assert_eq!(
+            frame["outcome"] == "stale",
+            !t["replaced_by"].is_null(),
+            "{frame} against the truth {t}"
+        );
+        if frame["outcome"] == "posed" {
+            offsets.push(
+                frame["exposure_us"].as_i64().unwrap() - t["exposure_robot_time"].as_i64().unwrap(),
+            );
+        }
     }
+    // Within the 10 ms hand-over, and however far the HIL's rendering falls behind
+    // real time on a loaded machine (tens of ms); a wrong clock would be seconds off.
+    let spread = offsets.iter().max().unwrap() - offsets.iter().min().unwrap();
+    assert!(
+        spread <= 150_000,
+        "exposure offsets spread {spread} µs: {offsets:?}"
+    );
+    assert!(
+        run.recorded.counts()["/camera/image"] >= 6,
+        "{:?}",
+        run.recorded.counts()
+    );
 }

@@ -41,6 +41,10 @@ pub struct OnboardCamera {
     pub record_hz: f64,
     /// Their JPEG quality, 1–100.
     pub jpeg_quality: u8,
+    /// Whether a frame waits for a pairing still busy with earlier ones instead of
+    /// being dropped: paced by the robot (lock-step) nothing is lost, and the HIL
+    /// waits; on the wall clock a late stamp would be worse than a lost frame.
+    pub wait_when_busy: bool,
 }
 
 /// What the camera thread did.
@@ -52,6 +56,9 @@ pub struct CameraSummary {
     pub pairing: PairingCounts,
     /// Frames recorded as images.
     pub images: u64,
+    /// Frames dropped on arrival because the pairing was still busy with earlier
+    /// ones.
+    pub busy: u64,
     /// Why the camera stopped before the run did, if it did.
     pub failed: Option<String>,
 }
@@ -60,8 +67,13 @@ impl CameraSummary {
     /// One line for the run's summary.
     pub fn line(&self) -> String {
         let mut line = format!(
-            "camera: {} frames, {} paired with their exposure's pose, {} stale left out, {} without a pose, {} recorded",
-            self.frames, self.pairing.posed, self.pairing.stale, self.pairing.unposed, self.images
+            "camera: {} frames ({} more dropped while busy), {} paired with their exposure's pose, {} stale left out, {} without a pose, {} recorded",
+            self.frames,
+            self.busy,
+            self.pairing.posed,
+            self.pairing.stale,
+            self.pairing.unposed,
+            self.images
         );
         if let Some(why) = &self.failed {
             line.push_str(&format!("; stopped: {why}"));
@@ -118,36 +130,96 @@ impl Drop for CameraThread {
     }
 }
 
+/// Frames read but not yet paired: a slow pairing or compression drops the newest
+/// (counted) rather than stamping the later frames late.
+const READ_QUEUE: usize = 8;
+
 fn read(
-    mut camera: OnboardCamera,
-    onboard_us: &dyn Fn() -> u64,
+    camera: OnboardCamera,
+    onboard_us: &(dyn Fn() -> u64 + Sync),
     poses: PoseHistory,
     sink: Option<Sink>,
     stop: &AtomicBool,
 ) -> CameraSummary {
-    let name = camera.source.describe();
-    let mut pairing = Pairing::new(camera.lag, poses);
+    let OnboardCamera {
+        mut source,
+        lag,
+        lens,
+        mount,
+        record_hz,
+        jpeg_quality,
+        wait_when_busy,
+    } = camera;
+    let name = source.describe();
+    let (send, frames) = std::sync::mpsc::sync_channel(READ_QUEUE);
+    let busy = std::sync::atomic::AtomicU64::new(0);
+    std::thread::scope(|scope| {
+        // The reader stamps each frame as it comes, whatever the pairing is doing.
+        scope.spawn(|| {
+            while !stop.load(Ordering::Relaxed) {
+                match source.next_frame(onboard_us, Duration::from_millis(50)) {
+                    Ok(Some(frame)) if wait_when_busy => {
+                        if send.send(Ok(frame)).is_err() {
+                            return;
+                        }
+                    }
+                    Ok(Some(frame)) => match send.try_send(Ok(frame)) {
+                        Ok(()) => {}
+                        Err(std::sync::mpsc::TrySendError::Full(_)) => {
+                            busy.fetch_add(1, Ordering::Relaxed);
+                        }
+                        Err(std::sync::mpsc::TrySendError::Disconnected(_)) => return,
+                    },
+                    Ok(None) => {}
+                    Err(e) => {
+                        let _ = send.send(Err(e));
+                        return;
+                    }
+                }
+            }
+        });
+        // Taken by value: once the pairing ends, the reader's next hand-over fails
+        // and it stops too, even when it waits on a full queue.
+        let mut summary = pair_and_record(
+            frames,
+            &name,
+            Pairing::new(lag, poses),
+            (lens, mount, record_hz, jpeg_quality),
+            sink,
+            stop,
+        );
+        summary.busy = busy.load(Ordering::Relaxed);
+        summary
+    })
+}
+
+fn pair_and_record(
+    frames: std::sync::mpsc::Receiver<Result<Frame, super::CameraError>>,
+    name: &str,
+    mut pairing: Pairing,
+    (lens, mount, record_hz, jpeg_quality): (Option<Lens>, Option<Mount>, f64, u8),
+    sink: Option<Sink>,
+    stop: &AtomicBool,
+) -> CameraSummary {
     let mut freeze = FreezeWatch::default();
     let mut summary = CameraSummary::default();
     let mut last_image: Option<u64> = None;
-    let optical = camera.mount.map(|m| m.optical_in_body());
-    let every_us = (camera.record_hz > 0.0).then(|| (1e6 / camera.record_hz) as u64);
+    let optical = mount.map(|m| m.optical_in_body());
+    let every_us = (record_hz > 0.0).then(|| (1e6 / record_hz) as u64);
     let mut frozen = false;
     while !stop.load(Ordering::Relaxed) {
-        let frame = match camera
-            .source
-            .next_frame(onboard_us, Duration::from_millis(50))
-        {
-            Ok(Some(frame)) => frame,
-            Ok(None) => continue,
-            Err(e) => {
+        let frame = match frames.recv_timeout(Duration::from_millis(50)) {
+            Ok(Ok(frame)) => frame,
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => continue,
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
+            Ok(Err(e)) => {
                 tracing::error!("{e}: the run goes on without the camera");
                 summary.failed = Some(e.to_string());
                 break;
             }
         };
         summary.frames += 1;
-        match freeze.watch(&frame, &name) {
+        match freeze.watch(&frame, name) {
             Err(e) if !frozen => {
                 tracing::warn!("{e}");
                 frozen = true;
@@ -191,7 +263,7 @@ fn read(
         let due =
             every_us.is_some_and(|every| last_image.is_none_or(|last| exposure >= last + every));
         if due && outcome == "posed" {
-            match jpeg(&frame, camera.jpeg_quality) {
+            match jpeg(&frame, jpeg_quality) {
                 Ok(data) => {
                     last_image = Some(exposure);
                     summary.images += 1;
@@ -203,7 +275,7 @@ fn read(
                             format: "jpeg".into(),
                         },
                     ))));
-                    if let Some(lens) = &camera.lens {
+                    if let Some(lens) = &lens {
                         sink.record(Entry::Camera(Box::new(CameraEntry::Calibration(
                             calibration(lens, exposure),
                         ))));

@@ -129,7 +129,8 @@ pub fn run(
     // since the start, or paced by the robot, the newest state's robot time.
     let newest_robot_us = Arc::new(AtomicU64::new(0));
     let camera = match camera {
-        Some(camera) => {
+        Some(mut camera) => {
+            camera.wait_when_busy = pace != Pace::Wall;
             let onboard_us: Arc<dyn Fn() -> u64 + Send + Sync> = match pace {
                 Pace::Wall => {
                     let clock = schedule.clock();
