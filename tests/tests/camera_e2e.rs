@@ -297,10 +297,8 @@ fn camera_run(lockstep: bool) -> CameraRun {
     run
 }
 
-/// Each received frame beside the truth of the hand-over it was, in order: the
-/// frames handed over, by the counter each carried (a stale duplicate its old
-/// one), lined up with the frames received (in real time the first few may have
-/// gone before the camera was connected).
+/// Each received frame beside the truth of the hand-over it was, in order, by the
+/// counter each hand-over carried (a stale duplicate its old one).
 fn against_truth(run: &CameraRun) -> Vec<(serde_json::Value, serde_json::Value)> {
     let mut delivered: Vec<&serde_json::Value> = run
         .truth
@@ -313,24 +311,19 @@ fn against_truth(run: &CameraRun) -> Vec<(serde_json::Value, serde_json::Value)>
             .as_u64()
             .unwrap_or_else(|| t["sequence"].as_u64().unwrap())
     };
-    let received: Vec<&serde_json::Value> = run.recorded.on("/camera/frame").collect();
-    let counters: Vec<u64> = received
-        .iter()
-        .map(|f| f["sequence"].as_u64().unwrap())
-        .collect();
-    let first = (0..delivered.len())
-        .find(|&k| {
-            delivered[k..]
-                .iter()
-                .zip(&counters)
-                .all(|(t, c)| carried(t) == *c)
-        })
-        .expect("the frames received are a run of those handed over");
-    received
-        .into_iter()
-        .zip(&delivered[first..])
-        .map(|(f, t)| (f.clone(), (*t).clone()))
-        .collect()
+    // Each received frame is the next hand-over that carried its counter: frames
+    // the reader was not yet connected for, or dropped while busy, are passed over.
+    let mut next = 0;
+    let mut paired = Vec::new();
+    for frame in run.recorded.on("/camera/frame") {
+        let counter = frame["sequence"].as_u64().unwrap();
+        let Some(k) = (next..delivered.len()).find(|&k| carried(delivered[k]) == counter) else {
+            panic!("frame {counter} was never handed over: {frame}");
+        };
+        paired.push((frame.clone(), delivered[k].clone()));
+        next = k + 1;
+    }
+    paired
 }
 
 /// `untether run --camera` against the lock-step HIL with the thesis's stale

@@ -1,0 +1,77 @@
+//! `untether calibrate` on a live robot, in real time: `untether-hil` in real time
+//! stands in for the robot. A test binary of its own, so that no other test loads
+//! the machine while it measures (test binaries run one after another).
+
+use std::path::PathBuf;
+use std::process::Command;
+
+use untether_tests::binary;
+use untether_tests::trial::{scenario, temp};
+
+fn data() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/opencv-chessboard-left")
+}
+
+/// The latency captured live: `untether-hil` in real time stands in for a robot
+/// (its link and its camera stream, addressed as a robot's would be), and the
+/// capture stamps states and frames by the onboard clock as they arrive.
+#[test]
+fn the_latency_is_calibrated_on_a_live_robot() {
+    let hil = untether_tests::Process::start(
+        "untether-hil",
+        &[
+            "--scenario",
+            &scenario("latency.toml"),
+            "--robot-port",
+            "0",
+            "--mocap-port",
+            "0",
+            "--camera-port",
+            "0",
+            "--no-record",
+        ],
+    );
+    let robot = hil
+        .address_of(untether_core::banner::ROBOT_LINK)
+        .to_string();
+    let camera = format!("tcp:{}", hil.address_of(untether_core::banner::CAMERA));
+    let out = temp("live-latency.yml");
+    let output = Command::new(binary("untether"))
+        .args(["calibrate", "latency", "--json", "--robot", &robot])
+        .args(["--camera", &camera, "--for", "12", "-o"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    drop(hil);
+    let _ = std::fs::remove_file(&out);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let found: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    let lag = found["stamp_lag_ms"].as_f64().unwrap();
+    // The lock-step bound, and the few ms a live link and the HIL's real-time
+    // hand-over of frames add.
+    assert!((lag - 60.0).abs() <= 8.0, "{lag} ms against 60: {found}");
+    assert!(found["confidence"].as_f64().unwrap() > 0.95, "{found}");
+    assert!(found["frames"].as_u64().unwrap() > 100, "{found}");
+
+    // The extrinsics pair frames with the motion capture: without it, refused.
+    let output = Command::new(binary("untether"))
+        .args([
+            "calibrate",
+            "extrinsics",
+            "--robot",
+            &robot,
+            "--camera",
+            &camera,
+        ])
+        .arg("--intrinsics")
+        .arg(data().join("left_intrinsics.yml"))
+        .output()
+        .unwrap();
+    assert!(!output.status.success());
+    let e = String::from_utf8_lossy(&output.stderr);
+    assert!(e.contains("--mocap"), "{e}");
+}
