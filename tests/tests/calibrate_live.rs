@@ -51,9 +51,25 @@ fn the_latency_is_calibrated_on_a_live_robot() {
     );
     let found: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
     let lag = found["stamp_lag_ms"].as_f64().unwrap();
-    // The lock-step bound, and the few ms a live link and the HIL's real-time
-    // hand-over of frames add.
-    assert!((lag - 60.0).abs() <= 8.0, "{lag} ms against 60: {found}");
+    // The same capture lock-step, where every frame carries the robot clock of its
+    // hand-over: live, the lag is that one plus the HIL's real-time hand-over (at
+    // the end of its 10 ms tick: 5 ms late on average) and the link's.
+    let out = temp("lockstep-latency.yml");
+    let output = Command::new(binary("untether"))
+        .args(["calibrate", "latency", "--json", "--scenario"])
+        .arg(scenario("latency.toml"))
+        .args(["--seed", "1", "-o"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let _ = std::fs::remove_file(&out);
+    assert!(output.status.success());
+    let lockstep: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    let lockstep = lockstep["stamp_lag_ms"].as_f64().unwrap();
+    assert!(
+        (lag - lockstep - 5.0).abs() <= 3.0,
+        "live {lag} ms, lock-step {lockstep} ms: {found}"
+    );
     assert!(found["confidence"].as_f64().unwrap() > 0.95, "{found}");
     assert!(found["frames"].as_u64().unwrap() > 100, "{found}");
 
