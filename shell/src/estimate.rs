@@ -78,6 +78,26 @@ impl PoseHistory {
             .at(time)
     }
 
+    /// As [`PoseHistory::at`], waiting up to `wait` for the estimate to reach
+    /// `time` (the control loop writes the history on another thread).
+    pub fn wait_for(
+        &self,
+        time: Instant,
+        wait: std::time::Duration,
+    ) -> Result<Isometry3, HistoryError> {
+        let until = std::time::Instant::now() + wait;
+        loop {
+            match self.at(time) {
+                Err(HistoryError::AfterNewest { .. } | HistoryError::Empty)
+                    if std::time::Instant::now() < until =>
+                {
+                    std::thread::sleep(std::time::Duration::from_millis(1));
+                }
+                other => return other,
+            }
+        }
+    }
+
     /// The newest pose and its onboard time.
     pub fn newest(&self) -> Option<(Instant, Isometry3)> {
         self.0

@@ -13,7 +13,6 @@ use std::time::Duration;
 use nalgebra as na;
 use opencv::calib3d;
 use opencv::core::{Mat, Point2f, Vector};
-use untether_core::history::HistoryError;
 use untether_core::time::Instant;
 use untether_recording::Recording;
 use untether_recording::channels::TRUTH_CAMERA;
@@ -200,21 +199,6 @@ fn corners(
     ))
 }
 
-/// The body pose at `time`, waiting for the estimate to reach it.
-fn pose_at(history: &PoseHistory, time: Instant) -> Result<na::Isometry3<f64>, HistoryError> {
-    let until = std::time::Instant::now() + POSE_WAIT;
-    loop {
-        match history.at(time) {
-            Err(HistoryError::AfterNewest { .. } | HistoryError::Empty)
-                if std::time::Instant::now() < until =>
-            {
-                std::thread::sleep(Duration::from_millis(1));
-            }
-            other => return other.map(|p| p.cast::<f64>()),
-        }
-    }
-}
-
 /// One received frame's outcome, for the comparison with the truth.
 struct Seen {
     stale: bool,
@@ -305,7 +289,10 @@ fn run(
             let found = corners(&frame, &setup.board, &camera, &distortion)?;
             // Without compensation: the pose when the frame came, whatever it is.
             let arrival = Instant::from_micros(frame.arrival_us);
-            if let (Some(found), Ok(body)) = (&found, pose_at(&poses, arrival)) {
+            if let (Some(found), Ok(body)) = (
+                &found,
+                poses.wait_for(arrival, POSE_WAIT).map(|p| p.cast::<f64>()),
+            ) {
                 uncompensated.extend(on_ground(found, &(body * optical), setup.ground_z));
             }
             Ok(match pairing.pair(frame, POSE_WAIT) {

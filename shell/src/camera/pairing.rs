@@ -231,17 +231,7 @@ impl Pairing {
             return Paired::Stale(frame, why);
         }
         let exposure = self.exposure(&frame);
-        let until = std::time::Instant::now() + wait;
-        let pose = loop {
-            match self.history.at(exposure) {
-                Err(HistoryError::AfterNewest { .. } | HistoryError::Empty)
-                    if std::time::Instant::now() < until =>
-                {
-                    std::thread::sleep(Duration::from_millis(1));
-                }
-                other => break other,
-            }
-        };
+        let pose = self.history.wait_for(exposure, wait);
         match pose {
             Ok(body) => {
                 self.counts.posed += 1;
