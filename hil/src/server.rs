@@ -15,7 +15,8 @@
 //! - **Faults.** Every datagram in either direction passes a seeded
 //!   [`FaultInjector`] (scenario `[link.to_robot]`, `[link.from_robot]`).
 //! - **Camera.** With a `[camera]` in the scenario, the HIL serves its frames over
-//!   TCP to one client (docs/camera.md), each tick's before the tick's state.
+//!   TCP to one client (docs/camera.md): in lock-step each tick's before the
+//!   tick's state; in real time each at its own hand-over time.
 //! - **Motion capture.** The HIL listens on its mocap port; any datagram there (a
 //!   Hello, say) subscribes its sender to the 120 Hz stream of `MocapFrame`s, up to
 //!   [`MAX_SUBSCRIBERS`] of them; more are refused and counted.
@@ -25,6 +26,7 @@
 //!   [`LOCKSTEP_WAIT`] of wall time, when one was lost), and link delays count in
 //!   simulated time, so a run is as fast as both sides allow and repeatable.
 
+use std::collections::VecDeque;
 use std::io;
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::Arc;
@@ -33,6 +35,7 @@ use std::time::{Duration, Instant};
 
 use untether_core::protocol::{self, Command, MAX_FRAME, Message, Refused, VERSION};
 
+use crate::camera::Captured;
 use crate::camera::stream::{FrameStream, LOCKSTEP_WRITE_TIMEOUT, StreamCounters, WRITE_TIMEOUT};
 use crate::faults::{FaultCounters, FaultInjector};
 use crate::record::Recorder;
@@ -144,6 +147,11 @@ pub struct Server {
     command_since_state: bool,
     /// Commands accepted since the recorders last saw them, with simulated time.
     applied: Vec<(u64, Command)>,
+    /// Real time: camera frames waiting for their hand-over time.
+    frames: VecDeque<Captured>,
+    /// Real time: when the last tick's state went out (link clock) and the
+    /// simulated time it was sampled at, µs.
+    last_tick: (u64, u64),
 }
 
 fn micros(d: Duration) -> u64 {
@@ -169,8 +177,14 @@ impl Server {
             .transpose()?;
         mocap.set_nonblocking(true)?;
         let faults = &config.scenario.link;
+        let mut sim = Simulation::new(&config.scenario, config.seed);
+        if config.pace == Pace::Realtime {
+            // Each frame goes out at its own hand-over time, which may fall in the
+            // tick after the one that rendered it.
+            sim.hand_frames_ahead(TICK_MICROS);
+        }
         Ok(Server {
-            sim: Simulation::new(&config.scenario, config.seed),
+            sim,
             pace: config.pace,
             duration: config.duration,
             robot,
@@ -185,6 +199,8 @@ impl Server {
             last_sequence: None,
             command_since_state: false,
             applied: Vec::new(),
+            frames: VecDeque::new(),
+            last_tick: (0, 0),
         })
     }
 
@@ -282,14 +298,20 @@ impl Server {
         self.drain(started)?;
         loop {
             self.deliver(started)?;
+            self.send_due_frames(started)?;
             let now = Instant::now();
             if now >= deadline || stop.load(Ordering::Relaxed) {
                 return Ok(());
             }
             let mut wake = deadline;
-            for due in [self.to_robot.next_due(), self.from_robot.next_due()]
-                .into_iter()
-                .flatten()
+            let frame_due = self.frames.front().map(|f| self.frame_due_us(f.deliver_us));
+            for due in [
+                self.to_robot.next_due(),
+                self.from_robot.next_due(),
+                frame_due,
+            ]
+            .into_iter()
+            .flatten()
             {
                 wake = wake.min(started + Duration::from_micros(due));
             }
@@ -473,16 +495,50 @@ impl Server {
         }
     }
 
+    /// Real time: the link clock (µs since the start) at which a frame handed over
+    /// at simulated `deliver_us` goes out: as long after the last tick's state went
+    /// out as it is after that state's sampling. A tick is simulated in a burst and
+    /// its state sent at the burst's end, so the states' own timeline (what the
+    /// onboard computer times the world by) runs behind the wall by however long
+    /// the bursts take; the frames keep to that timeline, not to the wall's.
+    fn frame_due_us(&self, deliver_us: u64) -> u64 {
+        let (sent_us, sampled_us) = self.last_tick;
+        (sent_us + deliver_us).saturating_sub(sampled_us)
+    }
+
+    /// Real time: sends the waiting camera frames whose hand-over time has come.
+    fn send_due_frames(&mut self, started: Instant) -> io::Result<()> {
+        let now = self.link_now(started);
+        while self
+            .frames
+            .front()
+            .is_some_and(|f| self.frame_due_us(f.deliver_us) <= now)
+        {
+            if let (Some(frame), Some(stream)) = (self.frames.pop_front(), &mut self.camera) {
+                stream.send(&frame, None)?;
+            }
+        }
+        Ok(())
+    }
+
     /// Sends the tick's state (through the faults) and its motion-capture frames.
     fn publish(&mut self, tick: &Tick, started: Instant) -> io::Result<()> {
-        // The tick's camera frames first: a lock-step onboard computer reading on
-        // the state finds them there, so a run repeats. In lock-step each carries
-        // the onboard clock of its arrival (the robot's clock stands in for it).
-        if let Some(stream) = &mut self.camera {
-            for frame in &tick.frames {
-                let arrival = (self.pace == Pace::Lockstep)
-                    .then(|| self.sim.robot_clock_us(frame.deliver_us));
-                stream.send(frame, arrival)?;
+        match self.pace {
+            // The tick's camera frames first: a lock-step onboard computer reading
+            // on the state finds them there, so a run repeats. Each carries the
+            // onboard clock of its arrival (the robot's clock stands in for it).
+            Pace::Lockstep => {
+                if let Some(stream) = &mut self.camera {
+                    for frame in &tick.frames {
+                        stream.send(frame, Some(self.sim.robot_clock_us(frame.deliver_us)))?;
+                    }
+                }
+            }
+            // Each at its own time.
+            Pace::Realtime => {
+                self.last_tick = (self.link_now(started), tick.truth.time_us);
+                self.frames.extend(tick.frames.iter().cloned());
+                self.send_due_frames(started)?;
             }
         }
         let mut buffer = [0u8; MAX_FRAME];

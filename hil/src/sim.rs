@@ -59,7 +59,8 @@ pub struct Tick {
     pub mocap: Vec<MocapFrame>,
     /// The ground truth at the end of the tick.
     pub truth: Truth,
-    /// Camera frames handed to the onboard computer during the tick, in order.
+    /// Camera frames handed to the onboard computer during the tick (and as far
+    /// past it as [`Simulation::hand_frames_ahead`] asks), in order.
     pub frames: Vec<Captured>,
     /// The truth of every camera exposure during the tick.
     pub camera: Vec<CameraTruth>,
@@ -103,6 +104,8 @@ pub struct Simulation {
     /// The calibration chessboard's motion-capture id and motion.
     board: Option<(u16, BoardMotion)>,
     camera: Option<CameraFeed>,
+    /// How far past a tick's end the camera's frames are handed to the tick, µs.
+    frames_ahead_us: u64,
 }
 
 impl Simulation {
@@ -146,6 +149,7 @@ impl Simulation {
         let camera = CameraFeed::new(scenario, seed, clock_offset_us);
         Simulation {
             camera,
+            frames_ahead_us: 0,
             scenario: scenario.clone(),
             motor_angles: start.joint_angles,
             physics,
@@ -157,6 +161,13 @@ impl Simulation {
             state_sequence: 0,
             board,
         }
+    }
+
+    /// Hands each tick the camera's frames due up to `us` past its end as well
+    /// (0 by default), for a server that sends each at its own time rather than
+    /// all at the tick's end.
+    pub fn hand_frames_ahead(&mut self, us: u64) {
+        self.frames_ahead_us = us;
     }
 
     /// The robot's clock at simulated time `sim_us`, µs.
@@ -232,7 +243,7 @@ impl Simulation {
         }
         let now_us = self.time_us();
         let (frames, camera) = match &mut self.camera {
-            Some(c) => (c.due(now_us), c.take_truth()),
+            Some(c) => (c.due(now_us + self.frames_ahead_us), c.take_truth()),
             None => (Vec::new(), Vec::new()),
         };
         let readings = self

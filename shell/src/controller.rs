@@ -29,6 +29,7 @@
 
 use untether_core::gait::{Gait, GaitKind, GaitSample, exercise};
 use untether_core::kinematics::{LITTLEDOG, Leg, RobotGeometry};
+use untether_core::odometry;
 use untether_core::protocol::{
     Behaviour, BehaviourKind, Command, Exercise, Faults, Gait as WireGait, Outcome, PdGains,
     Refusal, State, Walk,
@@ -192,10 +193,9 @@ fn smooth(s: Real) -> Real {
 /// this gain makes that loop critically damped (a quarter of the error per cycle).
 const HEADING_GAIN: f64 = 1.0;
 
-/// The body's yaw from an orientation quaternion `[w, x, y, z]`, rad.
-fn yaw_of(q: [f32; 4]) -> f64 {
-    let [w, x, y, z] = q.map(f64::from);
-    (2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z))
+/// The body's yaw from the attitude filter's orientation, rad.
+fn yaw_of(state: &State) -> f64 {
+    odometry::heading(&odometry::imu_orientation(state)) as f64
 }
 
 /// Walks hold their heading with the robot's attitude: the requested steering sets
@@ -209,7 +209,7 @@ fn hold_heading(
     state: &State,
     dt: f64,
 ) {
-    let yaw = yaw_of(state.orientation);
+    let yaw = yaw_of(state);
     let params = gait.next_params();
     let requested = f64::from(request.steering);
     let target = heading.get_or_insert(yaw);
@@ -647,7 +647,7 @@ impl Controller {
             // into the gait can turn the body (legs twisted by a stand that dragged
             // its feet unevenly unwind), and the hold is to steer that back.
             if let (Running::Walk { heading, .. }, Some(state)) = (&mut active.running, fresh) {
-                heading.get_or_insert_with(|| yaw_of(state.orientation));
+                heading.get_or_insert_with(|| yaw_of(state));
             }
             let first = self.posture(&mut active, now, true);
             first.map(|(to, _)| {

@@ -225,7 +225,7 @@ fn the_hils_camera_is_calibrated_to_its_scenarios_optics_and_mount() {
     // board on the floor with one frame in ten a stale duplicate.
     let (usb, lag) = latency("", 1);
     let stamp_lag = usb["stamp_lag_ms"].as_f64().unwrap();
-    assert!((stamp_lag - 60.0).abs() <= 5.0, "{usb}");
+    assert!((stamp_lag - 60.0).abs() <= 3.0, "{usb}");
     assert_eq!(usb["stamp"], "arrival");
     assert!(usb["confidence"].as_f64().unwrap() > 0.99, "{usb}");
     let output = Command::new(binary("untether"))
@@ -417,11 +417,8 @@ fn latency(camera: &str, seed: u64) -> (serde_json::Value, PathBuf) {
 
 /// The thesis's Firewire camera: 30 fps, its own stamps leading the robot's clock
 /// by 30 ms (the USB camera's lag, stamped on arrival, is found in the chain
-/// above). The lag is found between frames, with its sign and its kind of stamp.
-/// The bound is 5 ms, not the 3 ms the figure aims at: the joints' backlash, drawn
-/// apart joint by joint, lets the body trail the encoders the feet are computed
-/// from by 0.4–3.4 ms (the README's figures), which the measurement cannot tell
-/// from the camera's lag.
+/// above). The lag is found between frames, with its sign and its kind of stamp,
+/// within 3 ms.
 #[test]
 fn the_stamps_lag_is_found_for_a_device_stamped_camera() {
     let (found, file) = latency(
@@ -430,7 +427,7 @@ fn the_stamps_lag_is_found_for_a_device_stamped_camera() {
     );
     let _ = std::fs::remove_file(file);
     let lag = found["stamp_lag_ms"].as_f64().unwrap();
-    assert!((lag + 30.0).abs() <= 5.0, "{lag} ms against -30: {found}");
+    assert!((lag + 30.0).abs() <= 3.0, "{lag} ms against -30: {found}");
     assert_eq!(found["stamp"], "device");
     assert!(found["confidence"].as_f64().unwrap() > 0.99, "{found}");
     // 12 s at 30 fps, less the settling.

@@ -386,7 +386,7 @@ fn untether_run_pairs_and_records_the_camera() {
 /// The same in real time, paced by the wall clock: the frames come and are
 /// stamped as they arrive, the stale ones are left out as the truth says, and the
 /// exposures the pairing finds keep one offset from the truth's (the onboard clock
-/// is not the robot's) but for the HIL's hand-over and its lateness.
+/// is not the robot's) but for the real-time HIL's timing and its lateness.
 #[test]
 fn untether_run_pairs_the_camera_in_real_time() {
     let run = camera_run(false);
@@ -405,8 +405,9 @@ fn untether_run_pairs_the_camera_in_real_time() {
             );
         }
     }
-    // Within the 10 ms hand-over, and however far the HIL's rendering falls behind
-    // real time on a loaded machine (tens of ms); a wrong clock would be seconds off.
+    // Within the real-time HIL's timing of its hand-overs (its ticks are simulated
+    // in bursts), and however far its rendering falls behind real time on a loaded
+    // machine (tens of ms); a wrong clock would be seconds off.
     let spread = offsets.iter().max().unwrap() - offsets.iter().min().unwrap();
     assert!(
         spread <= 150_000,

@@ -6,12 +6,18 @@
 
 use super::{PI, Real, Vector3, cos, sin};
 
-/// Side-to-side sway by `amplitude` m with `period` s (latency calibration,
-/// thesis 5.2.3: the camera sees the world move while the legs say how).
+/// Side-to-side sway by at most `amplitude` m, one slowest cycle per `period` s
+/// (latency calibration, thesis 5.2.3: the camera sees the world move while the
+/// legs say how). The sway is three sines, at the period and its second and third
+/// harmonics, so no other shift of it looks like it: a single sine is matched by a
+/// blend of itself and a copy a quarter period later, which the body's rocking on
+/// its legs gives.
 pub fn sway(stand: &[Vector3; 4], t: Real, amplitude: Real, period: Real) -> [Vector3; 4] {
     // Ramp the amplitude in over the first period so the start is smooth.
     let ramp = (t / period).clamp(0.0, 1.0);
-    let y = amplitude * ramp * sin(2.0 * PI * t / period);
+    let w = 2.0 * PI * t / period;
+    let shape = 0.6 * sin(w) + 0.25 * sin(2.0 * w + 1.0) + 0.15 * sin(3.0 * w + 2.0);
+    let y = amplitude * ramp * shape;
     stand.map(|f| Vector3::new(f.x, f.y - y, f.z))
 }
 

@@ -112,7 +112,7 @@ pub fn imu_orientation(state: &State) -> UnitQuaternion {
 
 /// The heading of an orientation (body → world): the angle of the body's x axis
 /// about the world's z, rad.
-fn heading(q: &UnitQuaternion) -> Real {
+pub fn heading(q: &UnitQuaternion) -> Real {
     let x = q * Vector3::x();
     crate::math::atan2(x.y, x.x)
 }

@@ -1,16 +1,18 @@
 //! How late a frame's stamp is (thesis 5.2.3): the robot sways side to side in
 //! front of a still scene; a few corners near the image centre are tracked from
-//! frame to frame with OpenCV's pyramidal Lucas-Kanade, and their mean horizontal
-//! travel is one signal, at the frames' stamps; the centroid of the feet in the body
-//! frame, from the joint angles of the state stream, is the other, at the states'
-//! onboard stamps. Both follow the body's sway, so the frames' signal is the feet's
-//! delayed by the stamps' lag: the lag is the shift that correlates them best,
+//! frame to frame with OpenCV's pyramidal Lucas-Kanade (each checked by tracking it
+//! back), and their median horizontal travel is one signal, at the frames' stamps; the centroid of the feet in the body
+//! frame, from the joint angles of the state stream, and the body's roll from its
+//! attitude are the other, at the states' onboard stamps. Both follow the body's
+//! sway, so the frames' signal is the states' (weighted as a least-squares fit
+//! finds them) delayed by the stamps' lag: the lag is the shift that fits best,
 //! searched every millisecond and refined between milliseconds by a parabola
 //! through the peak (a fraction of a frame, not the best whole frame). The
-//! confidence is that peak's correlation.
+//! confidence is that fit's multiple correlation.
 
 use std::path::Path;
 
+use nalgebra::{Quaternion, UnitQuaternion};
 use opencv::core::{Mat, Point2f, Size, TermCriteria, Vector};
 use opencv::prelude::*;
 use opencv::{core, imgproc, video};
@@ -29,6 +31,9 @@ pub const MIN_CONFIDENCE: f64 = 0.9;
 pub const CORNERS: i32 = 10;
 /// Fewer corners than this left and new ones are found.
 const REFILL: usize = 6;
+/// How far a corner tracked to the next frame and back may land from where it
+/// started, px.
+const FORTH_AND_BACK_PX: f64 = 0.5;
 
 /// Why no lag came out.
 #[derive(Debug, thiserror::Error)]
@@ -65,44 +70,103 @@ pub struct LagFit {
     pub curve: Vec<(f64, f64)>,
 }
 
+/// The parts of the body's sway the states give, each a way the camera moves: the
+/// feet's centroid across the body (m, from the encoders: the body's sideways
+/// travel over its feet), and the body's roll (rad, from the attitude's tilt,
+/// relative to the capture's first state), with which the camera on its boom
+/// swings sideways too. The body rocks on the give of its legs (backlash, a
+/// lightly loaded foot sliding), behind the sway, and the encoders do not see it.
+/// The attitude's yaw is left out: it drifts as much over a capture as the body
+/// twists.
+pub const SWAY_PARTS: usize = 2;
+
+/// The sway at one state: [`SWAY_PARTS`] values.
+pub type Sway = [f64; SWAY_PARTS];
+
+/// The states' signal: (time s, sway), in time order.
+pub type States = Vec<(f64, Sway)>;
+
 /// `signal` at `t` (linear between samples), inside its span.
-fn sample(signal: &[(f64, f64)], t: f64) -> Option<f64> {
+fn sample<const N: usize>(signal: &[(f64, [f64; N])], t: f64) -> Option<[f64; N]> {
     let i = signal.partition_point(|(ts, _)| *ts <= t);
     let (a, b) = (signal.get(i.checked_sub(1)?)?, signal.get(i)?);
     let f = (t - a.0) / (b.0 - a.0);
-    Some(a.1 + f * (b.1 - a.1))
+    Some(std::array::from_fn(|k| a.1[k] + f * (b.1[k] - a.1[k])))
 }
 
-/// The correlation of `frames` with `states` shifted by `lag` s: |Pearson r| of
-/// each frame's value against the states' at its stamp less the lag.
-fn correlation(frames: &[(f64, f64)], states: &[(f64, f64)], lag: f64) -> f64 {
-    let pairs: Vec<(f64, f64)> = frames
+/// The image's signal as the sway explains it: an offset plus a weight for each
+/// of the sway's parts, fitted by least squares.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Explained {
+    offset: f64,
+    weights: Sway,
+    /// The multiple correlation of the fit, in [0, 1].
+    r: f64,
+}
+
+impl Explained {
+    /// The image's signal the sway `x` predicts.
+    fn predict(&self, x: Sway) -> f64 {
+        self.offset + (0..SWAY_PARTS).map(|k| self.weights[k] * x[k]).sum::<f64>()
+    }
+}
+
+/// Fits each frame's value by the sway at its stamp less `lag` s.
+fn explain(frames: &[(f64, f64)], states: &[(f64, Sway)], lag: f64) -> Option<Explained> {
+    use nalgebra::{SMatrix, SVector};
+    let pairs: Vec<(f64, Sway)> = frames
         .iter()
         .filter_map(|(t, v)| sample(states, t - lag).map(|s| (*v, s)))
         .collect();
     let n = pairs.len() as f64;
-    if n < 3.0 {
-        return 0.0;
+    if n < (SWAY_PARTS + 2) as f64 {
+        return None;
     }
-    let (mx, my) = pairs
-        .iter()
-        .fold((0.0, 0.0), |(a, b), (x, y)| (a + x / n, b + y / n));
-    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
-    for (x, y) in &pairs {
-        sxy += (x - mx) * (y - my);
-        sxx += (x - mx).powi(2);
-        syy += (y - my).powi(2);
+    let my = pairs.iter().map(|p| p.0).sum::<f64>() / n;
+    let mx: Sway = std::array::from_fn(|k| pairs.iter().map(|p| p.1[k]).sum::<f64>() / n);
+    // The centred normal equations sxx · w = sxy.
+    let mut sxx = SMatrix::<f64, SWAY_PARTS, SWAY_PARTS>::zeros();
+    let (mut sxy, mut syy) = (SVector::<f64, SWAY_PARTS>::zeros(), 0.0);
+    for (y, x) in &pairs {
+        let dx = SVector::<f64, SWAY_PARTS>::from_fn(|k, _| x[k] - mx[k]);
+        let dy = y - my;
+        syy += dy * dy;
+        sxy += dx * dy;
+        sxx += dx * dx.transpose();
     }
-    if sxx <= 0.0 || syy <= 0.0 {
-        return 0.0;
+    if syy <= 0.0 {
+        return None;
     }
-    (sxy / (sxx * syy).sqrt()).abs()
+    // Solved on the parts' scales made equal, with a whisker of ridge: a part that
+    // does not move (a body that does not rock) gets no weight
+    // instead of a singular system.
+    let scale = SVector::<f64, SWAY_PARTS>::from_fn(|k, _| {
+        let d = sxx[(k, k)];
+        if d > 0.0 { 1.0 / d.sqrt() } else { 0.0 }
+    });
+    let scaled = SMatrix::<f64, SWAY_PARTS, SWAY_PARTS>::from_fn(|i, j| {
+        sxx[(i, j)] * scale[i] * scale[j] + if i == j { 1e-9 } else { 0.0 }
+    });
+    let solved = scaled.cholesky()?.solve(&sxy.component_mul(&scale));
+    let weights: Sway = std::array::from_fn(|k| solved[k] * scale[k]);
+    let explained: f64 = (0..SWAY_PARTS).map(|k| weights[k] * sxy[k]).sum();
+    Some(Explained {
+        offset: my - (0..SWAY_PARTS).map(|k| weights[k] * mx[k]).sum::<f64>(),
+        weights,
+        r: (explained / syy).clamp(0.0, 1.0).sqrt(),
+    })
+}
+
+/// How well `frames` follow `states` shifted by `lag` s: the multiple correlation
+/// of [`explain`]'s fit, in [0, 1].
+fn correlation(frames: &[(f64, f64)], states: &[(f64, Sway)], lag: f64) -> f64 {
+    explain(frames, states, lag).map_or(0.0, |e| e.r)
 }
 
 /// The lag of `frames` behind `states` (both in s on one clock).
-pub fn fit_lag(frames: &[(f64, f64)], states: &[(f64, f64)]) -> Result<LagFit, LatencyError> {
-    let span = |s: &[(f64, f64)]| s.last().map_or(0.0, |l| l.0) - s.first().map_or(0.0, |f| f.0);
-    if frames.len() < 30 || span(states) < 2.0 {
+pub fn fit_lag(frames: &[(f64, f64)], states: &[(f64, Sway)]) -> Result<LagFit, LatencyError> {
+    let span = states.last().map_or(0.0, |l| l.0) - states.first().map_or(0.0, |f| f.0);
+    if frames.len() < 30 || span < 2.0 {
         return Err(LatencyError::TooShort {
             frames: frames.len(),
             states: states.len(),
@@ -159,7 +223,7 @@ pub fn feet_centroid_y(state: &State) -> f64 {
         / 4.0
 }
 
-/// Corners near the image centre tracked from frame to frame; their mean
+/// Corners near the image centre tracked from frame to frame; their median
 /// horizontal travel, summed over the frames, is the image's signal.
 pub struct Tracker {
     previous: Option<(Mat, Vector<Point2f>)>,
@@ -205,6 +269,40 @@ impl Tracker {
         Ok(found)
     }
 
+    /// Where each of `points` went from `from` to `to` (pyramidal Lucas-Kanade),
+    /// and whether it was found.
+    fn flow(
+        from: &Mat,
+        to: &Mat,
+        points: &Vector<Point2f>,
+    ) -> Result<Vec<(Point2f, bool)>, opencv::Error> {
+        if points.is_empty() {
+            return Ok(Vec::new());
+        }
+        let mut next = Vector::<Point2f>::new();
+        let (mut status, mut error) = (Vector::<u8>::new(), Vector::<f32>::new());
+        let criteria =
+            TermCriteria::new(core::TermCriteria_COUNT + core::TermCriteria_EPS, 30, 0.01)?;
+        video::calc_optical_flow_pyr_lk(
+            from,
+            to,
+            points,
+            &mut next,
+            &mut status,
+            &mut error,
+            Size::new(21, 21),
+            3,
+            criteria,
+            0,
+            1e-4,
+        )?;
+        Ok(next
+            .iter()
+            .zip(status.iter())
+            .map(|(p, ok)| (p, ok == 1))
+            .collect())
+    }
+
     /// The image's signal after `frame`, px; `None` for a duplicate (an older
     /// frame again) or a frame with nothing to track.
     pub fn track(&mut self, frame: &Frame) -> Result<Option<f64>, CalibrationError> {
@@ -220,35 +318,28 @@ impl Tracker {
             self.previous = Some((grey, points));
             return Ok(tracked.then_some(self.travel_px));
         };
-        let mut next = Vector::<Point2f>::new();
-        let (mut status, mut error) = (Vector::<u8>::new(), Vector::<f32>::new());
-        if !points.is_empty() {
-            let criteria =
-                TermCriteria::new(core::TermCriteria_COUNT + core::TermCriteria_EPS, 30, 0.01)?;
-            video::calc_optical_flow_pyr_lk(
-                &before,
-                &grey,
-                &points,
-                &mut next,
-                &mut status,
-                &mut error,
-                Size::new(21, 21),
-                3,
-                criteria,
-                0,
-                1e-4,
-            )?;
-        }
+        let next = Tracker::flow(&before, &grey, &points)?;
+        // Tracked back again, a corner must come home (within FORTH_AND_BACK_PX):
+        // on a chessboard's repeating pattern a corner can slip to its neighbour.
+        let back = Tracker::flow(&grey, &before, &next.iter().map(|(b, _)| *b).collect())?;
         let kept: Vec<(Point2f, Point2f)> = points
             .iter()
-            .zip(next.iter())
-            .zip(status.iter())
-            .filter(|(_, ok)| *ok == 1)
-            .map(|((a, b), _)| (a, b))
+            .zip(next.iter().zip(back.iter()))
+            .filter(|(a, ((_, ahead), (home, back)))| {
+                *ahead && *back && (*home - *a).norm() <= FORTH_AND_BACK_PX
+            })
+            .map(|(a, ((b, _), _))| (a, *b))
             .collect();
         if !kept.is_empty() {
-            self.travel_px +=
-                kept.iter().map(|(a, b)| f64::from(b.x - a.x)).sum::<f64>() / kept.len() as f64;
+            // The median travel: one corner gone astray does not move the signal.
+            let mut travel: Vec<f64> = kept.iter().map(|(a, b)| f64::from(b.x - a.x)).collect();
+            travel.sort_by(f64::total_cmp);
+            let mid = travel.len() / 2;
+            self.travel_px += if travel.len() % 2 == 1 {
+                travel[mid]
+            } else {
+                0.5 * (travel[mid - 1] + travel[mid])
+            };
         }
         let mut points: Vector<Point2f> = kept.iter().map(|(_, b)| *b).collect();
         if points.len() < REFILL {
@@ -270,7 +361,9 @@ pub struct Collector {
     /// The frames' signal: (stamp s, px).
     pub frames: Signal,
     /// The feet's signal: (onboard stamp s, m).
-    pub states: Signal,
+    pub states: States,
+    /// The first state's attitude: the sway's roll is taken from it.
+    first: Option<UnitQuaternion<f64>>,
     device: Option<bool>,
 }
 
@@ -288,6 +381,7 @@ impl Collector {
             start: None,
             frames: Vec::new(),
             states: Vec::new(),
+            first: None,
             device: None,
         }
     }
@@ -311,12 +405,22 @@ impl Collector {
                 let t = onboard_us as f64 * 1e-6;
                 self.start.get_or_insert(t);
                 if self.settled(t) && self.states.last().is_none_or(|(last, _)| *last < t) {
-                    self.states.push((t, feet_centroid_y(&state)));
+                    let sway = self.sway(&state);
+                    self.states.push((t, sway));
                 }
             }
             Captured::Mocap { .. } => {}
         }
         Ok(())
+    }
+
+    /// The sway a state gives.
+    fn sway(&mut self, state: &State) -> Sway {
+        let [w, x, y, z] = state.orientation.map(f64::from);
+        let attitude = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
+        // The turn since the first state, in the body frame of that state.
+        let turn = self.first.get_or_insert(attitude).inverse() * attitude;
+        [feet_centroid_y(state), turn.euler_angles().0]
     }
 
     /// Whether `t` (s, onboard) is past the settling.
@@ -431,17 +535,17 @@ pub fn plot(path: &Path, collector: &Collector, fit: &LagFit) -> Result<(), Cali
     };
     let t0 = collector.states.first().map_or(0.0, |s| s.0);
     let lag = fit.stamp_lag_ms * 1e-3;
-    let feet = normalised(&collector.states);
-    let mut image = normalised(&collector.frames);
-    // The image's sign follows the feet's.
-    let sign = {
-        let r: f64 = image
-            .iter()
-            .filter_map(|(t, v)| sample(&feet, t - lag).map(|f| f * v))
-            .sum();
-        if r < 0.0 { -1.0 } else { 1.0 }
-    };
-    image.iter_mut().for_each(|p| p.1 *= sign);
+    // The image's motion the states predict at the lag: the feet's centroid and
+    // the roll, weighted as the fit found them.
+    let explained = explain(&collector.frames, &collector.states, lag)
+        .ok_or_else(|| fail("too few frames to draw".into()))?;
+    let predicted: Signal = collector
+        .states
+        .iter()
+        .map(|(t, x)| (*t, explained.predict(*x)))
+        .collect();
+    let feet = normalised(&predicted);
+    let image = normalised(&collector.frames);
     let t_end = feet.last().map_or(1.0, |s| s.0 - t0).max(1e-3);
     let root = BitMapBackend::new(path, (1000, 700)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| fail(e.to_string()))?;
@@ -449,7 +553,7 @@ pub fn plot(path: &Path, collector: &Collector, fit: &LagFit) -> Result<(), Cali
     let mut chart = ChartBuilder::on(&top)
         .caption(
             format!(
-                "stamp lag {:.1} ms (correlation {:.3}): the feet's centroid and the image's motion",
+                "stamp lag {:.1} ms (correlation {:.3}): the sway from the states and the image's motion",
                 fit.stamp_lag_ms, fit.confidence
             ),
             ("sans-serif", 20),
@@ -468,7 +572,7 @@ pub fn plot(path: &Path, collector: &Collector, fit: &LagFit) -> Result<(), Cali
         .map_err(|e| fail(e.to_string()))?;
     let series: [(&str, Signal, RGBColor); 3] = [
         (
-            "feet centroid across the body (states)",
+            "the states' sway: the feet's centroid across the body, the roll",
             feet.iter().map(|(t, v)| (t - t0, *v)).collect(),
             BLUE,
         ),
@@ -527,14 +631,17 @@ mod tests {
     use super::*;
 
     /// A sway seen by the states at 100 Hz and by frames at `fps`, whose stamps
-    /// follow the motion by `lag_ms`, with a little noise.
-    fn signals(fps: f64, lag_ms: f64) -> (Signal, Signal) {
+    /// follow the motion by `lag_ms`, with a little noise; the body also rocks,
+    /// `give` rad at the sway's peak and 150 ms behind it, which the image sees
+    /// as the camera swinging on its boom.
+    fn signals(fps: f64, lag_ms: f64, give: f64) -> (Signal, States) {
         let motion = |t: f64| {
             (std::f64::consts::TAU * t / 2.0).sin() + 0.3 * (std::f64::consts::TAU * t / 0.7).sin()
         };
+        let roll = |t: f64| give * motion(t - 0.15);
         let states = (0..1000).map(|i| {
             let t = i as f64 * 0.01;
-            (t, -0.03 * motion(t))
+            (t, [-0.03 * motion(t), roll(t)])
         });
         let mut noise = 0x2545_f491_4f6c_dd1d_u64;
         let frames = (0..(10.0 * fps) as usize).map(|i| {
@@ -543,7 +650,8 @@ mod tests {
             noise ^= noise >> 7;
             noise ^= noise << 17;
             let n = (noise >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
-            (exposure + lag_ms * 1e-3, 40.0 * motion(exposure) + 0.2 * n)
+            let px = 40.0 * motion(exposure) + 600.0 * roll(exposure);
+            (exposure + lag_ms * 1e-3, px + 0.2 * n)
         });
         (frames.collect(), states.collect())
     }
@@ -551,7 +659,7 @@ mod tests {
     #[test]
     fn the_lag_is_found_between_frames_either_way() {
         for (fps, lag) in [(15.0, 60.0), (30.0, -30.0), (15.0, 63.4)] {
-            let (frames, states) = signals(fps, lag);
+            let (frames, states) = signals(fps, lag, 0.0);
             let fit = fit_lag(&frames, &states).unwrap();
             assert!(
                 (fit.stamp_lag_ms - lag).abs() < 0.5,
@@ -563,8 +671,27 @@ mod tests {
     }
 
     #[test]
+    fn a_rock_the_encoders_miss_is_taken_from_the_attitude() {
+        let (frames, states) = signals(15.0, 60.0, 0.04);
+        let fit = fit_lag(&frames, &states).unwrap();
+        assert!(
+            (fit.stamp_lag_ms - 60.0).abs() < 1.0,
+            "{}",
+            fit.stamp_lag_ms
+        );
+        // The feet's centroid alone takes the give's delay for the camera's.
+        let feet_only: States = states.iter().map(|(t, x)| (*t, [x[0], 0.0])).collect();
+        let biased = fit_lag(&frames, &feet_only).unwrap();
+        assert!(
+            (biased.stamp_lag_ms - 60.0).abs() > 3.0,
+            "{}",
+            biased.stamp_lag_ms
+        );
+    }
+
+    #[test]
     fn unrelated_or_short_signals_are_refused() {
-        let (frames, states) = signals(15.0, 60.0);
+        let (frames, states) = signals(15.0, 60.0, 0.0);
         let e = fit_lag(&frames[..10], &states).unwrap_err().to_string();
         assert!(e.contains("10 frames"), "{e}");
         let flat: Signal = frames.iter().map(|(t, _)| (*t, (t * 77.0).sin())).collect();
