@@ -311,10 +311,10 @@ fn calibrate_intrinsics(args: &IntrinsicsArgs) -> Result<ExitCode> {
 fn calibrate_extrinsics(args: &ExtrinsicsArgs) -> Result<ExitCode> {
     use untether_shell::calibrate::capture::Capture;
     use untether_shell::calibrate::extrinsics::{self, Collector, MIN_FRAMES};
-    use untether_shell::calibrate::intrinsics::{Board, Lens};
+    use untether_shell::calibrate::intrinsics::{Board, read_lens};
     use untether_shell::plan::MAX_SECONDS;
     let board = Board::parse(&args.board, args.square)?;
-    let lens = Lens::read_yaml(&args.intrinsics)?;
+    let lens = read_lens(&args.intrinsics)?;
     if !(args.lag_ms.is_finite() && args.lag_ms.abs() <= 1000.0) {
         bail!("--lag-ms {}: milliseconds, within ±1000", args.lag_ms);
     }
@@ -404,8 +404,8 @@ fn calibrate_latency(args: &LatencyArgs) -> Result<ExitCode> {
 
 fn compensation(args: &CompensationArgs) -> Result<ExitCode> {
     use untether_shell::calibrate::compensation::{self, Setup};
-    use untether_shell::calibrate::extrinsics::Mount;
-    use untether_shell::calibrate::intrinsics::{Board, Lens};
+    use untether_shell::calibrate::extrinsics::read_mount;
+    use untether_shell::calibrate::intrinsics::{Board, read_lens};
     use untether_shell::calibrate::latency;
     let board = Board::parse(&args.board, args.square)?;
     if !(1..=100).contains(&args.steps) {
@@ -427,8 +427,8 @@ fn compensation(args: &CompensationArgs) -> Result<ExitCode> {
         plan: &plan,
         // The crawl's step takes under 2.5 s; the stands 3 s.
         limit_s: 3.0 + 2.5 * f64::from(args.steps) + 2.0,
-        lens: Lens::read_yaml(&args.intrinsics)?,
-        mount: Mount::read_yaml(&args.extrinsics)?,
+        lens: read_lens(&args.intrinsics)?,
+        mount: read_mount(&args.extrinsics)?,
         lag: latency::read_yaml(&args.latency)?,
         board,
         ground_z: args.ground_z,

@@ -312,14 +312,14 @@ impl Renderer {
     /// A renderer for `model` (computes its rays: a few hundred milliseconds at
     /// 640 × 480).
     pub fn new(model: CameraModel) -> Renderer {
-        let (w, h) = (model.width, model.height);
+        let (w, h) = (model.lens.width, model.lens.height);
         let mut centres = Vec::with_capacity((w * h) as usize);
         let mut subs = Vec::with_capacity((w * h) as usize);
         for v in 0..h {
             for u in 0..w {
                 let (u, v) = (f64::from(u), f64::from(v));
-                centres.push(model.ray(u, v).cast::<f32>());
-                subs.push(SUBSAMPLES.map(|(du, dv)| model.ray(u + du, v + dv).cast::<f32>()));
+                centres.push(model.lens.ray(u, v).cast::<f32>());
+                subs.push(SUBSAMPLES.map(|(du, dv)| model.lens.ray(u + du, v + dv).cast::<f32>()));
             }
         }
         Renderer {
@@ -345,7 +345,10 @@ impl Renderer {
         let camera: na::Isometry3<f32> = (body * self.model.optical_in_body).cast();
         let board: Option<na::Isometry3<f32>> = board.map(|b| b.cast());
         let view = scene.view(&camera, board.as_ref());
-        let (w, h) = (self.model.width as usize, self.model.height as usize);
+        let (w, h) = (
+            self.model.lens.width as usize,
+            self.model.lens.height as usize,
+        );
         let trace = |ray: &na::Vector3<f32>| scene.trace(&view, ray);
         // Pass 1: the centres.
         let mut centre = vec![[0.0f32; 3]; w * h];
@@ -387,8 +390,8 @@ impl Renderer {
             }
         });
         Image {
-            width: self.model.width,
-            height: self.model.height,
+            width: self.model.lens.width,
+            height: self.model.lens.height,
             rgb,
         }
     }

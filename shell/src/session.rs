@@ -262,13 +262,13 @@ fn calibrations(config: &crate::config::Camera) -> Result<Calibrations, SessionE
         config
             .intrinsics
             .as_deref()
-            .map(Lens::read_yaml)
+            .map(crate::calibrate::intrinsics::read_lens)
             .transpose()
             .map_err(fail)?,
         config
             .extrinsics
             .as_deref()
-            .map(Mount::read_yaml)
+            .map(crate::calibrate::extrinsics::read_mount)
             .transpose()
             .map_err(fail)?,
         config

@@ -19,7 +19,7 @@ use untether_recording::channels::TRUTH_CAMERA;
 
 use super::capture::{Capture, Captured, Progress};
 use super::extrinsics::Mount;
-use super::intrinsics::{Board, CalibrationError, Lens, find_board, grey};
+use super::intrinsics::{Board, CalibrationError, Lens, find_board, grey, lens_mats};
 use crate::camera::{Frame, Paired, Pairing, PairingCounts, StampLag};
 use crate::estimate::PoseHistory;
 
@@ -273,7 +273,7 @@ fn run(
     capture: &Capture<'_>,
     poses: PoseHistory,
 ) -> Result<Gathered, CalibrationError> {
-    let (camera, distortion) = setup.lens.mats()?;
+    let (camera, distortion) = lens_mats(&setup.lens)?;
     let optical = setup.mount.optical_in_body();
     let mut pairing = Pairing::new(setup.lag, poses.clone());
     let (mut compensated, mut uncompensated) = (Vec::new(), Vec::new());

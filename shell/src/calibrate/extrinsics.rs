@@ -24,7 +24,7 @@ use opencv::core::{Mat, Vector};
 use opencv::prelude::*;
 
 use super::capture::{Capture, Captured, Progress};
-use super::intrinsics::{Board, CalibrationError, Lens, find_board, grey};
+use super::intrinsics::{Board, CalibrationError, Lens, find_board, grey, lens_mats};
 use crate::estimate::mocap_pose;
 
 /// Mean distance of the test points within which a frame agrees with a hypothesis,
@@ -89,18 +89,21 @@ pub const MIN_FRAMES: usize = 10;
 
 pub use crate::camera::Mount;
 
-impl Mount {
-    /// Reads the mount an extrinsic calibration wrote (`untether calibrate
-    /// extrinsics -o`): its `camera_in_body_position_m` and `camera_in_body_rpy_rad`.
-    pub fn read_yaml(path: &std::path::Path) -> Result<Mount, CalibrationError> {
-        let file = super::stored::Stored::open(path, "extrinsics")?;
-        let p = file.numbers("camera_in_body_position_m", 3)?;
-        let r = file.numbers("camera_in_body_rpy_rad", 3)?;
-        Ok(Mount {
-            position_m: [p[0], p[1], p[2]],
-            rpy_rad: [r[0], r[1], r[2]],
-        })
-    }
+/// Reads the mount an extrinsic calibration wrote (`untether calibrate extrinsics
+/// -o`): its `camera_in_body_position_m` and `camera_in_body_rpy_rad`.
+pub fn read_mount(path: &std::path::Path) -> Result<Mount, CalibrationError> {
+    let file = super::stored::Stored::open(path, "extrinsics")?;
+    let p = file.numbers("camera_in_body_position_m", 3)?;
+    let r = file.numbers("camera_in_body_rpy_rad", 3)?;
+    Ok(Mount {
+        position_m: [p[0], p[1], p[2]],
+        rpy_rad: [r[0], r[1], r[2]],
+    })
+}
+
+/// A mount as JSON: `{"position_m": [x, y, z], "rpy_rad": [r, p, y]}`.
+pub fn mount_json(mount: &Mount) -> serde_json::Value {
+    serde_json::json!({ "position_m": mount.position_m, "rpy_rad": mount.rpy_rad })
 }
 
 /// What the calibration found.
@@ -178,8 +181,8 @@ impl Extrinsics {
         serde_json::json!({
             "frames": self.frames,
             "inliers": self.inliers.len(),
-            "camera_in_body": self.camera_in_body.json(),
-            "hand_eye": self.hand_eye.json(),
+            "camera_in_body": mount_json(&self.camera_in_body),
+            "hand_eye": mount_json(&self.hand_eye),
             "spread_m": self.spread_m,
         })
     }
@@ -305,7 +308,7 @@ pub fn board_in_camera(
     let Some(corners) = find_board(grey, board, true)? else {
         return Ok(None);
     };
-    let (camera, distortion) = lens.mats()?;
+    let (camera, distortion) = lens_mats(lens)?;
     let (mut rvec, mut tvec) = (Mat::default(), Mat::default());
     let object = board.points();
     // IPPE's planar solution, then refined from it.
@@ -550,6 +553,7 @@ fn hand_eye(samples: &[&Sample]) -> Result<na::Isometry3<f64>, ExtrinsicsError> 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::calibrate::intrinsics::read_lens;
 
     /// The default HIL camera's mount: 14 cm up the boom, 0.45 rad down.
     const MOUNT: Mount = Mount {
@@ -597,15 +601,6 @@ mod tests {
     }
 
     #[test]
-    fn a_mount_and_its_optical_frame_convert_both_ways() {
-        let back = Mount::of_optical(&MOUNT.optical_in_body());
-        assert!(close(&back, &MOUNT, 1e-12, 1e-12), "{back:?}");
-        // The optical axis looks ahead and 0.45 rad down.
-        let axis = MOUNT.optical_in_body().rotation * na::Vector3::z();
-        assert!((axis - na::Vector3::new(0.45f64.cos(), 0.0, -0.45f64.sin())).norm() < 1e-12);
-    }
-
-    #[test]
     fn exact_frames_give_the_mount_and_so_does_hand_eye() {
         let found = calibrate(&samples(60, &[])).unwrap();
         assert_eq!(found.inliers.len(), 60);
@@ -635,7 +630,7 @@ mod tests {
     fn the_boards_pose_in_a_real_view_reprojects_onto_its_corners() {
         let data = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("../tests/data/opencv-chessboard-left");
-        let lens = Lens::read_yaml(&data.join("left_intrinsics.yml")).unwrap();
+        let lens = read_lens(&data.join("left_intrinsics.yml")).unwrap();
         assert!((lens.fx - 535.9).abs() < 0.1 && (lens.width, lens.height) == (640, 480));
         let grey =
             opencv::imgcodecs::imread_def(data.join("left01.jpg").to_str().unwrap()).unwrap();
@@ -648,7 +643,7 @@ mod tests {
         // In front of the camera, a few tens of centimetres away.
         let z = pose.translation.vector.z;
         assert!((0.1..1.0).contains(&z), "{pose}");
-        let (camera, distortion) = lens.mats().unwrap();
+        let (camera, distortion) = lens_mats(&lens).unwrap();
         let scaled = pose.rotation.scaled_axis();
         let t = pose.translation.vector;
         let rvec = Mat::from_slice(&[scaled.x, scaled.y, scaled.z])
@@ -678,13 +673,9 @@ mod tests {
             .sqrt();
         assert!(rms < 0.5, "reprojection RMS {rms} px");
         // A file that is not a calibration is named.
-        let e = Lens::read_yaml(&data.join("left01.jpg"))
-            .unwrap_err()
-            .to_string();
+        let e = read_lens(&data.join("left01.jpg")).unwrap_err().to_string();
         assert!(e.contains("left01.jpg"), "{e}");
-        let e = Lens::read_yaml(&data.join("none.yml"))
-            .unwrap_err()
-            .to_string();
+        let e = read_lens(&data.join("none.yml")).unwrap_err().to_string();
         assert!(e.contains("none.yml: no such file"), "{e}");
     }
 

@@ -140,38 +140,36 @@ pub struct Intrinsics {
 
 pub use crate::camera::Lens;
 
-impl Lens {
-    /// Reads an intrinsic calibration (OpenCV FileStorage: `camera_matrix`,
-    /// `distortion_coefficients`, `image_width`, `image_height`).
-    pub fn read_yaml(path: &Path) -> Result<Lens, CalibrationError> {
-        let file = Stored::open(path, "intrinsics")?;
-        let k = file.numbers("camera_matrix", 9)?;
-        let d = file.numbers("distortion_coefficients", 5)?;
-        let lens = Lens {
-            width: file.positive("image_width")?,
-            height: file.positive("image_height")?,
-            fx: k[0],
-            fy: k[4],
-            cx: k[2],
-            cy: k[5],
-            distortion: [d[0], d[1], d[2], d[3], d[4]],
-        };
-        if !(lens.fx > 0.0 && lens.fy > 0.0) {
-            return Err(file.bad(format!("focal lengths {} and {}", lens.fx, lens.fy)));
-        }
-        Ok(lens)
+/// Reads an intrinsic calibration (OpenCV FileStorage: `camera_matrix`,
+/// `distortion_coefficients`, `image_width`, `image_height`).
+pub fn read_lens(path: &Path) -> Result<Lens, CalibrationError> {
+    let file = Stored::open(path, "intrinsics")?;
+    let k = file.numbers("camera_matrix", 9)?;
+    let d = file.numbers("distortion_coefficients", 5)?;
+    let lens = Lens {
+        width: file.positive("image_width")?,
+        height: file.positive("image_height")?,
+        fx: k[0],
+        fy: k[4],
+        cx: k[2],
+        cy: k[5],
+        distortion: [d[0], d[1], d[2], d[3], d[4]],
+    };
+    if !(lens.fx > 0.0 && lens.fy > 0.0) {
+        return Err(file.bad(format!("focal lengths {} and {}", lens.fx, lens.fy)));
     }
+    Ok(lens)
+}
 
-    /// The camera matrix and distortion, as OpenCV takes them.
-    pub fn mats(&self) -> Result<(Mat, Mat), opencv::Error> {
-        let camera = Mat::from_slice_2d(&[
-            [self.fx, 0.0, self.cx],
-            [0.0, self.fy, self.cy],
-            [0.0, 0.0, 1.0],
-        ])?;
-        let distortion = Mat::from_slice(&self.distortion)?.try_clone()?;
-        Ok((camera, distortion))
-    }
+/// A lens's camera matrix and distortion, as OpenCV takes them.
+pub fn lens_mats(lens: &Lens) -> Result<(Mat, Mat), opencv::Error> {
+    let camera = Mat::from_slice_2d(&[
+        [lens.fx, 0.0, lens.cx],
+        [0.0, lens.fy, lens.cy],
+        [0.0, 0.0, 1.0],
+    ])?;
+    let distortion = Mat::from_slice(&lens.distortion)?.try_clone()?;
+    Ok((camera, distortion))
 }
 
 /// Which frames of a source become views.

@@ -17,7 +17,6 @@ use std::time::Duration;
 
 use untether_core::camera::{HeaderError, PixelFormat};
 
-mod model;
 mod onboard;
 mod pairing;
 mod stream;
@@ -27,13 +26,13 @@ mod capture;
 
 #[cfg(feature = "opencv")]
 pub use capture::{IMAGE_EXTENSIONS, ImageFolder, VideoCapture};
-pub use model::{Lens, Mount};
 pub use onboard::{CameraSummary, CameraThread, OnboardCamera, calibration, jpeg};
 pub use pairing::{
     Paired, PairedFrame, Pairing, PairingCounts, RECENT_FRAMES, StaleWatch, Staleness, StampKind,
     StampLag,
 };
 pub use stream::StreamCamera;
+pub use untether_core::camera::{Lens, Mount};
 
 /// One camera frame, as the camera gave it, stamped on arrival.
 #[derive(Clone, Debug, PartialEq, Eq)]

@@ -34,14 +34,9 @@
 //! 8       8     the onboard clock at the next frame's arrival, µs
 //! ```
 
-/// The optical frame (z forward, x right, y down: OpenCV's) in `camera_link` (x
-/// along the optical axis, y left, z up: REP-103's), in which a camera's mount is
-/// given.
-pub fn optical_in_link() -> crate::UnitQuaternion {
-    // Columns: the optical axes in link coordinates.
-    let m = crate::Matrix3::new(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0);
-    crate::UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(m))
-}
+mod lens;
+
+pub use lens::{Lens, Mount, optical_in_link};
 
 /// The first four bytes of every frame.
 pub const MAGIC: [u8; 4] = *b"UTCF";

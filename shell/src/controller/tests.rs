@@ -1,0 +1,371 @@
+//! The controller on its own: behaviours, blends, safety checks, heading hold.
+
+use super::*;
+use untether_core::protocol::{Message, golden};
+use untether_core::safety::joint_distance;
+
+/// The golden state: standing, upright, no faults.
+fn state() -> State {
+    match golden::EXAMPLES[2].message {
+        Message::State(mut s) => {
+            s.faults = Faults::NONE;
+            s
+        }
+        _ => unreachable!(),
+    }
+}
+
+fn at(ms: u64) -> Instant {
+    Instant::from_millis(ms)
+}
+
+fn walk(steering: f32, speed: f32) -> Behaviour {
+    Behaviour::Walk(Walk {
+        gait: WireGait::Crawl,
+        speed,
+        steering,
+    })
+}
+
+fn targets(report: &TickReport) -> [Real; 12] {
+    report.command.expect("a command").targets.map(f64::from)
+}
+
+fn measured(s: &State) -> [Real; 12] {
+    s.joint_angles.map(f64::from)
+}
+
+/// Ticks from `from` ms for `ms` ms, one fresh state each; the last report.
+fn run(c: &mut Controller, s: &State, from: u64, ms: u64) -> TickReport {
+    run_idle(c, s, from, ms).expect("a report")
+}
+
+/// As [`run`], for a controller that may have nothing to command.
+fn run_idle(c: &mut Controller, s: &State, from: u64, ms: u64) -> Option<TickReport> {
+    let mut last = None;
+    for t in (from..from + ms).step_by(10) {
+        last = c.tick(at(t), Some(s));
+    }
+    last
+}
+
+#[test]
+fn a_walk_holds_the_heading_it_began_with_not_the_one_after_its_blend() {
+    let mut c = Controller::new(Config::default());
+    let mut s = state();
+    c.tick(at(0), Some(&s));
+    assert_eq!(c.request(&walk(0.0, 0.033), at(10)), Outcome::Accepted);
+    // Turned 0.1 rad when the walk is asked; the blend unwinds it to 0.
+    let (half_sin, half_cos) = (0.05f64.sin() as f32, 0.05f64.cos() as f32);
+    s.orientation = [half_cos, 0.0, 0.0, half_sin];
+    c.tick(at(10), Some(&s));
+    s.orientation = [1.0, 0.0, 0.0, 0.0];
+    run(&mut c, &s, 20, 4000);
+    let Some(Active {
+        running: Running::Walk { gait, heading, .. },
+        ..
+    }) = &c.active
+    else {
+        panic!("walking")
+    };
+    assert!((heading.unwrap() - 0.1).abs() < 1e-6, "{heading:?}");
+    let steering = gait.next_params().steering;
+    assert!(
+        (steering - HEADING_GAIN * 0.1).abs() < 1e-3,
+        "steers back to the heading it began with: {steering}"
+    );
+}
+
+#[test]
+fn idle_until_asked_then_each_behaviour_switches_at_once_and_stop_reaches_the_crouch() {
+    let mut c = Controller::new(Config::default());
+    let s = state();
+    assert!(c.tick(at(0), Some(&s)).is_none());
+    let behaviours = [
+        Behaviour::Stand,
+        walk(0.0, 0.033),
+        Behaviour::Sway(Exercise {
+            amplitude: 0.03,
+            period: 2.0,
+        }),
+        Behaviour::Wiggle(Exercise {
+            amplitude: 1.0,
+            period: 6.0,
+        }),
+        Behaviour::Crouch,
+    ];
+    let mut t = 10;
+    for b in behaviours {
+        assert_eq!(c.request(&b, at(t)), Outcome::Accepted);
+        let report = c.tick(at(t), Some(&s)).unwrap();
+        assert_eq!(report.behaviour, b.kind(), "switched on the next tick");
+        for _ in 0..300 {
+            t += 10;
+            let r = c.tick(at(t), Some(&s)).unwrap();
+            assert_eq!(r.rejected, None, "{b:?}");
+            assert_eq!(r.event, None, "{b:?}");
+        }
+        // And stop from there.
+        assert_eq!(c.request(&Behaviour::Stop, at(t)), Outcome::Accepted);
+        let mut last = [0.0; 12];
+        for _ in 0..400 {
+            t += 10;
+            last = targets(&c.tick(at(t), Some(&s)).unwrap());
+        }
+        assert!(
+            joint_distance(&last, &CROUCH) < 1e-5,
+            "{b:?} did not end crouched"
+        );
+        t += 10;
+    }
+}
+
+#[test]
+fn out_of_range_requests_are_refused_and_nothing_changes() {
+    let mut c = Controller::new(Config::default());
+    assert_eq!(
+        c.request(&walk(1.5, 0.03), at(0)),
+        Outcome::Refused(Refusal::OutOfRange)
+    );
+    assert_eq!(
+        c.request(&walk(0.0, 1.0), at(0)),
+        Outcome::Refused(Refusal::OutOfRange)
+    );
+    assert_eq!(
+        c.request(&walk(0.0, -0.01), at(0)),
+        Outcome::Refused(Refusal::OutOfRange)
+    );
+    let sway = Behaviour::Sway(Exercise {
+        amplitude: 0.2,
+        period: 2.0,
+    });
+    assert_eq!(
+        c.request(&sway, at(0)),
+        Outcome::Refused(Refusal::OutOfRange)
+    );
+    assert_eq!(c.behaviour(), BehaviourKind::Idle);
+}
+
+#[test]
+fn a_behaviour_asked_for_before_the_first_state_starts_from_the_measured_posture() {
+    for b in [Behaviour::Stop, Behaviour::Crouch, Behaviour::Stand] {
+        let mut c = Controller::new(Config::default());
+        assert_eq!(c.request(&b, at(0)), Outcome::Accepted);
+        assert!(c.tick(at(0), None).is_none(), "nothing before a state");
+        let s = state();
+        let first = c.tick(at(10), Some(&s)).unwrap();
+        assert!(
+            joint_distance(&targets(&first), &measured(&s)) < 1e-6,
+            "{b:?}: the first command is the robot's own posture"
+        );
+        assert_eq!(first.rejected, None);
+    }
+}
+
+#[test]
+fn a_refused_command_never_leaves_even_when_none_was_sent_before() {
+    let mut c = Controller::new(Config::default());
+    let mut s = state();
+    // An encoder reading past the knee's limit: the blend's first targets (the
+    // measured posture) fail the check.
+    s.joint_angles[2] = -3.5;
+    c.request(&Behaviour::Stand, at(0));
+    let report = c.tick(at(0), Some(&s)).unwrap();
+    assert!(matches!(
+        report.rejected,
+        Some(Rejected::Safety(Violation::OutsideLimits { .. }))
+    ));
+    assert_eq!(report.command, None, "nothing checked, nothing sent");
+    for t in 1..50 {
+        let r = c.tick(at(10 * t), Some(&s)).unwrap();
+        assert_eq!(r.command, None, "tick {t}");
+    }
+    // Once a good command went out, a refused tick holds it.
+    let mut c = Controller::new(Config::default());
+    let s = state();
+    c.request(&Behaviour::Stand, at(0));
+    let good = targets(&run(&mut c, &s, 0, 100));
+    c.limits.max_joint_velocity = 1e-6;
+    c.request(&Behaviour::Crouch, at(100));
+    let r = run(&mut c, &s, 100, 20);
+    assert!(r.rejected.is_some());
+    assert!(joint_distance(&targets(&r), &good) < 0.1);
+}
+
+#[test]
+fn a_fall_stops_the_robot_and_only_a_release_when_upright_clears_it() {
+    let mut c = Controller::new(Config::default());
+    let mut s = state();
+    c.request(&walk(0.0, 0.033), at(0));
+    c.tick(at(0), Some(&s)).unwrap();
+    // On its side: 90° roll.
+    let h = std::f32::consts::FRAC_PI_4;
+    s.orientation = [h.cos(), h.sin(), 0.0, 0.0];
+    let mut events = Vec::new();
+    let mut fallen = false;
+    for k in 1..=10 {
+        let r = c.tick(at(10 * k), Some(&s)).unwrap();
+        fallen = r.fallen;
+        events.extend(r.event);
+    }
+    assert!(fallen);
+    assert_eq!(events, [Event::Fell]);
+    assert_eq!(c.behaviour(), BehaviourKind::Stop);
+    assert_eq!(
+        c.request(&Behaviour::Stand, at(200)),
+        Outcome::Refused(Refusal::NotNow)
+    );
+    assert_eq!(c.request(&Behaviour::Crouch, at(200)), Outcome::Accepted);
+    // Still on its side: the release is refused and the fall stays.
+    assert_eq!(c.release(), Outcome::Refused(Refusal::NotNow));
+    assert!(c.fallen());
+    s.orientation = [1.0, 0.0, 0.0, 0.0];
+    run(&mut c, &s, 210, 20);
+    assert_eq!(c.release(), Outcome::Accepted);
+    assert!(!c.fallen());
+    assert_eq!(c.request(&Behaviour::Stand, at(230)), Outcome::Accepted);
+}
+
+#[test]
+fn a_stale_state_holds_then_stops_and_fresh_states_resume_with_a_blend() {
+    let mut c = Controller::new(Config::default());
+    let s = state();
+    c.request(&walk(0.0, 0.033), at(0));
+    run(&mut c, &s, 0, 2000);
+    // No state from 2000 ms on.
+    let mut held = None;
+    let mut before = [0.0; 12];
+    for t in (2000..2040).step_by(10) {
+        let r = c.tick(at(t), None).unwrap();
+        assert_eq!(r.event, None, "a short gap goes on: {t}");
+        before = targets(&r);
+    }
+    for t in (2040..2240).step_by(10) {
+        let r = c.tick(at(t), None).unwrap();
+        if t == 2040 {
+            assert_eq!(r.event, Some(Event::StateStale));
+        }
+        let q = targets(&r);
+        held.get_or_insert(q);
+        assert_eq!(held, Some(q), "held at {t}");
+    }
+    assert_eq!(held, Some(before));
+    assert_eq!(
+        c.request(&Behaviour::Stand, at(2100)),
+        Outcome::Refused(Refusal::NotNow),
+        "nothing starts on a stale state"
+    );
+    let r = c.tick(at(2240), None).unwrap();
+    assert_eq!(r.event, Some(Event::StateLost));
+    assert_eq!(r.behaviour, BehaviourKind::Stop);
+    // A short gap in another walk resumes it.
+    let mut c = Controller::new(Config::default());
+    c.request(&walk(0.0, 0.033), at(0));
+    let cycle = run(&mut c, &s, 0, 5000).gait.unwrap().cycle;
+    assert!(cycle > 0);
+    for t in (5000..5100).step_by(10) {
+        c.tick(at(t), None);
+    }
+    let r = c.tick(at(5100), Some(&s)).unwrap();
+    assert_eq!(r.event, Some(Event::StateResumed));
+    assert_eq!(r.behaviour, BehaviourKind::Walk);
+    let after = run(&mut c, &s, 5110, 3000);
+    assert_eq!(after.rejected, None);
+    assert!(
+        after.gait.unwrap().cycle > cycle,
+        "the cycles walked count on across the resume"
+    );
+}
+
+#[test]
+fn the_robots_faults_are_obeyed() {
+    // Estop: commanding ends, nothing starts, until the robot's bit clears.
+    let mut c = Controller::new(Config::default());
+    let mut s = state();
+    c.request(&Behaviour::Stand, at(0));
+    run(&mut c, &s, 0, 100);
+    s.faults = Faults::ESTOP.union(Faults::LIMP);
+    let r = c.tick(at(100), Some(&s)).unwrap();
+    assert_eq!((r.event, r.command), (Some(Event::RobotEstop), None));
+    assert_eq!(
+        c.request(&Behaviour::Stop, at(110)),
+        Outcome::Refused(Refusal::NotNow)
+    );
+    assert_eq!(run_idle(&mut c, &s, 110, 100), None);
+    s.faults = Faults::NONE;
+    run_idle(&mut c, &s, 210, 20);
+    assert_eq!(c.request(&Behaviour::Stand, at(230)), Outcome::Accepted);
+    let r = c.tick(at(230), Some(&s)).unwrap();
+    assert!(joint_distance(&targets(&r), &measured(&s)) < 1e-6);
+
+    // A command the robot rejected: stop.
+    let mut c = Controller::new(Config::default());
+    let mut s = state();
+    c.request(&Behaviour::Stand, at(0));
+    run(&mut c, &s, 0, 100);
+    s.faults = Faults::COMMAND_REJECTED;
+    let r = c.tick(at(100), Some(&s)).unwrap();
+    assert_eq!(
+        (r.event, r.behaviour),
+        (Some(Event::RobotRejected), BehaviourKind::Stop)
+    );
+
+    // The robot's own crouch: stop from where its joints are.
+    let mut c = Controller::new(Config::default());
+    let mut s = state();
+    c.request(&walk(0.0, 0.033), at(0));
+    run(&mut c, &s, 0, 2000);
+    s.faults = Faults::LIMP.union(Faults::WATCHDOG);
+    s.joint_angles = CROUCH.map(|v| v as f32);
+    let r = c.tick(at(2000), Some(&s)).unwrap();
+    assert_eq!(r.event, Some(Event::RobotCrouched));
+    assert!(joint_distance(&targets(&r), &CROUCH) < 1e-5);
+
+    // Low battery: the walk finishes its cycle, then crouches; walks are refused.
+    let mut c = Controller::new(Config::default());
+    let mut s = state();
+    c.request(&walk(0.0, 0.033), at(0));
+    let cycle = run(&mut c, &s, 0, 3000).gait.unwrap().cycle;
+    s.faults = Faults::LOW_BATTERY;
+    let r = c.tick(at(3000), Some(&s)).unwrap();
+    assert_eq!(
+        (r.event, r.behaviour),
+        (Some(Event::LowBattery), BehaviourKind::Walk)
+    );
+    let mut t = 3010;
+    let crouched_at = loop {
+        let r = c.tick(at(t), Some(&s)).unwrap();
+        if r.behaviour == BehaviourKind::Crouch {
+            assert_eq!(r.event, Some(Event::LowBattery));
+            break t;
+        }
+        assert_eq!(r.gait.unwrap().cycle, cycle, "within the cycle");
+        t += 10;
+    };
+    assert!(crouched_at > 3010);
+    assert_eq!(
+        c.request(&walk(0.0, 0.033), at(t)),
+        Outcome::Refused(Refusal::NotNow)
+    );
+    assert_eq!(c.request(&Behaviour::Stand, at(t)), Outcome::Accepted);
+}
+
+#[test]
+fn an_operator_estop_ends_commanding_until_a_release() {
+    let mut c = Controller::new(Config::default());
+    let s = state();
+    c.request(&walk(0.0, 0.033), at(0));
+    run(&mut c, &s, 0, 1000);
+    c.estop();
+    assert!(c.estopped());
+    assert_eq!(run_idle(&mut c, &s, 1000, 500), None);
+    assert_eq!(
+        c.request(&Behaviour::Stand, at(1500)),
+        Outcome::Refused(Refusal::NotNow)
+    );
+    assert_eq!(c.release(), Outcome::Accepted);
+    assert_eq!(run_idle(&mut c, &s, 1500, 100), None, "nothing new starts");
+    assert_eq!(c.request(&Behaviour::Stand, at(1600)), Outcome::Accepted);
+    let r = c.tick(at(1600), Some(&s)).unwrap();
+    assert!(joint_distance(&targets(&r), &measured(&s)) < 1e-6);
+}
