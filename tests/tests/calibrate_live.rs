@@ -55,7 +55,7 @@ fn the_latency_is_calibrated_on_a_live_robot() {
     // hand-over. Live, the real-time HIL sends each frame at its own time on the
     // states' timeline, but sharing two cores with the onboard program it falls
     // behind and catches up a tick at a time: runs of the live capture came out
-    // 49–63 ms against the lock-step 61.4 ms (the README's figures).
+    // 48–61 ms against the lock-step 61.9 ms (the README's figures).
     let out = temp("lockstep-latency.yml");
     let output = Command::new(binary("untether"))
         .args(["calibrate", "latency", "--json", "--scenario"])

@@ -2,8 +2,8 @@
 //! front of a still scene; a few corners near the image centre are tracked from
 //! frame to frame with OpenCV's pyramidal Lucas-Kanade (each checked by tracking it
 //! back), and their median horizontal travel is one signal, at the frames' stamps; the centroid of the feet in the body
-//! frame, from the joint angles of the state stream, and the body's roll from its
-//! attitude are the other, at the states' onboard stamps. Both follow the body's
+//! frame, from the joint angles of the state stream, and the body's roll and yaw
+//! from its attitude are the other, at the states' onboard stamps. Both follow the body's
 //! sway, so the frames' signal is the states' (weighted as a least-squares fit
 //! finds them) delayed by the stamps' lag: the lag is the shift that fits best,
 //! searched every millisecond and refined between milliseconds by a parabola
@@ -72,13 +72,12 @@ pub struct LagFit {
 
 /// The parts of the body's sway the states give, each a way the camera moves: the
 /// feet's centroid across the body (m, from the encoders: the body's sideways
-/// travel over its feet), and the body's roll (rad, from the attitude's tilt,
+/// travel over its feet), and the body's roll and yaw (rad, from the attitude,
 /// relative to the capture's first state), with which the camera on its boom
-/// swings sideways too. The body rocks on the give of its legs (backlash, a
-/// lightly loaded foot sliding), behind the sway, and the encoders do not see it.
-/// The attitude's yaw is left out: it drifts as much over a capture as the body
-/// twists.
-pub const SWAY_PARTS: usize = 2;
+/// swings sideways and turns. The body rocks and twists on the give of its legs
+/// (backlash, a lightly loaded foot sliding), behind the sway, and the encoders do
+/// not see it.
+pub const SWAY_PARTS: usize = 3;
 
 /// The sway at one state: [`SWAY_PARTS`] values.
 pub type Sway = [f64; SWAY_PARTS];
@@ -362,7 +361,7 @@ pub struct Collector {
     pub frames: Signal,
     /// The feet's signal: (onboard stamp s, m).
     pub states: States,
-    /// The first state's attitude: the sway's roll is taken from it.
+    /// The first state's attitude: the sway's roll and yaw are taken from it.
     first: Option<UnitQuaternion<f64>>,
     device: Option<bool>,
 }
@@ -420,7 +419,8 @@ impl Collector {
         let attitude = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
         // The turn since the first state, in the body frame of that state.
         let turn = self.first.get_or_insert(attitude).inverse() * attitude;
-        [feet_centroid_y(state), turn.euler_angles().0]
+        let (roll, _, yaw) = turn.euler_angles();
+        [feet_centroid_y(state), roll, yaw]
     }
 
     /// Whether `t` (s, onboard) is past the settling.
@@ -535,8 +535,8 @@ pub fn plot(path: &Path, collector: &Collector, fit: &LagFit) -> Result<(), Cali
     };
     let t0 = collector.states.first().map_or(0.0, |s| s.0);
     let lag = fit.stamp_lag_ms * 1e-3;
-    // The image's motion the states predict at the lag: the feet's centroid and
-    // the roll, weighted as the fit found them.
+    // The image's motion the states predict at the lag: the feet's centroid, the
+    // roll and the yaw, weighted as the fit found them.
     let explained = explain(&collector.frames, &collector.states, lag)
         .ok_or_else(|| fail("too few frames to draw".into()))?;
     let predicted: Signal = collector
@@ -572,7 +572,7 @@ pub fn plot(path: &Path, collector: &Collector, fit: &LagFit) -> Result<(), Cali
         .map_err(|e| fail(e.to_string()))?;
     let series: [(&str, Signal, RGBColor); 3] = [
         (
-            "the states' sway: the feet's centroid across the body, the roll",
+            "the states' sway: the feet's centroid across the body, roll, yaw",
             feet.iter().map(|(t, v)| (t - t0, *v)).collect(),
             BLUE,
         ),
@@ -631,17 +631,18 @@ mod tests {
     use super::*;
 
     /// A sway seen by the states at 100 Hz and by frames at `fps`, whose stamps
-    /// follow the motion by `lag_ms`, with a little noise; the body also rocks,
-    /// `give` rad at the sway's peak and 150 ms behind it, which the image sees
-    /// as the camera swinging on its boom.
+    /// follow the motion by `lag_ms`, with a little noise; the body also rocks and
+    /// twists, `give` rad at the sway's peak and 150 ms and 100 ms behind it,
+    /// which the image sees as the camera swinging on its boom and turning.
     fn signals(fps: f64, lag_ms: f64, give: f64) -> (Signal, States) {
         let motion = |t: f64| {
             (std::f64::consts::TAU * t / 2.0).sin() + 0.3 * (std::f64::consts::TAU * t / 0.7).sin()
         };
         let roll = |t: f64| give * motion(t - 0.15);
+        let yaw = |t: f64| 0.5 * give * motion(t - 0.1);
         let states = (0..1000).map(|i| {
             let t = i as f64 * 0.01;
-            (t, [-0.03 * motion(t), roll(t)])
+            (t, [-0.03 * motion(t), roll(t), yaw(t)])
         });
         let mut noise = 0x2545_f491_4f6c_dd1d_u64;
         let frames = (0..(10.0 * fps) as usize).map(|i| {
@@ -650,7 +651,7 @@ mod tests {
             noise ^= noise >> 7;
             noise ^= noise << 17;
             let n = (noise >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
-            let px = 40.0 * motion(exposure) + 600.0 * roll(exposure);
+            let px = 40.0 * motion(exposure) + 600.0 * roll(exposure) - 500.0 * yaw(exposure);
             (exposure + lag_ms * 1e-3, px + 0.2 * n)
         });
         (frames.collect(), states.collect())
@@ -671,7 +672,7 @@ mod tests {
     }
 
     #[test]
-    fn a_rock_the_encoders_miss_is_taken_from_the_attitude() {
+    fn a_rock_and_a_twist_the_encoders_miss_are_taken_from_the_attitude() {
         let (frames, states) = signals(15.0, 60.0, 0.04);
         let fit = fit_lag(&frames, &states).unwrap();
         assert!(
@@ -680,7 +681,7 @@ mod tests {
             fit.stamp_lag_ms
         );
         // The feet's centroid alone takes the give's delay for the camera's.
-        let feet_only: States = states.iter().map(|(t, x)| (*t, [x[0], 0.0])).collect();
+        let feet_only: States = states.iter().map(|(t, x)| (*t, [x[0], 0.0, 0.0])).collect();
         let biased = fit_lag(&frames, &feet_only).unwrap();
         assert!(
             (biased.stamp_lag_ms - 60.0).abs() > 3.0,
