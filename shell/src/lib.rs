@@ -17,7 +17,8 @@
 //! - [`config`], [`plan`]: the TOML configuration and behaviour sequences;
 //! - [`odometry`], [`lockstep`]: recorded runs replayed through the core's
 //!   estimators and judged by their motion capture, and lock-step walks to judge;
-//! - [`bench`](mod@bench): a fixed workload of ticks for instruction counts.
+//! - [`bench`](mod@bench): a fixed workload of ticks for instruction counts;
+//! - [`vision`]: the board's own image processing, plain Rust (no OpenCV).
 //!
 //! It must not contain the world: `untether-hil` is reached only over sockets, never
 //! imported, exactly as the real robot is. Algorithms that a microcontroller could
@@ -41,6 +42,7 @@ pub mod record;
 pub mod runner;
 pub mod session;
 pub mod tick;
+pub mod vision;
 
 use untether_core::selftest::{self, Check, Summary};
 
