@@ -1,3 +1,4 @@
+// Kept whole (691 lines, 140 of them tests): the samples, the RANSAC and hand-eye, and the file read back are one calibration.
 //! Where the camera sits on the body (thesis 5.2.2), from frames of a chessboard
 //! that the motion capture tracks, taken while the robot wiggles in front of it.
 //!

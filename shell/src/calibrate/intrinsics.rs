@@ -1,3 +1,4 @@
+// Kept whole (674 lines): views, fit, rejection and the files written are one calibration, read top to bottom.
 //! Intrinsic calibration from chessboard views, with OpenCV: the corners found and
 //! refined to a fraction of a pixel in each view, the pinhole and distortion model
 //! fitted to all of them (`calibrateCamera`), views that fit far worse than the rest

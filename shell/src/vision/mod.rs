@@ -83,11 +83,6 @@ impl Grey {
             PixelFormat::Grey8 => Grey::from_grey(w, h, frame.pixels.clone()),
         }
     }
-
-    /// The level at column `x`, row `y`.
-    pub fn at(&self, x: usize, y: usize) -> u8 {
-        self.pixels[y * self.width + x]
-    }
 }
 
 fn check(got: usize, width: usize, height: usize, per_pixel: usize) -> Result<(), ImageError> {
