@@ -5,8 +5,13 @@
 //! - [`Grey`]: an 8-bit grey image, from any [`Frame`] by OpenCV's `RGB2GRAY`
 //!   arithmetic;
 //! - [`pyramid`]: halving by OpenCV's `pyrDown` (5×5 Gaussian, reflected borders),
-//!   and the levels of a pyramid.
+//!   and the levels of a pyramid;
+//! - [`line`]: the thesis's line detector (bright against the preceding frames'
+//!   statistics, in a band across the middle);
+//! - [`lk`]: a pyramidal Lucas-Kanade tracker for a few points, OpenCV's arithmetic.
 
+pub mod line;
+pub mod lk;
 pub mod pyramid;
 
 use untether_core::camera::PixelFormat;

@@ -1,0 +1,446 @@
+//! The thesis's line detector (3.3), for a white line on darker ground.
+//!
+//! A pixel is the line's when it is at least [`LineParams::sigmas`] standard
+//! deviations brighter than the mean intensity of the preceding frames (a running
+//! mean and variance over about [`LineParams::memory`] frames). Only a band of rows
+//! across the image is read (where the line is a little ahead of the robot). So
+//! that a change of lighting between frames (a cloud, a shadow over the whole
+//! view) does not turn the ground into line, the threshold is scaled by the ratio
+//! of this frame's median to the running median: the line is a small part of the
+//! band, so the median is the ground's.
+//!
+//! In each row of the band, runs of bright pixels narrower than
+//! [`LineParams::max_width`] of the image and at least [`LineParams::min_width_px`]
+//! wide are the line's crossings of that row (wider runs are sunlit ground or a
+//! line seen end-on); crossings in neighbouring rows that lie close together are
+//! one line. A line crossing at least [`LineParams::min_rows`] of the band's rows
+//! is seen; a straight line fitted through its crossings gives its offset from the
+//! image's centre at the band's middle row, and its slant. Of several lines, the one
+//! nearest to where the line was last seen is followed (the nearest to the centre
+//! if none was).
+
+use super::Grey;
+
+/// The detector's settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LineParams {
+    /// The band's middle row, as a fraction of the image's height from the top.
+    pub band_centre: f64,
+    /// The band's height, a fraction of the image's.
+    pub band_height: f64,
+    /// How many standard deviations above the running mean a line's pixel is.
+    pub sigmas: f64,
+    /// The running statistics' memory, frames (an exponential average's time
+    /// constant).
+    pub memory: f64,
+    /// The narrowest run of bright pixels that crosses a row as a line, pixels.
+    pub min_width_px: usize,
+    /// The widest, as a fraction of the image's width.
+    pub max_width: f64,
+    /// The fraction of the band's rows a line must cross to be seen.
+    pub min_rows: f64,
+}
+
+impl Default for LineParams {
+    fn default() -> Self {
+        LineParams {
+            band_centre: 0.5,
+            band_height: 0.2,
+            sigmas: 2.5,
+            memory: 30.0,
+            min_width_px: 3,
+            max_width: 0.25,
+            min_rows: 0.5,
+        }
+    }
+}
+
+/// A line seen in a frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Line {
+    /// Where it crosses the band's middle row, from the image's centre column,
+    /// pixels (positive: right of the centre).
+    pub offset_px: f64,
+    /// Its slant: pixels it moves right per pixel down the image.
+    pub slant: f64,
+    /// The band's rows it crosses.
+    pub rows: usize,
+}
+
+/// What one frame showed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sighting {
+    /// The line followed, if one is seen.
+    pub line: Option<Line>,
+    /// How many lines the band holds.
+    pub lines: usize,
+    /// The intensity a line's pixel reached in this frame.
+    pub threshold: f64,
+}
+
+/// Why a frame cannot be read.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum LineError {
+    /// The band does not fit the image.
+    #[error("a band of rows {top}..{bottom} does not fit an image {height} rows high")]
+    Band {
+        /// First row.
+        top: usize,
+        /// Row past the last.
+        bottom: usize,
+        /// The image's height.
+        height: usize,
+    },
+}
+
+/// The statistics of the preceding frames' bands.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Running {
+    mean: f64,
+    variance: f64,
+    median: f64,
+}
+
+/// One band's intensity statistics, from its histogram.
+fn statistics(pixels: &[u8]) -> Running {
+    let mut histogram = [0u32; 256];
+    for &p in pixels {
+        histogram[usize::from(p)] += 1;
+    }
+    let n = pixels.len().max(1) as f64;
+    let (mut sum, mut squares) = (0.0, 0.0);
+    for (level, &count) in histogram.iter().enumerate() {
+        let (l, c) = (level as f64, f64::from(count));
+        sum += l * c;
+        squares += l * l * c;
+    }
+    let mean = sum / n;
+    let mut below = 0u32;
+    let half = pixels.len().div_ceil(2) as u32;
+    let median = histogram
+        .iter()
+        .position(|&c| {
+            below += c;
+            below >= half
+        })
+        .unwrap_or(0) as f64;
+    Running {
+        mean,
+        variance: (squares / n - mean * mean).max(0.0),
+        median,
+    }
+}
+
+/// A run of bright pixels in one row: its centre column and its row.
+#[derive(Clone, Copy, Debug)]
+struct Crossing {
+    row: usize,
+    centre: f64,
+    width: usize,
+}
+
+/// Crossings in neighbouring rows, close together: one line's.
+#[derive(Clone, Debug)]
+struct Track {
+    crossings: Vec<Crossing>,
+}
+
+impl Track {
+    fn last(&self) -> Crossing {
+        self.crossings[self.crossings.len() - 1]
+    }
+
+    /// The straight line `x = offset + slant · (row − middle)` through the crossings.
+    fn fit(&self, middle: f64) -> (f64, f64) {
+        let n = self.crossings.len() as f64;
+        let my = self.crossings.iter().map(|c| c.row as f64).sum::<f64>() / n;
+        let mx = self.crossings.iter().map(|c| c.centre).sum::<f64>() / n;
+        let (mut sxy, mut syy) = (0.0, 0.0);
+        for c in &self.crossings {
+            let dy = c.row as f64 - my;
+            sxy += dy * (c.centre - mx);
+            syy += dy * dy;
+        }
+        let slant = if syy > 0.0 { sxy / syy } else { 0.0 };
+        (mx + slant * (middle - my), slant)
+    }
+}
+
+/// The line detector, with the statistics of the frames it has seen.
+#[derive(Clone, Debug)]
+pub struct LineDetector {
+    params: LineParams,
+    running: Option<Running>,
+    last: Option<f64>,
+}
+
+impl LineDetector {
+    /// A detector that has seen no frame.
+    pub fn new(params: LineParams) -> LineDetector {
+        LineDetector {
+            params,
+            running: None,
+            last: None,
+        }
+    }
+
+    /// Its settings.
+    pub fn params(&self) -> &LineParams {
+        &self.params
+    }
+
+    /// The rows of an image `height` high that the band covers.
+    pub fn band(&self, height: usize) -> std::ops::Range<usize> {
+        let rows = ((self.params.band_height * height as f64).round() as usize).clamp(1, height);
+        let centre = (self.params.band_centre * height as f64).round() as usize;
+        let top = centre.saturating_sub(rows / 2).min(height - rows);
+        top..top + rows
+    }
+
+    /// The line in `image`, reading only its band.
+    pub fn detect(&mut self, image: &Grey) -> Sighting {
+        let rows = self.band(image.height);
+        let band = &image.pixels[rows.start * image.width..rows.end * image.width];
+        self.detect_band(band, image.width, image.height, rows.start)
+            .expect("the band is cut from the image")
+    }
+
+    /// The line in a band of `width`-pixel rows that starts at row `top` of an image
+    /// `height` rows high (the band alone converted to grey, as the board does).
+    pub fn detect_band(
+        &mut self,
+        band: &[u8],
+        width: usize,
+        height: usize,
+        top: usize,
+    ) -> Result<Sighting, LineError> {
+        let rows = band.len() / width.max(1);
+        if width == 0 || rows == 0 || band.len() != rows * width || top + rows > height {
+            return Err(LineError::Band {
+                top,
+                bottom: top + rows,
+                height,
+            });
+        }
+        let now = statistics(band);
+        let before = self.running.unwrap_or(now);
+        let gain = if before.median > 0.0 {
+            now.median / before.median
+        } else {
+            1.0
+        };
+        let threshold = gain * (before.mean + self.params.sigmas * before.variance.sqrt());
+        // The threshold as an integer level: a pixel is bright when above it.
+        let level = threshold.floor().clamp(0.0, 255.0) as u8;
+        let max_width = (self.params.max_width * width as f64) as usize;
+        let mut tracks: Vec<Track> = Vec::new();
+        for (r, row) in band.chunks_exact(width).enumerate() {
+            let mut x = 0;
+            while x < width {
+                if row[x] <= level {
+                    x += 1;
+                    continue;
+                }
+                let start = x;
+                while x < width && row[x] > level {
+                    x += 1;
+                }
+                let run = x - start;
+                if run >= self.params.min_width_px && run <= max_width {
+                    let crossing = Crossing {
+                        row: r,
+                        centre: (start + x - 1) as f64 / 2.0,
+                        width: run,
+                    };
+                    join(&mut tracks, crossing);
+                }
+            }
+        }
+        self.running = Some(match self.running {
+            None => now,
+            Some(r) => {
+                let a = 1.0 / self.params.memory.max(1.0);
+                Running {
+                    mean: r.mean + a * (now.mean - r.mean),
+                    variance: r.variance + a * (now.variance - r.variance),
+                    median: r.median + a * (now.median - r.median),
+                }
+            }
+        });
+        let needed = (self.params.min_rows * rows as f64).ceil() as usize;
+        let middle = (rows - 1) as f64 / 2.0;
+        let centre = (width - 1) as f64 / 2.0;
+        let lines: Vec<Line> = tracks
+            .iter()
+            .filter(|t| t.crossings.len() >= needed.max(2))
+            .map(|t| {
+                let (x, slant) = t.fit(middle);
+                Line {
+                    offset_px: x - centre,
+                    slant,
+                    rows: t.crossings.len(),
+                }
+            })
+            .collect();
+        let from = self.last.unwrap_or(0.0);
+        let line = lines.iter().copied().min_by(|a, b| {
+            (a.offset_px - from)
+                .abs()
+                .total_cmp(&(b.offset_px - from).abs())
+        });
+        if let Some(l) = line {
+            self.last = Some(l.offset_px);
+        }
+        Ok(Sighting {
+            line,
+            lines: lines.len(),
+            threshold,
+        })
+    }
+}
+
+/// Adds `crossing` to the track whose last crossing, a row or two above, lies
+/// nearest and within reach, or starts a track.
+fn join(tracks: &mut Vec<Track>, crossing: Crossing) {
+    let reach = |c: &Crossing| (c.width.max(crossing.width) as f64).max(4.0);
+    let nearest = tracks
+        .iter_mut()
+        .filter(|t| {
+            let last = t.last();
+            last.row < crossing.row
+                && crossing.row - last.row <= 3
+                && (last.centre - crossing.centre).abs() <= reach(&last)
+        })
+        .min_by(|a, b| {
+            (a.last().centre - crossing.centre)
+                .abs()
+                .total_cmp(&(b.last().centre - crossing.centre).abs())
+        });
+    match nearest {
+        Some(track) => track.crossings.push(crossing),
+        None => tracks.push(Track {
+            crossings: vec![crossing],
+        }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A frame of textured ground (`ground` ± noise) with white lines (centre
+    /// column at the band's middle row, slant, width), lit by `light`.
+    fn frame(lines: &[(f64, f64, f64)], ground: f64, light: f64, seed: u64) -> Grey {
+        let (w, h) = (320usize, 240usize);
+        let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        let mut noise = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state % 1000) as f64 / 1000.0 - 0.5
+        };
+        let middle = 119.5;
+        let mut pixels = Vec::with_capacity(w * h);
+        for y in 0..h {
+            for x in 0..w {
+                let mut value = ground + 30.0 * (noise() + noise());
+                for &(centre, slant, width) in lines {
+                    let at = (w - 1) as f64 / 2.0 + centre + slant * (y as f64 - middle);
+                    let cover = (width / 2.0 + 0.5 - (x as f64 - at).abs()).clamp(0.0, 1.0);
+                    value += cover * (215.0 - value);
+                }
+                pixels.push((value * light).round().clamp(0.0, 255.0) as u8);
+            }
+        }
+        Grey::from_grey(w, h, pixels).unwrap()
+    }
+
+    fn settled(detector: &mut LineDetector, ground: f64) {
+        for seed in 0..10 {
+            detector.detect(&frame(&[(0.0, 0.0, 10.0)], ground, 1.0, 100 + seed));
+        }
+    }
+
+    #[test]
+    fn a_line_is_found_where_it_is_drawn() {
+        let mut d = LineDetector::new(LineParams::default());
+        settled(&mut d, 110.0);
+        for (k, &(offset, slant)) in [(0.0, 0.0), (-52.3, 0.2), (71.6, -0.45), (-120.0, 0.8)]
+            .iter()
+            .enumerate()
+        {
+            let s = d.detect(&frame(&[(offset, slant, 10.0)], 110.0, 1.0, k as u64));
+            let line = s
+                .line
+                .unwrap_or_else(|| panic!("offset {offset}: not seen"));
+            assert!((line.offset_px - offset).abs() < 1.0, "{offset}: {line:?}");
+            assert!((line.slant - slant).abs() < 0.05, "{slant}: {line:?}");
+            assert_eq!(s.lines, 1);
+        }
+    }
+
+    #[test]
+    fn ground_alone_shows_no_line() {
+        let mut d = LineDetector::new(LineParams::default());
+        settled(&mut d, 110.0);
+        for seed in 0..20 {
+            let s = d.detect(&frame(&[], 110.0, 1.0, seed));
+            assert_eq!((s.line, s.lines), (None, 0), "seed {seed}");
+        }
+    }
+
+    #[test]
+    fn of_two_lines_the_one_followed_is_kept() {
+        let mut d = LineDetector::new(LineParams::default());
+        settled(&mut d, 110.0);
+        // Followed at the centre, a second line appears to the right and the first
+        // drifts left: the first is kept.
+        for (k, left) in [-5.0, -15.0, -30.0, -45.0].iter().enumerate() {
+            let s = d.detect(&frame(
+                &[(*left, 0.1, 10.0), (60.0, -0.1, 10.0)],
+                110.0,
+                1.0,
+                k as u64,
+            ));
+            assert_eq!(s.lines, 2);
+            assert!((s.line.unwrap().offset_px - left).abs() < 1.0, "{s:?}");
+        }
+        // A detector that has followed none takes the nearer to the centre.
+        let mut fresh = LineDetector::new(LineParams::default());
+        let s = fresh.detect(&frame(
+            &[(-80.0, 0.0, 10.0), (30.0, 0.0, 10.0)],
+            110.0,
+            1.0,
+            7,
+        ));
+        assert!((s.line.unwrap().offset_px - 30.0).abs() < 1.0, "{s:?}");
+    }
+
+    #[test]
+    fn a_step_in_brightness_neither_hides_the_line_nor_paints_the_ground() {
+        for light in [1.4, 0.6] {
+            let mut d = LineDetector::new(LineParams::default());
+            settled(&mut d, 110.0);
+            for seed in 0..5 {
+                let s = d.detect(&frame(&[(25.0, 0.0, 10.0)], 110.0, light, 50 + seed));
+                assert_eq!(s.lines, 1, "light {light}: {s:?}");
+                assert!(
+                    (s.line.unwrap().offset_px - 25.0).abs() < 1.0,
+                    "light {light}: {s:?}"
+                );
+                let s = d.detect(&frame(&[], 110.0, light, 60 + seed));
+                assert_eq!(s.lines, 0, "light {light}, no line: {s:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_band_that_does_not_fit_is_refused() {
+        let mut d = LineDetector::new(LineParams::default());
+        let e = d.detect_band(&[0; 640], 320, 240, 239).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "a band of rows 239..241 does not fit an image 240 rows high"
+        );
+    }
+}

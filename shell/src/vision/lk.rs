@@ -1,0 +1,580 @@
+//! A pyramidal Lucas-Kanade tracker for a few points (Bouguet's, as OpenCV's
+//! `calcOpticalFlowPyrLK` runs it), in plain Rust for the board.
+//!
+//! Each point is tracked from the coarsest level down: at each level the window
+//! around the point in the first image, its Scharr derivatives and their 2 × 2
+//! covariance (the spatial gradient matrix) are taken once, then the window in the
+//! second image is moved by Newton steps on the intensity difference until a step
+//! is shorter than [`LkParams::epsilon`], the steps oscillate, or
+//! [`LkParams::max_iterations`] is reached; the result, doubled, starts the next
+//! finer level. The arithmetic is OpenCV's: bilinear sampling with 14-bit integer
+//! weights, intensities kept ×32, derivatives as 16-bit integers, sums in `f32`,
+//! so that on the same frames the two agree to a small fraction of a pixel.
+//!
+//! Unlike OpenCV, derivatives are computed only inside the windows the points
+//! need, not over whole images: ten points cost a few thousand pixels a level, not
+//! the frame.
+//!
+//! A point is lost ([`Lost`]) when its window leaves the image, or when the window
+//! has too little texture to fix it (the smaller eigenvalue of the gradient matrix,
+//! per pixel, below [`LkParams::min_eigenvalue`]).
+
+use super::Grey;
+use super::pyramid::Pyramid;
+
+/// The tracker's settings; the defaults are OpenCV's.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LkParams {
+    /// The window's side, pixels (odd).
+    pub window: usize,
+    /// Levels above the image (0: the image alone).
+    pub levels: usize,
+    /// Newton steps a level at most.
+    pub max_iterations: u32,
+    /// A step shorter than this (pixels) ends a level's iterations.
+    pub epsilon: f32,
+    /// The smallest eigenvalue of the gradient matrix, per window pixel, in
+    /// OpenCV's scale, that still tracks.
+    pub min_eigenvalue: f32,
+}
+
+impl Default for LkParams {
+    fn default() -> Self {
+        LkParams {
+            window: 21,
+            levels: 3,
+            max_iterations: 30,
+            epsilon: 0.01,
+            min_eigenvalue: 1e-4,
+        }
+    }
+}
+
+/// Why a point was not tracked.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Lost {
+    /// Its window left the image.
+    LeftImage,
+    /// Its window has too little texture in some direction to fix it.
+    Featureless,
+}
+
+/// A point's place in the second image.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Tracked {
+    /// x, y, pixels (pixel centres at integers, as OpenCV's).
+    pub at: [f32; 2],
+    /// The mean absolute intensity difference over the window at `at`, grey levels.
+    pub error: f32,
+}
+
+/// The bilinear weights' bits.
+const W_BITS: i32 = 14;
+/// Converts the sums of 14-bit-weighted, ×32 intensities and their derivatives.
+const FLT_SCALE: f32 = 1.0 / (1 << 20) as f32;
+
+/// `(x + half) >> n`, OpenCV's `CV_DESCALE`.
+fn descale(x: i32, n: i32) -> i32 {
+    (x + (1 << (n - 1))) >> n
+}
+
+/// `i` reflected into `0..n` about the edge pixels (OpenCV's `BORDER_REFLECT_101`).
+fn reflect(i: i32, n: i32) -> i32 {
+    if n == 1 {
+        return 0;
+    }
+    let period = 2 * (n - 1);
+    let m = i.rem_euclid(period);
+    if m < n { m } else { period - m }
+}
+
+/// One level's image as the tracker reads it: borders reflected.
+struct Level<'a>(&'a Grey);
+
+impl Level<'_> {
+    fn width(&self) -> i32 {
+        self.0.width as i32
+    }
+
+    fn height(&self) -> i32 {
+        self.0.height as i32
+    }
+
+    /// The level at `(x, y)`, reflected inside the image.
+    fn at(&self, x: i32, y: i32) -> i32 {
+        let (w, h) = (self.width(), self.height());
+        let (x, y) = if x >= 0 && x < w && y >= 0 && y < h {
+            (x, y)
+        } else {
+            (reflect(x, w), reflect(y, h))
+        };
+        i32::from(self.0.pixels[(y * w + x) as usize])
+    }
+
+    /// The level between `(x, y)` and `(x + 1, y + 1)` by the weights `w`, ×32.
+    fn sample(&self, x: i32, y: i32, w: [i32; 4]) -> i32 {
+        descale(
+            self.at(x, y) * w[0]
+                + self.at(x + 1, y) * w[1]
+                + self.at(x, y + 1) * w[2]
+                + self.at(x + 1, y + 1) * w[3],
+            W_BITS - 5,
+        )
+    }
+
+    /// The Scharr derivatives at `(x, y)` (OpenCV's `calcScharrDeriv`: smoothing
+    /// `[3 10 3]` across the difference `[-1 0 1]`, reflected borders), zero outside
+    /// the image as OpenCV pads them.
+    fn scharr(&self, x: i32, y: i32) -> (i32, i32) {
+        let (w, h) = (self.width(), self.height());
+        if x < 0 || x >= w || y < 0 || y >= h {
+            return (0, 0);
+        }
+        let up = if y > 0 {
+            y - 1
+        } else if h > 1 {
+            1
+        } else {
+            0
+        };
+        let down = if y < h - 1 {
+            y + 1
+        } else if h > 1 {
+            h - 2
+        } else {
+            0
+        };
+        let left = if x > 0 {
+            x - 1
+        } else if w > 1 {
+            1
+        } else {
+            0
+        };
+        let right = if x < w - 1 {
+            x + 1
+        } else if w > 1 {
+            w - 2
+        } else {
+            0
+        };
+        let row = |y: i32, x: i32| i32::from(self.0.pixels[(y * w + x) as usize]);
+        let smooth = |x: i32| 3 * (row(up, x) + row(down, x)) + 10 * row(y, x);
+        let diff = |x: i32| row(down, x) - row(up, x);
+        (
+            smooth(right) - smooth(left),
+            3 * (diff(right) + diff(left)) + 10 * diff(x),
+        )
+    }
+}
+
+/// The 14-bit bilinear weights of the fractions `a`, `b`.
+fn weights(a: f32, b: f32) -> [i32; 4] {
+    let scale = (1 << W_BITS) as f32;
+    let w00 = ((1.0 - a) * (1.0 - b) * scale).round_ties_even() as i32;
+    let w01 = (a * (1.0 - b) * scale).round_ties_even() as i32;
+    let w10 = ((1.0 - a) * b * scale).round_ties_even() as i32;
+    [w00, w01, w10, (1 << W_BITS) - w00 - w01 - w10]
+}
+
+/// The pyramidal Lucas-Kanade tracker.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct LucasKanade {
+    /// Its settings.
+    pub params: LkParams,
+}
+
+/// The first image's window around a point at one level, and its gradient matrix.
+struct Template {
+    /// Intensities ×32.
+    values: Vec<i16>,
+    /// x and y derivatives, interleaved.
+    gradients: Vec<i16>,
+    a11: f32,
+    a12: f32,
+    a22: f32,
+}
+
+impl LucasKanade {
+    /// A tracker with these settings.
+    pub fn new(params: LkParams) -> LucasKanade {
+        LucasKanade { params }
+    }
+
+    /// `image` and its halvings as the tracker uses them: up to `levels` above it,
+    /// none whose sides are not larger than the window (OpenCV's rule).
+    pub fn pyramid(&self, image: Grey) -> Pyramid {
+        Pyramid::build(image, self.params.levels, self.params.window + 1)
+    }
+
+    /// Where `points` of the first image are in the second, each found or lost.
+    pub fn track(
+        &self,
+        first: &Pyramid,
+        second: &Pyramid,
+        points: &[[f32; 2]],
+    ) -> Vec<Result<Tracked, Lost>> {
+        let top = (first.levels.len().min(second.levels.len()) - 1).min(self.params.levels);
+        points
+            .iter()
+            .map(|&p| self.track_one(first, second, p, top))
+            .collect()
+    }
+
+    fn track_one(
+        &self,
+        first: &Pyramid,
+        second: &Pyramid,
+        point: [f32; 2],
+        top: usize,
+    ) -> Result<Tracked, Lost> {
+        let win = self.params.window as i32;
+        let half = (win - 1) as f32 * 0.5;
+        let mut guess = [0.0f32; 2];
+        for level in (0..=top).rev() {
+            let scale = (1.0 / f64::from(1u32 << level)) as f32;
+            let start = [point[0] * scale, point[1] * scale];
+            guess = if level == top {
+                start
+            } else {
+                [guess[0] * 2.0, guess[1] * 2.0]
+            };
+            let j = Level(&second.levels[level]);
+            // A level that cannot refine the guess hands it on unchanged; only the
+            // image's own level decides whether the point is lost (OpenCV's rule).
+            let refined = self
+                .template(
+                    &Level(&first.levels[level]),
+                    [start[0] - half, start[1] - half],
+                )
+                .ok_or(Lost::LeftImage)
+                .and_then(|template| {
+                    let inverse_det = self.inverse_det(&template)?;
+                    let (corner, outcome) = self.refine(
+                        &j,
+                        &template,
+                        inverse_det,
+                        [guess[0] - half, guess[1] - half],
+                    );
+                    guess = [corner[0] + half, corner[1] + half];
+                    outcome.map(|()| template)
+                });
+            if level == 0 {
+                let template = refined?;
+                let error = self
+                    .mismatch(&j, &template, [guess[0] - half, guess[1] - half])
+                    .ok_or(Lost::LeftImage)?;
+                return Ok(Tracked { at: guess, error });
+            }
+        }
+        unreachable!("level 0 returns")
+    }
+
+    /// The inverse of the gradient matrix's determinant, if the window has texture
+    /// enough in every direction.
+    fn inverse_det(&self, t: &Template) -> Result<f32, Lost> {
+        let win = self.params.window as i32;
+        let det = t.a11 * t.a22 - t.a12 * t.a12;
+        let spread = ((t.a11 - t.a22).powi(2) + 4.0 * t.a12 * t.a12).sqrt();
+        let min_eig = (t.a22 + t.a11 - spread) / (2 * win * win) as f32;
+        if min_eig < self.params.min_eigenvalue || det < f32::EPSILON {
+            Err(Lost::Featureless)
+        } else {
+            Ok(1.0 / det)
+        }
+    }
+
+    /// The window whose top-left corner is at `corner` in `image`, sampled
+    /// bilinearly, with its derivatives and their covariance; none if it starts
+    /// outside the image by more than a window.
+    fn template(&self, image: &Level, corner: [f32; 2]) -> Option<Template> {
+        let win = self.params.window as i32;
+        let (ix, iy) = (corner[0].floor() as i32, corner[1].floor() as i32);
+        if ix < -win || ix >= image.width() || iy < -win || iy >= image.height() {
+            return None;
+        }
+        let w = weights(corner[0] - ix as f32, corner[1] - iy as f32);
+        let [w00, w01, w10, w11] = w;
+        let n = (win * win) as usize;
+        let mut values = Vec::with_capacity(n);
+        let mut gradients = Vec::with_capacity(2 * n);
+        let (mut a11, mut a12, mut a22) = (0.0f32, 0.0f32, 0.0f32);
+        for y in iy..iy + win {
+            // Derivatives of the window's row and the one below, and one column more.
+            let upper: Vec<(i32, i32)> = (ix..=ix + win).map(|x| image.scharr(x, y)).collect();
+            let lower: Vec<(i32, i32)> = (ix..=ix + win).map(|x| image.scharr(x, y + 1)).collect();
+            for (k, x) in (ix..ix + win).enumerate() {
+                let value = image.sample(x, y, w);
+                let dx = descale(
+                    upper[k].0 * w00
+                        + upper[k + 1].0 * w01
+                        + lower[k].0 * w10
+                        + lower[k + 1].0 * w11,
+                    W_BITS,
+                );
+                let dy = descale(
+                    upper[k].1 * w00
+                        + upper[k + 1].1 * w01
+                        + lower[k].1 * w10
+                        + lower[k + 1].1 * w11,
+                    W_BITS,
+                );
+                values.push(value as i16);
+                gradients.push(dx as i16);
+                gradients.push(dy as i16);
+                a11 += (dx * dx) as f32;
+                a12 += (dx * dy) as f32;
+                a22 += (dy * dy) as f32;
+            }
+        }
+        Some(Template {
+            values,
+            gradients,
+            a11: a11 * FLT_SCALE,
+            a12: a12 * FLT_SCALE,
+            a22: a22 * FLT_SCALE,
+        })
+    }
+
+    /// The Newton steps that move the window's corner in `image` onto `template`,
+    /// from `corner`; the corner where they end, and whether the window stayed in
+    /// the image.
+    fn refine(
+        &self,
+        image: &Level,
+        template: &Template,
+        inverse_det: f32,
+        mut corner: [f32; 2],
+    ) -> ([f32; 2], Result<(), Lost>) {
+        let win = self.params.window as i32;
+        let epsilon = f64::from(self.params.epsilon) * f64::from(self.params.epsilon);
+        let mut previous = [0.0f32; 2];
+        for step in 0..self.params.max_iterations {
+            let (ix, iy) = (corner[0].floor() as i32, corner[1].floor() as i32);
+            if ix < -win || ix >= image.width() || iy < -win || iy >= image.height() {
+                return (corner, Err(Lost::LeftImage));
+            }
+            let w = weights(corner[0] - ix as f32, corner[1] - iy as f32);
+            let (mut b1, mut b2) = (0.0f32, 0.0f32);
+            let mut k = 0;
+            for y in iy..iy + win {
+                for x in ix..ix + win {
+                    let diff = image.sample(x, y, w) - i32::from(template.values[k]);
+                    b1 += (diff * i32::from(template.gradients[2 * k])) as f32;
+                    b2 += (diff * i32::from(template.gradients[2 * k + 1])) as f32;
+                    k += 1;
+                }
+            }
+            let (b1, b2) = (b1 * FLT_SCALE, b2 * FLT_SCALE);
+            let delta = [
+                (template.a12 * b2 - template.a22 * b1) * inverse_det,
+                (template.a12 * b1 - template.a11 * b2) * inverse_det,
+            ];
+            corner = [corner[0] + delta[0], corner[1] + delta[1]];
+            let length = f64::from(delta[0]).powi(2) + f64::from(delta[1]).powi(2);
+            if length <= epsilon {
+                break;
+            }
+            if step > 0
+                && (delta[0] + previous[0]).abs() < 0.01
+                && (delta[1] + previous[1]).abs() < 0.01
+            {
+                // Oscillating about the answer: take the middle.
+                corner = [corner[0] - delta[0] * 0.5, corner[1] - delta[1] * 0.5];
+                break;
+            }
+            previous = delta;
+        }
+        (corner, Ok(()))
+    }
+
+    /// The mean absolute difference between `template` and the window at `corner`
+    /// of `image`, grey levels; none if the window left the image.
+    fn mismatch(&self, image: &Level, template: &Template, corner: [f32; 2]) -> Option<f32> {
+        let win = self.params.window as i32;
+        let (ix, iy) = (corner[0].floor() as i32, corner[1].floor() as i32);
+        if ix < -win || ix >= image.width() || iy < -win || iy >= image.height() {
+            return None;
+        }
+        let w = weights(corner[0] - ix as f32, corner[1] - iy as f32);
+        let mut sum = 0.0f32;
+        let mut k = 0;
+        for y in iy..iy + win {
+            for x in ix..ix + win {
+                sum += ((image.sample(x, y, w) - i32::from(template.values[k])) as f32).abs();
+                k += 1;
+            }
+        }
+        Some(sum / (32 * win * win) as f32)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A smooth texture of blobs, shifted by `(dx, dy)`: each pixel the pattern's
+    /// value at its centre, so a shift moves every point by exactly that.
+    fn texture(width: usize, height: usize, dx: f64, dy: f64) -> Grey {
+        let mut pixels = Vec::with_capacity(width * height);
+        for y in 0..height {
+            for x in 0..width {
+                let (u, v) = (x as f64 - dx, y as f64 - dy);
+                let value = 128.0
+                    + 50.0 * (u / 7.0).sin() * (v / 9.0).cos()
+                    + 40.0 * ((u + 2.0 * v) / 13.0).sin()
+                    + 20.0 * ((3.0 * u - v) / 5.0).cos();
+                pixels.push(value.round().clamp(0.0, 255.0) as u8);
+            }
+        }
+        Grey::from_grey(width, height, pixels).unwrap()
+    }
+
+    #[test]
+    fn a_shifted_texture_is_tracked_to_a_twentieth_of_a_pixel() {
+        let lk = LucasKanade::default();
+        let first = lk.pyramid(texture(160, 120, 0.0, 0.0));
+        let (dx, dy) = (6.3, -4.7);
+        let second = lk.pyramid(texture(160, 120, dx, dy));
+        let points = [[40.0, 40.0], [80.5, 60.25], [120.0, 80.0], [60.0, 90.0]];
+        for (p, t) in points.iter().zip(lk.track(&first, &second, &points)) {
+            let t = t.unwrap();
+            let moved = [t.at[0] - p[0], t.at[1] - p[1]];
+            assert!(
+                (f64::from(moved[0]) - dx).abs() < 0.05 && (f64::from(moved[1]) - dy).abs() < 0.05,
+                "{p:?} moved {moved:?}"
+            );
+            assert!(t.error < 3.0, "error {}", t.error);
+        }
+    }
+
+    #[test]
+    fn points_on_a_flat_patch_or_outside_the_image_are_lost() {
+        let lk = LucasKanade::default();
+        let mut flat = texture(160, 120, 0.0, 0.0);
+        for y in 0..60 {
+            flat.pixels[y * 160..y * 160 + 60].fill(90);
+        }
+        let first = lk.pyramid(flat.clone());
+        let second = lk.pyramid(flat);
+        let got = lk.track(
+            &first,
+            &second,
+            &[[25.0, 25.0], [500.0, 30.0], [100.0, 80.0]],
+        );
+        assert_eq!(got[0], Err(Lost::Featureless));
+        assert_eq!(got[1], Err(Lost::LeftImage));
+        assert!(got[2].is_ok());
+    }
+
+    /// OpenCV as the reference: the corners OpenCV picks in a real view, tracked into
+    /// that view turned, shifted and re-exposed, by both trackers.
+    #[cfg(feature = "opencv")]
+    #[test]
+    fn on_the_same_frames_it_agrees_with_opencvs_tracker_within_a_tenth_of_a_pixel() {
+        use opencv::core::{Mat, Point2f, Scalar, Size, TermCriteria, Vector};
+        use opencv::prelude::*;
+        use opencv::{imgcodecs, imgproc, video};
+        let data = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/data");
+        let grey = |m: &Mat| {
+            Grey::from_grey(
+                m.cols() as usize,
+                m.rows() as usize,
+                m.data_bytes().unwrap().to_vec(),
+            )
+            .unwrap()
+        };
+        let (mut compared, mut worst) = (0, 0.0f32);
+        for (name, angle, shift, gain) in [
+            ("opencv-chessboard-left/left01.jpg", 1.5, (4.3, -2.6), 1.0),
+            ("opencv-chessboard-left/left05.jpg", -3.0, (-9.7, 6.2), 1.1),
+            ("opencv-chessboard-left/left12.jpg", 0.5, (15.2, 11.9), 0.95),
+        ] {
+            let path = data.join(name);
+            let first =
+                imgcodecs::imread(path.to_str().unwrap(), imgcodecs::IMREAD_GRAYSCALE).unwrap();
+            let centre = Point2f::new(first.cols() as f32 / 2.0, first.rows() as f32 / 2.0);
+            let mut turn = imgproc::get_rotation_matrix_2d(centre, angle, 1.0).unwrap();
+            *turn.at_2d_mut::<f64>(0, 2).unwrap() += shift.0;
+            *turn.at_2d_mut::<f64>(1, 2).unwrap() += shift.1;
+            let mut warped = Mat::default();
+            imgproc::warp_affine(
+                &first,
+                &mut warped,
+                &turn,
+                first.size().unwrap(),
+                imgproc::INTER_LINEAR,
+                opencv::core::BORDER_REFLECT_101,
+                Scalar::default(),
+            )
+            .unwrap();
+            let mut second = Mat::default();
+            warped.convert_to(&mut second, -1, gain, 0.0).unwrap();
+            let mut corners = Vector::<Point2f>::new();
+            imgproc::good_features_to_track(
+                &first,
+                &mut corners,
+                10,
+                0.05,
+                30.0,
+                &opencv::core::no_array(),
+                3,
+                false,
+                0.04,
+            )
+            .unwrap();
+            let mut theirs = Vector::<Point2f>::new();
+            let mut status = Vector::<u8>::new();
+            let mut err = Vector::<f32>::new();
+            video::calc_optical_flow_pyr_lk(
+                &first,
+                &second,
+                &corners,
+                &mut theirs,
+                &mut status,
+                &mut err,
+                Size::new(21, 21),
+                3,
+                TermCriteria::new(
+                    opencv::core::TermCriteria_COUNT + opencv::core::TermCriteria_EPS,
+                    30,
+                    0.01,
+                )
+                .unwrap(),
+                0,
+                1e-4,
+            )
+            .unwrap();
+            let lk = LucasKanade::default();
+            let points: Vec<[f32; 2]> = corners.iter().map(|p| [p.x, p.y]).collect();
+            let ours = lk.track(
+                &lk.pyramid(grey(&first)),
+                &lk.pyramid(grey(&second)),
+                &points,
+            );
+            for (k, ours) in ours.iter().enumerate() {
+                let t = theirs.get(k).unwrap();
+                match ours {
+                    Ok(o) if status.get(k).unwrap() == 1 => {
+                        let d = ((o.at[0] - t.x).powi(2) + (o.at[1] - t.y).powi(2)).sqrt();
+                        assert!(d < 0.1, "{name} point {k}: ours {:?}, OpenCV's {t:?}", o.at);
+                        assert!(
+                            (o.error - err.get(k).unwrap()).abs() < 0.5,
+                            "{name} {k} error"
+                        );
+                        compared += 1;
+                        worst = worst.max(d);
+                    }
+                    other => assert_eq!(
+                        other.is_ok(),
+                        status.get(k).unwrap() == 1,
+                        "{name} point {k}: ours {other:?}, OpenCV's status {}",
+                        status.get(k).unwrap()
+                    ),
+                }
+            }
+        }
+        eprintln!("{compared} points: ours within {worst:.2e} px of OpenCV's");
+        assert!(compared >= 25, "{compared} points compared");
+    }
+}
