@@ -52,6 +52,24 @@ enum Command {
         #[arg(long, value_delimiter = ',')]
         odometry: Vec<String>,
     },
+    /// Run the board's vision on N frames of a fixed 640 × 480 stream and print a
+    /// checksum (the workload `cargo xtask bench-vision` counts instructions of).
+    BenchVision {
+        /// `line` (the line detector), `track` (pyramid and ten points) or `grey`
+        /// (a frame's conversion).
+        #[arg(long)]
+        work: String,
+        /// Frames to run.
+        #[arg(long, default_value_t = 100)]
+        frames: u64,
+        /// Also print the wall time a frame took.
+        #[arg(long)]
+        time: bool,
+        /// Do the same work with OpenCV instead (host builds).
+        #[cfg(feature = "opencv")]
+        #[arg(long)]
+        opencv: bool,
+    },
     /// Run the 100 Hz controller against a robot (or the HIL).
     Run(RunArgs),
     /// Odometry: replay a recorded run through the estimators.
@@ -198,6 +216,41 @@ fn main() -> ExitCode {
                     ExitCode::from(2)
                 }
             };
+        }
+        Command::BenchVision {
+            work,
+            frames,
+            time,
+            #[cfg(feature = "opencv")]
+            opencv,
+        } => {
+            use untether_shell::bench::vision;
+            let Some(work) = vision::Work::named(&work) else {
+                eprintln!("untether bench-vision: no work {work:?}: line, track or grey");
+                return ExitCode::from(2);
+            };
+            let views = vision::views();
+            let start = std::time::Instant::now();
+            #[cfg(feature = "opencv")]
+            let checksum = if opencv {
+                match vision::opencv_frames(work, &views, frames) {
+                    Ok(c) => c,
+                    Err(e) => {
+                        eprintln!("untether bench-vision: OpenCV: {e}");
+                        return ExitCode::FAILURE;
+                    }
+                }
+            } else {
+                vision::frames(work, &views, frames)
+            };
+            #[cfg(not(feature = "opencv"))]
+            let checksum = vision::frames(work, &views, frames);
+            println!("checksum {checksum}");
+            if time && frames > 0 {
+                let per_frame = start.elapsed().as_secs_f64() / frames as f64;
+                println!("{:.3} ms a frame", per_frame * 1e3);
+            }
+            return ExitCode::SUCCESS;
         }
         Command::Run(args) => run(&args),
         Command::Odometry {

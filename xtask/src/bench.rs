@@ -1,12 +1,14 @@
-//! The tick's instruction count on the board's build, by callgrind.
+//! The tick's and the vision's instruction counts on the board's build, by
+//! callgrind.
 
+use std::path::Path;
 use std::process::Command;
 
 use anyhow::{Context, Result, ensure};
 
 use crate::figures::{readme, within};
 use crate::targets::build_board;
-use crate::{Ctx, output};
+use crate::{Ctx, output, run};
 
 /// The most instructions one tick may cost on the board: 0.5 ms of its 10 ms at
 /// 300 MHz and one instruction a cycle.
@@ -41,34 +43,42 @@ impl TickCost {
     }
 }
 
+/// The instructions the board's `binary` runs with `args`, by callgrind.
+fn callgrind(binary: &Path, args: &[&str]) -> Result<u64> {
+    let out = std::env::temp_dir().join(format!(
+        "untether-callgrind-{}-{}.out",
+        std::process::id(),
+        args.join("-")
+    ));
+    // The board's binary asks for /lib/ld-linux.so.2; Debian's cross loader stands in.
+    let mut c = Command::new("valgrind");
+    c.arg("--tool=callgrind")
+        .arg(format!("--callgrind-out-file={}", out.display()))
+        .arg("/usr/i686-linux-gnu/lib/ld-linux.so.2")
+        .args(["--library-path", "/usr/i686-linux-gnu/lib"])
+        .arg(binary)
+        .args(args);
+    output(c)?;
+    let text = std::fs::read_to_string(&out).context("callgrind wrote no profile")?;
+    let _ = std::fs::remove_file(&out);
+    text.lines()
+        .find_map(|l| l.strip_prefix("summary: "))
+        .and_then(|v| v.trim().parse().ok())
+        .context("no summary line in the callgrind profile")
+}
+
 /// Instructions of one tick of the board's `untether` (estimation and control), by
 /// callgrind: the difference of 1000 walking ticks and none, both after the same
 /// warm-up, / 1000; then what each odometry estimator would add to it.
 pub(crate) fn bench_tick(ctx: &Ctx) -> Result<TickCost> {
     let binary = build_board(ctx)?;
     let count = |ticks: u64, odometry: &str| -> Result<u64> {
-        let out = std::env::temp_dir().join(format!(
-            "untether-callgrind-{}-{ticks}-{odometry}.out",
-            std::process::id()
-        ));
-        // The board's binary asks for /lib/ld-linux.so.2; Debian's cross loader stands in.
-        let mut c = Command::new("valgrind");
-        c.arg("--tool=callgrind")
-            .arg(format!("--callgrind-out-file={}", out.display()))
-            .arg("/usr/i686-linux-gnu/lib/ld-linux.so.2")
-            .args(["--library-path", "/usr/i686-linux-gnu/lib"])
-            .arg(&binary)
-            .args(["bench-tick", "--ticks", &ticks.to_string()]);
+        let ticks = ticks.to_string();
+        let mut args = vec!["bench-tick", "--ticks", &ticks];
         if !odometry.is_empty() {
-            c.args(["--odometry", odometry]);
+            args.extend(["--odometry", odometry]);
         }
-        output(c)?;
-        let text = std::fs::read_to_string(&out).context("callgrind wrote no profile")?;
-        let _ = std::fs::remove_file(&out);
-        text.lines()
-            .find_map(|l| l.strip_prefix("summary: "))
-            .and_then(|v| v.trim().parse().ok())
-            .context("no summary line in the callgrind profile")
+        callgrind(&binary, &args)
     };
     let (none, thousand) = (count(0, "")?, count(1000, "")?);
     ensure!(
@@ -108,6 +118,129 @@ pub(crate) fn bench_tick(ctx: &Ctx) -> Result<TickCost> {
     Ok(TickCost {
         per_tick,
         extra,
+        report: lines.join("\n"),
+    })
+}
+
+/// The most instructions the line detector may cost a 640 × 480 frame: 30 frames a
+/// second in under a third of a 300 MHz CPU.
+pub(crate) const LINE_BUDGET: f64 = 3e6;
+/// The most the tracker may cost a frame (its pyramid and ten points): 20 frames a
+/// second in under two thirds of the CPU.
+pub(crate) const TRACK_BUDGET: f64 = 10e6;
+
+/// What `bench_vision` counted, instructions a 640 × 480 frame.
+pub(crate) struct VisionCost {
+    /// The line detector.
+    pub line: f64,
+    /// The tracker: pyramid and ten points.
+    pub track: f64,
+    /// An RGB frame's conversion to grey.
+    pub grey: f64,
+    /// The report, a line each.
+    pub report: String,
+}
+
+impl VisionCost {
+    /// Holds the counts to the README's row, within 5 %.
+    pub(crate) fn check(&self, ctx: &Ctx) -> Result<()> {
+        let row = readme(
+            &ctx.root,
+            "instructions a 640 × 480 frame on the board's build",
+        )?;
+        ensure!(
+            row.len() >= 3,
+            "README: line, track and grey counts expected, got {row:?}"
+        );
+        within(
+            "instructions of the line detector",
+            self.line / 1e6,
+            row[0],
+            0.05,
+        )?;
+        within(
+            "instructions of the tracker",
+            self.track / 1e6,
+            row[1],
+            0.05,
+        )?;
+        within(
+            "instructions of a frame to grey",
+            self.grey / 1e6,
+            row[2],
+            0.05,
+        )?;
+        Ok(())
+    }
+}
+
+/// Instructions a frame of the board's vision (`untether bench-vision`), by
+/// callgrind: the difference of 20 frames and none, / 20; then the time a frame
+/// takes here, the host's build beside OpenCV doing the same work.
+pub(crate) fn bench_vision(ctx: &Ctx) -> Result<VisionCost> {
+    let binary = build_board(ctx)?;
+    const FRAMES: u64 = 20;
+    let per_frame = |work: &str| -> Result<f64> {
+        let frames = FRAMES.to_string();
+        let none = callgrind(&binary, &["bench-vision", "--work", work, "--frames", "0"])?;
+        let some = callgrind(
+            &binary,
+            &["bench-vision", "--work", work, "--frames", &frames],
+        )?;
+        ensure!(
+            some > none,
+            "{work}: {FRAMES} frames cost no more than none"
+        );
+        Ok((some - none) as f64 / FRAMES as f64)
+    };
+    let (line, track, grey) = (per_frame("line")?, per_frame("track")?, per_frame("grey")?);
+    run(ctx.cargo(&["build", "--release", "-p", "untether-firmware"]))?;
+    let host = ctx.target_dir.join("release/untether");
+    let time = |work: &str, opencv: bool| -> Result<f64> {
+        let mut c = Command::new(&host);
+        c.args(["bench-vision", "--work", work, "--frames", "300", "--time"]);
+        if opencv {
+            c.arg("--opencv");
+        }
+        let out = output(c)?;
+        out.lines()
+            .find_map(|l| l.strip_suffix(" ms a frame"))
+            .and_then(|v| v.trim().parse().ok())
+            .context("bench-vision printed no time")
+    };
+    let mut lines = Vec::new();
+    for (work, what, count, budget) in [
+        (
+            "line",
+            "the line detector (its band to grey, statistics, runs, lines)",
+            line,
+            Some(LINE_BUDGET),
+        ),
+        (
+            "track",
+            "the tracker (a grey frame's pyramid, 10 points from the frame before)",
+            track,
+            Some(TRACK_BUDGET),
+        ),
+        ("grey", "an RGB frame to grey", grey, None),
+    ] {
+        let (ours, theirs) = (time(work, false)?, time(work, true)?);
+        lines.push(format!(
+            "bench-vision: {what}: {:.2} M instructions a 640 × 480 frame on the i586 build (callgrind; {:.1} ms at 300 MHz); here {ours:.3} ms a frame, OpenCV {theirs:.3} ms",
+            count / 1e6,
+            count / 300e3,
+        ));
+        if let Some(budget) = budget {
+            ensure!(
+                count <= budget,
+                "{what} costs {count:.0} instructions a frame, over its budget of {budget}"
+            );
+        }
+    }
+    Ok(VisionCost {
+        line,
+        track,
+        grey,
         report: lines.join("\n"),
     })
 }

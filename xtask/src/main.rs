@@ -32,8 +32,9 @@ usage: cargo xtask <command>
   mcu     build and run the Cortex-M self-test firmware under qemu-system-arm
   gate F  check binary F for instructions the board's CPU lacks
   bench-tick  instructions of one walking tick (estimate and control) of the board's build (callgrind)
+  bench-vision  instructions a frame of the board's vision (line detector, tracker), and times beside OpenCV
   odometry  the odometry figures: 40 crawl steps on flat (seeds 1-5), low friction and 3° backlash
-  figures   bench-tick and odometry, each held to the README's figures (in ci)";
+  figures   bench-tick, bench-vision and odometry, each held to the README's figures (in ci)";
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -43,6 +44,7 @@ fn main() -> ExitCode {
         ["demo"] => trials::demo(&ctx),
         ["trial"] => trials::trial(&ctx).map(|line| println!("{line}")),
         ["bench-tick"] => bench::bench_tick(&ctx).map(|cost| println!("{}", cost.report)),
+        ["bench-vision"] => bench::bench_vision(&ctx).map(|cost| println!("{}", cost.report)),
         ["odometry"] => odometry::odometry(&ctx).map(|o| println!("{}", o.table)),
         ["figures"] => ci::figures(&ctx),
         ["board-trial"] => trials::board_trial(&ctx),

@@ -111,15 +111,24 @@ impl Level<'_> {
         i32::from(self.0.pixels[(y * w + x) as usize])
     }
 
-    /// The level between `(x, y)` and `(x + 1, y + 1)` by the weights `w`, ×32.
-    fn sample(&self, x: i32, y: i32, w: [i32; 4]) -> i32 {
-        descale(
-            self.at(x, y) * w[0]
-                + self.at(x + 1, y) * w[1]
-                + self.at(x, y + 1) * w[2]
-                + self.at(x + 1, y + 1) * w[3],
-            W_BITS - 5,
-        )
+    /// The `side × side` pixels from `(x, y)`, rows top to bottom, into `block`
+    /// (reflected where they leave the image).
+    fn block(&self, x: i32, y: i32, side: usize, block: &mut Vec<u8>) {
+        block.clear();
+        let (w, h) = (self.width(), self.height());
+        let n = side as i32;
+        if x >= 0 && y >= 0 && x + n <= w && y + n <= h {
+            for row in y..y + n {
+                let start = (row * w + x) as usize;
+                block.extend_from_slice(&self.0.pixels[start..start + side]);
+            }
+        } else {
+            for row in y..y + n {
+                for column in x..x + n {
+                    block.push(self.at(column, row) as u8);
+                }
+            }
+        }
     }
 
     /// The Scharr derivatives at `(x, y)` (OpenCV's `calcScharrDeriv`: smoothing
@@ -165,6 +174,22 @@ impl Level<'_> {
             smooth(right) - smooth(left),
             3 * (diff(right) + diff(left)) + 10 * diff(x),
         )
+    }
+}
+
+/// The window's `win × win` values ×32, bilinear by `w` from a `(win + 1)²` block.
+fn bilinear(block: &[u8], win: usize, w: [i32; 4], mut each: impl FnMut(usize, i32)) {
+    let side = win + 1;
+    for y in 0..win {
+        let upper = &block[y * side..(y + 1) * side];
+        let lower = &block[(y + 1) * side..(y + 2) * side];
+        for x in 0..win {
+            let value = i32::from(upper[x]) * w[0]
+                + i32::from(upper[x + 1]) * w[1]
+                + i32::from(lower[x]) * w[2]
+                + i32::from(lower[x + 1]) * w[3];
+            each(y * win + x, descale(value, W_BITS - 5));
+        }
     }
 }
 
@@ -295,31 +320,31 @@ impl LucasKanade {
         }
         let w = weights(corner[0] - ix as f32, corner[1] - iy as f32);
         let [w00, w01, w10, w11] = w;
-        let n = (win * win) as usize;
-        let mut values = Vec::with_capacity(n);
-        let mut gradients = Vec::with_capacity(2 * n);
+        let (n, side) = (self.params.window, self.params.window + 1);
+        let mut block = Vec::with_capacity(side * side);
+        image.block(ix, iy, side, &mut block);
+        let mut values = vec![0i16; n * n];
+        bilinear(&block, n, w, |k, v| values[k] = v as i16);
+        // The derivatives at the block's pixels, then bilinear like the values.
+        let mut grid = Vec::with_capacity(side * side);
+        for y in iy..=iy + win {
+            grid.extend((ix..=ix + win).map(|x| image.scharr(x, y)));
+        }
+        let mut gradients = Vec::with_capacity(2 * n * n);
         let (mut a11, mut a12, mut a22) = (0.0f32, 0.0f32, 0.0f32);
-        for y in iy..iy + win {
-            // Derivatives of the window's row and the one below, and one column more.
-            let upper: Vec<(i32, i32)> = (ix..=ix + win).map(|x| image.scharr(x, y)).collect();
-            let lower: Vec<(i32, i32)> = (ix..=ix + win).map(|x| image.scharr(x, y + 1)).collect();
-            for (k, x) in (ix..ix + win).enumerate() {
-                let value = image.sample(x, y, w);
-                let dx = descale(
-                    upper[k].0 * w00
-                        + upper[k + 1].0 * w01
-                        + lower[k].0 * w10
-                        + lower[k + 1].0 * w11,
-                    W_BITS,
-                );
-                let dy = descale(
-                    upper[k].1 * w00
-                        + upper[k + 1].1 * w01
-                        + lower[k].1 * w10
-                        + lower[k + 1].1 * w11,
-                    W_BITS,
-                );
-                values.push(value as i16);
+        for y in 0..n {
+            let (upper, lower) = (&grid[y * side..(y + 1) * side], &grid[(y + 1) * side..]);
+            for x in 0..n {
+                let blend = |d: fn(&(i32, i32)) -> i32| {
+                    descale(
+                        d(&upper[x]) * w00
+                            + d(&upper[x + 1]) * w01
+                            + d(&lower[x]) * w10
+                            + d(&lower[x + 1]) * w11,
+                        W_BITS,
+                    )
+                };
+                let (dx, dy) = (blend(|d| d.0), blend(|d| d.1));
                 gradients.push(dx as i16);
                 gradients.push(dy as i16);
                 a11 += (dx * dx) as f32;
@@ -349,22 +374,20 @@ impl LucasKanade {
         let win = self.params.window as i32;
         let epsilon = f64::from(self.params.epsilon) * f64::from(self.params.epsilon);
         let mut previous = [0.0f32; 2];
+        let mut block = Vec::new();
         for step in 0..self.params.max_iterations {
             let (ix, iy) = (corner[0].floor() as i32, corner[1].floor() as i32);
             if ix < -win || ix >= image.width() || iy < -win || iy >= image.height() {
                 return (corner, Err(Lost::LeftImage));
             }
             let w = weights(corner[0] - ix as f32, corner[1] - iy as f32);
+            image.block(ix, iy, win as usize + 1, &mut block);
             let (mut b1, mut b2) = (0.0f32, 0.0f32);
-            let mut k = 0;
-            for y in iy..iy + win {
-                for x in ix..ix + win {
-                    let diff = image.sample(x, y, w) - i32::from(template.values[k]);
-                    b1 += (diff * i32::from(template.gradients[2 * k])) as f32;
-                    b2 += (diff * i32::from(template.gradients[2 * k + 1])) as f32;
-                    k += 1;
-                }
-            }
+            bilinear(&block, win as usize, w, |k, value| {
+                let diff = value - i32::from(template.values[k]);
+                b1 += (diff * i32::from(template.gradients[2 * k])) as f32;
+                b2 += (diff * i32::from(template.gradients[2 * k + 1])) as f32;
+            });
             let (b1, b2) = (b1 * FLT_SCALE, b2 * FLT_SCALE);
             let delta = [
                 (template.a12 * b2 - template.a22 * b1) * inverse_det,
@@ -397,14 +420,12 @@ impl LucasKanade {
             return None;
         }
         let w = weights(corner[0] - ix as f32, corner[1] - iy as f32);
+        let mut block = Vec::new();
+        image.block(ix, iy, win as usize + 1, &mut block);
         let mut sum = 0.0f32;
-        let mut k = 0;
-        for y in iy..iy + win {
-            for x in ix..ix + win {
-                sum += ((image.sample(x, y, w) - i32::from(template.values[k])) as f32).abs();
-                k += 1;
-            }
-        }
+        bilinear(&block, win as usize, w, |k, value| {
+            sum += ((value - i32::from(template.values[k])) as f32).abs();
+        });
         Some(sum / (32 * win * win) as f32)
     }
 }

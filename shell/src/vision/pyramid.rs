@@ -26,30 +26,42 @@ fn reflect(i: isize, n: usize) -> usize {
 pub fn pyr_down(image: &Grey) -> Grey {
     let (w, h) = (image.width, image.height);
     let (dw, dh) = (w.div_ceil(2), h.div_ceil(2));
+    // The kept columns whose taps all fall inside the row; the others reflect.
+    let inner = if w >= 5 { 1..(w - 3) / 2 + 1 } else { 0..0 };
     // Each source row filtered across at the kept columns.
     let mut rows = vec![0u32; dw * h];
     for y in 0..h {
         let row = &image.pixels[y * w..(y + 1) * w];
-        for x in 0..dw {
+        let out = &mut rows[y * dw..(y + 1) * dw];
+        let edge = |x: usize| -> u32 {
             let centre = 2 * x as isize;
-            rows[y * dw + x] = TAPS
-                .iter()
+            TAPS.iter()
                 .enumerate()
                 .map(|(k, t)| t * u32::from(row[reflect(centre + k as isize - 2, w)]))
-                .sum();
+                .sum()
+        };
+        for x in (0..dw).filter(|x| !inner.contains(x)) {
+            out[x] = edge(x);
+        }
+        for x in inner.clone() {
+            let c = 2 * x;
+            let p = |i: usize| u32::from(row[i]);
+            out[x] = p(c - 2) + p(c + 2) + 4 * (p(c - 1) + p(c + 1)) + 6 * p(c);
         }
     }
-    // Then down the kept rows.
-    let mut pixels = Vec::with_capacity(dw * dh);
+    // Then down the kept rows, five source rows at a time.
+    let mut pixels = vec![0u8; dw * dh];
     for y in 0..dh {
         let centre = 2 * y as isize;
+        let at = |k: isize| {
+            let r = reflect(centre + k, h);
+            &rows[r * dw..(r + 1) * dw]
+        };
+        let (r0, r1, r2, r3, r4) = (at(-2), at(-1), at(0), at(1), at(2));
+        let out = &mut pixels[y * dw..(y + 1) * dw];
         for x in 0..dw {
-            let sum: u32 = TAPS
-                .iter()
-                .enumerate()
-                .map(|(k, t)| t * rows[reflect(centre + k as isize - 2, h) * dw + x])
-                .sum();
-            pixels.push(((sum + 128) >> 8) as u8);
+            let sum = r0[x] + r4[x] + 4 * (r1[x] + r3[x]) + 6 * r2[x];
+            out[x] = ((sum + 128) >> 8) as u8;
         }
     }
     Grey {

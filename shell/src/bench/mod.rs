@@ -6,6 +6,8 @@
 //! then backwards, so it never jumps), because the filter's work depends on the
 //! data: contacts that begin and end, slips, the IMU's noise.
 
+pub mod vision;
+
 use untether_core::Isometry3;
 use untether_core::kinematics::LITTLEDOG;
 use untether_core::odometry::excerpt::{self, Excerpt, Record};
