@@ -111,23 +111,68 @@ impl Level<'_> {
         i32::from(self.0.pixels[(y * w + x) as usize])
     }
 
-    /// The `side × side` pixels from `(x, y)`, rows top to bottom, into `block`
-    /// (reflected where they leave the image).
-    fn block(&self, x: i32, y: i32, side: usize, block: &mut Vec<u8>) {
-        block.clear();
+    /// The `side × side` pixels from `(x, y)`: the image's own rows where they lie
+    /// inside it, else copied into `spare` (reflected where they leave it).
+    fn block<'a>(&'a self, x: i32, y: i32, side: usize, spare: &'a mut Vec<u8>) -> Block<'a> {
         let (w, h) = (self.width(), self.height());
         let n = side as i32;
         if x >= 0 && y >= 0 && x + n <= w && y + n <= h {
+            let start = (y * w + x) as usize;
+            return Block {
+                pixels: &self.0.pixels[start..start + (side - 1) * w as usize + side],
+                stride: w as usize,
+                side,
+            };
+        }
+        spare.clear();
+        for row in y..y + n {
+            spare.extend((x..x + n).map(|column| self.at(column, row) as u8));
+        }
+        Block {
+            pixels: spare,
+            stride: side,
+            side,
+        }
+    }
+
+    /// The Scharr derivatives at the `side × side` pixels from `(x, y)`, rows top
+    /// to bottom, into `grid`: from whole rows where the block and a pixel around it
+    /// lie inside the image (as `calcScharrDeriv` runs: the vertical pass, then the
+    /// horizontal), pixel by pixel at the borders.
+    fn derivatives(&self, x: i32, y: i32, side: usize, grid: &mut Vec<(i32, i32)>) {
+        grid.clear();
+        let (w, h) = (self.width(), self.height());
+        let n = side as i32;
+        if x < 1 || y < 1 || x + n >= w || y + n >= h {
             for row in y..y + n {
-                let start = (row * w + x) as usize;
-                block.extend_from_slice(&self.0.pixels[start..start + side]);
+                grid.extend((x..x + n).map(|column| self.scharr(column, row)));
             }
-        } else {
-            for row in y..y + n {
-                for column in x..x + n {
-                    block.push(self.at(column, row) as u8);
-                }
+            return;
+        }
+        let (mut smooth, mut diff) = (vec![0i32; side + 2], vec![0i32; side + 2]);
+        for row in y..y + n {
+            let at = |r: i32| {
+                let start = (r * w + x - 1) as usize;
+                &self.0.pixels[start..start + side + 2]
+            };
+            let (up, mid, down) = (at(row - 1), at(row), at(row + 1));
+            for ((((s, d), &u), &m), &l) in smooth
+                .iter_mut()
+                .zip(diff.iter_mut())
+                .zip(up)
+                .zip(mid)
+                .zip(down)
+            {
+                let (u, m, l) = (i32::from(u), i32::from(m), i32::from(l));
+                *s = 3 * (u + l) + 10 * m;
+                *d = l - u;
             }
+            grid.extend(
+                smooth
+                    .windows(3)
+                    .zip(diff.windows(3))
+                    .map(|(s, d)| (s[2] - s[0], 3 * (d[0] + d[2]) + 10 * d[1])),
+            );
         }
     }
 
@@ -177,17 +222,30 @@ impl Level<'_> {
     }
 }
 
+/// A square of pixels, rows `stride` apart.
+struct Block<'a> {
+    pixels: &'a [u8],
+    stride: usize,
+    side: usize,
+}
+
+impl Block<'_> {
+    /// Row `y` and the one below it.
+    fn rows(&self, y: usize) -> (&[u8], &[u8]) {
+        let at = |y: usize| &self.pixels[y * self.stride..y * self.stride + self.side];
+        (at(y), at(y + 1))
+    }
+}
+
 /// The window's `win × win` values ×32, bilinear by `w` from a `(win + 1)²` block.
-fn bilinear(block: &[u8], win: usize, w: [i32; 4], mut each: impl FnMut(usize, i32)) {
-    let side = win + 1;
+fn bilinear(block: &Block, win: usize, w: [i32; 4], mut each: impl FnMut(usize, i32)) {
     for y in 0..win {
-        let upper = &block[y * side..(y + 1) * side];
-        let lower = &block[(y + 1) * side..(y + 2) * side];
-        for x in 0..win {
-            let value = i32::from(upper[x]) * w[0]
-                + i32::from(upper[x + 1]) * w[1]
-                + i32::from(lower[x]) * w[2]
-                + i32::from(lower[x + 1]) * w[3];
+        let (upper, lower) = block.rows(y);
+        for (x, (u, l)) in upper.windows(2).zip(lower.windows(2)).enumerate() {
+            let value = i32::from(u[0]) * w[0]
+                + i32::from(u[1]) * w[1]
+                + i32::from(l[0]) * w[2]
+                + i32::from(l[1]) * w[3];
             each(y * win + x, descale(value, W_BITS - 5));
         }
     }
@@ -321,36 +379,37 @@ impl LucasKanade {
         let w = weights(corner[0] - ix as f32, corner[1] - iy as f32);
         let [w00, w01, w10, w11] = w;
         let (n, side) = (self.params.window, self.params.window + 1);
-        let mut block = Vec::with_capacity(side * side);
-        image.block(ix, iy, side, &mut block);
+        let mut spare = Vec::new();
+        let block = image.block(ix, iy, side, &mut spare);
         let mut values = vec![0i16; n * n];
         bilinear(&block, n, w, |k, v| values[k] = v as i16);
         // The derivatives at the block's pixels, then bilinear like the values.
         let mut grid = Vec::with_capacity(side * side);
-        for y in iy..=iy + win {
-            grid.extend((ix..=ix + win).map(|x| image.scharr(x, y)));
-        }
+        image.derivatives(ix, iy, side, &mut grid);
         let mut gradients = Vec::with_capacity(2 * n * n);
+        // Each row's sums exactly in integers, the rows in f32 (as in `refine`).
         let (mut a11, mut a12, mut a22) = (0.0f32, 0.0f32, 0.0f32);
-        for y in 0..n {
-            let (upper, lower) = (&grid[y * side..(y + 1) * side], &grid[(y + 1) * side..]);
-            for x in 0..n {
-                let blend = |d: fn(&(i32, i32)) -> i32| {
-                    descale(
-                        d(&upper[x]) * w00
-                            + d(&upper[x + 1]) * w01
-                            + d(&lower[x]) * w10
-                            + d(&lower[x + 1]) * w11,
-                        W_BITS,
-                    )
-                };
-                let (dx, dy) = (blend(|d| d.0), blend(|d| d.1));
+        for rows in grid.windows(2 * side).step_by(side).take(n) {
+            let (upper, lower) = rows.split_at(side);
+            let (mut r11, mut r12, mut r22) = (0i32, 0i32, 0i32);
+            for (u, l) in upper.windows(2).zip(lower.windows(2)) {
+                let dx = descale(
+                    u[0].0 * w00 + u[1].0 * w01 + l[0].0 * w10 + l[1].0 * w11,
+                    W_BITS,
+                );
+                let dy = descale(
+                    u[0].1 * w00 + u[1].1 * w01 + l[0].1 * w10 + l[1].1 * w11,
+                    W_BITS,
+                );
                 gradients.push(dx as i16);
                 gradients.push(dy as i16);
-                a11 += (dx * dx) as f32;
-                a12 += (dx * dy) as f32;
-                a22 += (dy * dy) as f32;
+                r11 += dx * dx;
+                r12 += dx * dy;
+                r22 += dy * dy;
             }
+            a11 += r11 as f32;
+            a12 += r12 as f32;
+            a22 += r22 as f32;
         }
         Some(Template {
             values,
@@ -374,20 +433,35 @@ impl LucasKanade {
         let win = self.params.window as i32;
         let epsilon = f64::from(self.params.epsilon) * f64::from(self.params.epsilon);
         let mut previous = [0.0f32; 2];
-        let mut block = Vec::new();
+        let mut spare = Vec::new();
         for step in 0..self.params.max_iterations {
             let (ix, iy) = (corner[0].floor() as i32, corner[1].floor() as i32);
             if ix < -win || ix >= image.width() || iy < -win || iy >= image.height() {
                 return (corner, Err(Lost::LeftImage));
             }
             let w = weights(corner[0] - ix as f32, corner[1] - iy as f32);
-            image.block(ix, iy, win as usize + 1, &mut block);
+            let block = image.block(ix, iy, win as usize + 1, &mut spare);
+            // Each row's products summed exactly in integers (21 of them fit 31
+            // bits), the rows in f32 as OpenCV sums.
             let (mut b1, mut b2) = (0.0f32, 0.0f32);
-            bilinear(&block, win as usize, w, |k, value| {
-                let diff = value - i32::from(template.values[k]);
-                b1 += (diff * i32::from(template.gradients[2 * k])) as f32;
-                b2 += (diff * i32::from(template.gradients[2 * k + 1])) as f32;
-            });
+            let wanted = template.values.chunks_exact(win as usize);
+            let slopes = template.gradients.chunks_exact(2 * win as usize);
+            for (y, (wanted, slopes)) in wanted.zip(slopes).enumerate() {
+                let (upper, lower) = block.rows(y);
+                let (mut r1, mut r2) = (0i32, 0i32);
+                let pixels = upper.windows(2).zip(lower.windows(2));
+                for (((u, l), &was), g) in pixels.zip(wanted).zip(slopes.chunks_exact(2)) {
+                    let value = i32::from(u[0]) * w[0]
+                        + i32::from(u[1]) * w[1]
+                        + i32::from(l[0]) * w[2]
+                        + i32::from(l[1]) * w[3];
+                    let diff = descale(value, W_BITS - 5) - i32::from(was);
+                    r1 += diff * i32::from(g[0]);
+                    r2 += diff * i32::from(g[1]);
+                }
+                b1 += r1 as f32;
+                b2 += r2 as f32;
+            }
             let (b1, b2) = (b1 * FLT_SCALE, b2 * FLT_SCALE);
             let delta = [
                 (template.a12 * b2 - template.a22 * b1) * inverse_det,
@@ -420,8 +494,8 @@ impl LucasKanade {
             return None;
         }
         let w = weights(corner[0] - ix as f32, corner[1] - iy as f32);
-        let mut block = Vec::new();
-        image.block(ix, iy, win as usize + 1, &mut block);
+        let mut spare = Vec::new();
+        let block = image.block(ix, iy, win as usize + 1, &mut spare);
         let mut sum = 0.0f32;
         bilinear(&block, win as usize, w, |k, value| {
             sum += ((value - i32::from(template.values[k])) as f32).abs();
@@ -466,6 +540,21 @@ mod tests {
                 "{p:?} moved {moved:?}"
             );
             assert!(t.error < 3.0, "error {}", t.error);
+        }
+    }
+
+    #[test]
+    fn derivatives_from_whole_rows_are_the_pixel_by_pixels() {
+        let image = texture(40, 30, 0.3, 0.0);
+        let level = Level(&image);
+        let mut grid = Vec::new();
+        for (x, y) in [(1, 1), (5, 7), (17, 6), (-3, 2), (30, 20)] {
+            level.derivatives(x, y, 9, &mut grid);
+            let one_by_one: Vec<_> = (y..y + 9)
+                .flat_map(|r| (x..x + 9).map(move |c| (c, r)))
+                .map(|(c, r)| level.scharr(c, r))
+                .collect();
+            assert_eq!(grid, one_by_one, "block at ({x}, {y})");
         }
     }
 

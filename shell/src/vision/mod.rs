@@ -56,13 +56,12 @@ impl Grey {
     /// `cvtColor(…, COLOR_RGB2GRAY)` rounds it.
     pub fn from_rgb(width: usize, height: usize, rgb: &[u8]) -> Result<Grey, ImageError> {
         check(rgb.len(), width, height, 3)?;
-        let pixels = rgb
-            .chunks_exact(3)
-            .map(|p| {
-                let sum: u32 = (0..3).map(|k| WEIGHTS[k] * u32::from(p[k])).sum();
-                ((sum + (1 << (SHIFT - 1))) >> SHIFT) as u8
-            })
-            .collect();
+        let mut pixels = vec![0u8; width * height];
+        let [wr, wg, wb] = WEIGHTS;
+        for (grey, p) in pixels.iter_mut().zip(rgb.chunks_exact(3)) {
+            let sum = wr * u32::from(p[0]) + wg * u32::from(p[1]) + wb * u32::from(p[2]);
+            *grey = ((sum + (1 << (SHIFT - 1))) >> SHIFT) as u8;
+        }
         Ok(Grey {
             width,
             height,

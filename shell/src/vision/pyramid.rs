@@ -7,9 +7,6 @@
 
 use super::Grey;
 
-/// The taps of the Gaussian, each side.
-const TAPS: [u32; 5] = [1, 4, 6, 4, 1];
-
 /// `i` reflected into `0..n` about the edge pixels (`BORDER_REFLECT_101`).
 fn reflect(i: isize, n: usize) -> usize {
     let n = n as isize;
@@ -28,46 +25,84 @@ pub fn pyr_down(image: &Grey) -> Grey {
     let (dw, dh) = (w.div_ceil(2), h.div_ceil(2));
     // The kept columns whose taps all fall inside the row; the others reflect.
     let inner = if w >= 5 { 1..(w - 3) / 2 + 1 } else { 0..0 };
-    // Each source row filtered across at the kept columns.
-    let mut rows = vec![0u32; dw * h];
-    for y in 0..h {
-        let row = &image.pixels[y * w..(y + 1) * w];
-        let out = &mut rows[y * dw..(y + 1) * dw];
-        let edge = |x: usize| -> u32 {
-            let centre = 2 * x as isize;
-            TAPS.iter()
-                .enumerate()
-                .map(|(k, t)| t * u32::from(row[reflect(centre + k as isize - 2, w)]))
-                .sum()
-        };
-        for x in (0..dw).filter(|x| !inner.contains(x)) {
-            out[x] = edge(x);
-        }
-        for x in inner.clone() {
-            let c = 2 * x;
-            let p = |i: usize| u32::from(row[i]);
-            out[x] = p(c - 2) + p(c + 2) + 4 * (p(c - 1) + p(c + 1)) + 6 * p(c);
-        }
-    }
-    // Then down the kept rows, five source rows at a time.
     let mut pixels = vec![0u8; dw * dh];
-    for y in 0..dh {
+    // The five source rows' weighted sums down each column, the even columns' and
+    // the odd columns' apart (a sum is at most 16 · 255: sixteen bits).
+    let (mut even, mut odd) = (vec![0u16; w.div_ceil(2)], vec![0u16; w / 2]);
+    for (y, out) in pixels.chunks_exact_mut(dw).enumerate() {
         let centre = 2 * y as isize;
         let at = |k: isize| {
             let r = reflect(centre + k, h);
-            &rows[r * dw..(r + 1) * dw]
+            &image.pixels[r * w..(r + 1) * w]
         };
-        let (r0, r1, r2, r3, r4) = (at(-2), at(-1), at(0), at(1), at(2));
-        let out = &mut pixels[y * dw..(y + 1) * dw];
-        for x in 0..dw {
-            let sum = r0[x] + r4[x] + 4 * (r1[x] + r3[x]) + 6 * r2[x];
-            out[x] = ((sum + 128) >> 8) as u8;
+        let rows = [at(-2), at(-1), at(0), at(1), at(2)];
+        down(&rows, &mut even, &mut odd);
+        let column = |i: usize| {
+            u32::from(if i.is_multiple_of(2) {
+                even[i / 2]
+            } else {
+                odd[i / 2]
+            })
+        };
+        let across = |s: [u32; 5]| s[0] + s[4] + 4 * (s[1] + s[3]) + 6 * s[2];
+        let put = |sum: u32| ((sum + 128) >> 8) as u8;
+        for x in (0..inner.start.max(1).min(dw)).chain(inner.end.max(1)..dw) {
+            let c = 2 * x as isize;
+            out[x] = put(across(std::array::from_fn(|k| {
+                column(reflect(c + k as isize - 2, w))
+            })));
+        }
+        // Kept column x: even x − 1, x, x + 1 and odd x − 1, x.
+        let kept = out[inner.clone()]
+            .iter_mut()
+            .zip(even.windows(3))
+            .zip(odd.windows(2));
+        for ((o, e), d) in kept {
+            let taps = [e[0], d[0], e[1], d[1], e[2]];
+            *o = put(across(taps.map(u32::from)));
         }
     }
     Grey {
         width: dw,
         height: dh,
         pixels,
+    }
+}
+
+/// Sums `rows` down each column with the taps (even columns into `even`, odd into
+/// `odd`), four columns at a time: a little-endian word of four pixels split into
+/// its even and its odd bytes, each pair summed in the two halves of a register.
+fn down(rows: &[&[u8]; 5], even: &mut [u16], odd: &mut [u16]) {
+    const BYTES: u32 = 0x00FF_00FF;
+    let w = rows[0].len();
+    let words = w / 4;
+    let taps = |[a, b, m, d, e]: [u32; 5]| a + e + 4 * (b + d) + 6 * m;
+    let [r0, r1, r2, r3, r4] = rows.map(|r| &r[..4 * words]);
+    let quads = r0
+        .chunks_exact(4)
+        .zip(r1.chunks_exact(4))
+        .zip(r2.chunks_exact(4))
+        .zip(r3.chunks_exact(4))
+        .zip(r4.chunks_exact(4));
+    let pairs = even.chunks_exact_mut(2).zip(odd.chunks_exact_mut(2));
+    for (((((a, b), m), d), e), (ev, od)) in quads.zip(pairs) {
+        let word = |q: &[u8]| u32::from_le_bytes([q[0], q[1], q[2], q[3]]);
+        let (a, b, m, d, e) = (word(a), word(b), word(m), word(d), word(e));
+        let low = (a & BYTES) + (e & BYTES) + 4 * ((b & BYTES) + (d & BYTES)) + 6 * (m & BYTES);
+        let (a, b, m, d, e) = (a >> 8, b >> 8, m >> 8, d >> 8, e >> 8);
+        let high = (a & BYTES) + (e & BYTES) + 4 * ((b & BYTES) + (d & BYTES)) + 6 * (m & BYTES);
+        ev[0] = low as u16;
+        ev[1] = (low >> 16) as u16;
+        od[0] = high as u16;
+        od[1] = (high >> 16) as u16;
+    }
+    for i in 4 * words..w {
+        let sum = taps(rows.map(|r| u32::from(r[i]))) as u16;
+        if i.is_multiple_of(2) {
+            even[i / 2] = sum;
+        } else {
+            odd[i / 2] = sum;
+        }
     }
 }
 
