@@ -6,7 +6,7 @@
 //!   arithmetic;
 //! - [`pyramid`]: halving by OpenCV's `pyrDown` (5×5 Gaussian, reflected borders),
 //!   and the levels of a pyramid;
-//! - [`line`]: the thesis's line detector (bright against the preceding frames'
+//! - [`line`](mod@line): the thesis's line detector (bright against the preceding frames'
 //!   statistics, in a band across the middle);
 //! - [`lk`]: a pyramidal Lucas-Kanade tracker for a few points, OpenCV's arithmetic.
 
