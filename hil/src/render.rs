@@ -76,6 +76,71 @@ struct Block {
     shade: [f32; 5],
 }
 
+/// A stretch of different light on the ground.
+struct Lit {
+    center: [f32; 2],
+    axis: [f32; 2],
+    half: [f32; 2],
+    gain: f32,
+    edge: f32,
+}
+
+impl Lit {
+    /// How much of its gain reaches `(x, y)`: 1 inside, 0 outside, a linear fade
+    /// over `edge` across its border.
+    fn weight(&self, x: f32, y: f32) -> f32 {
+        let (dx, dy) = (x - self.center[0], y - self.center[1]);
+        let along = (dx * self.axis[0] + dy * self.axis[1]).abs() - self.half[0];
+        let across = (-dx * self.axis[1] + dy * self.axis[0]).abs() - self.half[1];
+        let outside = along.max(across);
+        if self.edge > 0.0 {
+            (0.5 - outside / self.edge).clamp(0.0, 1.0)
+        } else if outside <= 0.0 {
+            1.0
+        } else {
+            0.0
+        }
+    }
+}
+
+/// The pavement's grain: value noise, two octaves, in [−1, 1].
+struct Grain {
+    amplitude: f32,
+    scale: f32,
+}
+
+impl Grain {
+    /// A lattice point's value in [−1, 1], from its coordinates alone.
+    fn lattice(i: i32, j: i32) -> f32 {
+        let mut h = (i as u32).wrapping_mul(0x8DA6_B343) ^ (j as u32).wrapping_mul(0xD816_3841);
+        h ^= h >> 13;
+        h = h.wrapping_mul(0x85EB_CA6B);
+        h ^= h >> 16;
+        (h & 0xFFFF) as f32 / 32767.5 - 1.0
+    }
+
+    /// Smoothly interpolated lattice values at `(u, v)`, lattice units.
+    fn noise(u: f32, v: f32) -> f32 {
+        let (i, j) = (u.floor(), v.floor());
+        let (fu, fv) = (u - i, v - j);
+        let (su, sv) = (fu * fu * (3.0 - 2.0 * fu), fv * fv * (3.0 - 2.0 * fv));
+        let (i, j) = (i as i32, j as i32);
+        let top = Self::lattice(i, j) * (1.0 - su) + Self::lattice(i + 1, j) * su;
+        let bottom = Self::lattice(i, j + 1) * (1.0 - su) + Self::lattice(i + 1, j + 1) * su;
+        top * (1.0 - sv) + bottom * sv
+    }
+
+    /// The brightness factor at `(x, y)`, m.
+    fn at(&self, x: f32, y: f32) -> f32 {
+        if self.amplitude == 0.0 {
+            return 1.0;
+        }
+        let (u, v) = (x / self.scale, y / self.scale);
+        let n = 0.65 * Self::noise(u, v) + 0.35 * Self::noise(3.0 * u + 17.3, 3.0 * v - 5.1);
+        1.0 + self.amplitude * n
+    }
+}
+
 /// The chessboard's squares, in its own frame: origin at the first inner corner.
 struct Board {
     corners: [u32; 2],
@@ -85,6 +150,8 @@ struct Board {
 /// The world as the camera sees it.
 pub struct Scene {
     ground: [f32; 3],
+    grain: Grain,
+    lighting: Vec<Lit>,
     patches: Vec<Patch>,
     lines: Vec<Segment>,
     blocks: Vec<Block>,
@@ -152,8 +219,24 @@ impl Scene {
             corners: c.inner_corners,
             square: c.square as f32,
         });
+        let lighting = scenario
+            .lighting
+            .iter()
+            .map(|l| Lit {
+                center: l.center.map(|v| v as f32),
+                axis: [l.yaw.cos() as f32, l.yaw.sin() as f32],
+                half: l.size.map(|v| 0.5 * v as f32),
+                gain: l.gain as f32,
+                edge: l.edge as f32,
+            })
+            .collect();
         Scene {
             ground: colour(scenario.ground.color),
+            grain: Grain {
+                amplitude: scenario.ground.texture as f32,
+                scale: scenario.ground.texture_scale as f32,
+            },
+            lighting,
             patches,
             lines,
             blocks,
@@ -161,8 +244,19 @@ impl Scene {
         }
     }
 
-    /// The ground's colour at `(x, y)`: a painted line over a patch over the ground.
+    /// The ground's colour at `(x, y)`: a painted line over a patch over the
+    /// pavement and its grain, all in the light that falls there.
     fn ground_at(&self, x: f32, y: f32) -> [f32; 3] {
+        let light: f32 = self
+            .lighting
+            .iter()
+            .map(|l| 1.0 + l.weight(x, y) * (l.gain - 1.0))
+            .product();
+        self.painted_at(x, y).map(|c| c * light)
+    }
+
+    /// What is painted at `(x, y)`, or the pavement, in even light.
+    fn painted_at(&self, x: f32, y: f32) -> [f32; 3] {
         for s in &self.lines {
             let (dx, dy) = (s.b[0] - s.a[0], s.b[1] - s.a[1]);
             let (px, py) = (x - s.a[0], y - s.a[1]);
@@ -185,7 +279,8 @@ impl Scene {
                 return p.color;
             }
         }
-        self.ground
+        let grain = self.grain.at(x, y);
+        self.ground.map(|c| c * grain)
     }
 
     /// The camera's pose as each object sees it, for one frame: what every ray of
@@ -498,6 +593,61 @@ mod tests {
                 .count();
         }
         assert!(mixed >= 10, "{mixed} antialiased pixels on the edge");
+    }
+
+    #[test]
+    fn a_shadow_darkens_the_ground_and_the_line_on_it_and_a_grain_varies_it() {
+        let r = renderer();
+        let scenario = Scenario {
+            ground: crate::scenario::Ground {
+                color: [100, 100, 100],
+                ..Default::default()
+            },
+            line: vec![crate::scenario::Line {
+                points: vec![[0.3, 0.0], [1.0, 0.0]],
+                width: 0.05,
+                color: [220, 220, 220],
+            }],
+            lighting: vec![crate::scenario::Lighting {
+                center: [0.5, 0.0],
+                size: [0.2, 0.6],
+                yaw: 0.0,
+                gain: 0.5,
+                edge: 0.0,
+            }],
+            ..Scenario::default()
+        };
+        let image = r.render(&Scene::new(&scenario), &standing(), None);
+        let at = |p: [f64; 2]| {
+            let [u, v] = pixel_of(&r, &standing(), [p[0], p[1], 0.0]);
+            image.pixel(u.round() as u32, v.round() as u32)
+        };
+        assert_eq!(at([0.5, 0.15]), [50, 50, 50], "the ground in the shadow");
+        assert_eq!(at([0.5, 0.0]), [110, 110, 110], "the line in the shadow");
+        assert_eq!(at([0.7, 0.15]), [100, 100, 100], "the ground in the sun");
+        assert_eq!(at([0.7, 0.0]), [220, 220, 220], "the line in the sun");
+        let grained = Scenario {
+            ground: crate::scenario::Ground {
+                color: [100, 100, 100],
+                texture: 0.2,
+                ..Default::default()
+            },
+            ..Scenario::default()
+        };
+        let image = r.render(&Scene::new(&grained), &standing(), None);
+        let greys: Vec<f64> = (0..image.height)
+            .step_by(7)
+            .flat_map(|v| (0..image.width).step_by(7).map(move |u| (u, v)))
+            .map(|(u, v)| f64::from(image.pixel(u, v)[0]))
+            .filter(|&g| g > 0.0)
+            .collect();
+        let mean = greys.iter().sum::<f64>() / greys.len() as f64;
+        let sd =
+            (greys.iter().map(|g| (g - mean).powi(2)).sum::<f64>() / greys.len() as f64).sqrt();
+        assert!(
+            (mean - 100.0).abs() < 5.0 && sd > 4.0 && sd < 20.0,
+            "grain mean {mean}, sd {sd}"
+        );
     }
 
     #[test]

@@ -142,6 +142,25 @@ impl Scenario {
             }
             c.above(&format!("line[{i}].width"), l.width, 0.0);
         }
+        c.within("ground.texture", self.ground.texture, 0.0, 1.0);
+        c.above("ground.texture_scale", self.ground.texture_scale, 0.0);
+        for (i, l) in self.lighting.iter().enumerate() {
+            c.finite(&format!("lighting[{i}].center"), &l.center);
+            c.positive_all(&format!("lighting[{i}].size"), &l.size);
+            c.finite(&format!("lighting[{i}].yaw"), &[l.yaw]);
+            c.above(&format!("lighting[{i}].gain"), l.gain, 0.0);
+            c.at_least(&format!("lighting[{i}].edge"), l.edge, 0.0);
+        }
+        for (i, g) in self.gate.iter().enumerate() {
+            c.finite(&format!("gate[{i}].a"), &g.a);
+            c.finite(&format!("gate[{i}].b"), &g.b);
+            if g.a == g.b {
+                c.problems.push((
+                    format!("gate[{i}]"),
+                    "its two ends are the same point".into(),
+                ));
+            }
+        }
         for (i, b) in self.boxes.iter().enumerate() {
             c.finite(&format!("box[{i}].center"), &b.center);
             c.positive_all(&format!("box[{i}].size"), &b.size);

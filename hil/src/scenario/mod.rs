@@ -77,6 +77,10 @@ pub struct Scenario {
     pub patch: Vec<Patch>,
     /// Lines painted on the ground.
     pub line: Vec<Line>,
+    /// Stretches of the ground lit brighter or darker (shadows).
+    pub lighting: Vec<Lighting>,
+    /// Segments a course's robot must cross, in order (judged, not drawn).
+    pub gate: Vec<Gate>,
     /// Boxes standing on the ground.
     #[serde(rename = "box")]
     pub boxes: Vec<BoxSpec>,
@@ -104,6 +108,8 @@ impl Default for Scenario {
             ground: Ground::default(),
             patch: Vec::new(),
             line: Vec::new(),
+            lighting: Vec::new(),
+            gate: Vec::new(),
             boxes: Vec::new(),
             chessboard: None,
             camera: None,
@@ -124,6 +130,12 @@ pub struct Ground {
     pub friction: f64,
     /// Colour, RGB.
     pub color: [u8; 3],
+    /// A pavement's grain: how far its brightness strays from `color`, a
+    /// fraction (0: one even colour).
+    pub texture: f64,
+    /// The grain's coarsest blotches, m (a finer octave a third of it rides on
+    /// them).
+    pub texture_scale: f64,
 }
 
 impl Default for Ground {
@@ -131,8 +143,40 @@ impl Default for Ground {
         Ground {
             friction: 0.8,
             color: [128, 128, 128],
+            texture: 0.0,
+            texture_scale: 0.05,
         }
     }
+}
+
+/// `[[lighting]]`: a rectangle of the ground, and what is painted on it, lit
+/// `gain` times as bright (below 1: a shadow), its edge blurred over `edge`.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Lighting {
+    /// Centre on the ground, m.
+    pub center: [f64; 2],
+    /// Length and width, m.
+    pub size: [f64; 2],
+    /// Rotation about z, rad.
+    #[serde(default)]
+    pub yaw: f64,
+    /// Brightness, times the ground's elsewhere.
+    pub gain: f64,
+    /// The width over which the edge fades, m (0: a sharp edge, a cast shadow's).
+    #[serde(default)]
+    pub edge: f64,
+}
+
+/// `[[gate]]`: a segment on the ground the robot's body must cross on a course;
+/// the gates are crossed in the order written.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Gate {
+    /// One end on the ground, m.
+    pub a: [f64; 2],
+    /// The other end, m.
+    pub b: [f64; 2],
 }
 
 /// `[[patch]]`: a rectangle painted on the ground, a no-step zone (thesis 5.3).

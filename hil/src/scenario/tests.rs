@@ -107,6 +107,30 @@ mod errors {
         assert!(e.contains("link.from_robot.loss: must be in [0, 1]"), "{e}");
         assert!(e.contains("mocap.dropout"), "{e}");
     }
+
+    #[test]
+    fn a_course_s_light_grain_and_gates_are_checked() {
+        let e = refused(
+            "[ground]\ntexture = 1.5\n[[lighting]]\ncenter = [1.0, 0.0]\nsize = [1.0, 0.5]\ngain = 0.0\n\
+             [[gate]]\na = [1.0, 0.5]\nb = [1.0, 0.5]\n",
+        );
+        assert!(
+            e.contains("ground.texture: must be in [0, 1], got 1.5"),
+            "{e}"
+        );
+        assert!(e.contains("lighting[0].gain: must be > 0, got 0"), "{e}");
+        assert!(
+            e.contains("gate[0]: its two ends are the same point"),
+            "{e}"
+        );
+        let ok = "[[lighting]]\ncenter = [1.0, 0.0]\nsize = [1.0, 0.5]\ngain = 0.6\nedge = 0.1\n\
+                  [[gate]]\na = [1.0, -0.3]\nb = [1.0, 0.3]\n";
+        let s = Scenario::parse(ok, "test.toml").unwrap();
+        assert_eq!(
+            (s.lighting.len(), s.gate.len(), s.lighting[0].edge),
+            (1, 1, 0.1)
+        );
+    }
 }
 
 mod shipped {

@@ -4,10 +4,10 @@
 //! deviations brighter than the mean intensity of the preceding frames (a running
 //! mean and variance over about [`LineParams::memory`] frames). Only a band of rows
 //! across the image is read (where the line is a little ahead of the robot). So
-//! that a change of lighting between frames (a cloud, a shadow over the whole
-//! view) does not turn the ground into line, the threshold is scaled by the ratio
-//! of this frame's median to the running median: the line is a small part of the
-//! band, so the median is the ground's.
+//! that light that changes between frames or across the view (a cloud, a shadow's
+//! edge crossing the band) neither hides the line nor turns the ground into line,
+//! intensities are taken relative to their row's median: the line is a small part
+//! of a row, so the median is the ground's brightness there.
 //!
 //! In each row of the band, runs of bright pixels narrower than
 //! [`LineParams::max_width`] of the image and at least [`LineParams::min_width_px`]
@@ -39,6 +39,16 @@ pub struct LineParams {
     pub max_width: f64,
     /// The fraction of the band's rows a line must cross to be seen.
     pub min_rows: f64,
+    /// The least a line's pixel is brighter than its row's median, times (paint
+    /// on pavement; the threshold never falls below it, even when the view holds
+    /// nothing but ground).
+    pub min_contrast: f64,
+    /// How far a line's crossings may stray from a straight line, pixels (and a
+    /// quarter of its width more).
+    pub max_stray_px: f64,
+    /// The ground beside a crossing, a crossing's width each side: the darker
+    /// side's mean is at least this fraction of the brighter's.
+    pub side_balance: f64,
 }
 
 impl Default for LineParams {
@@ -51,6 +61,9 @@ impl Default for LineParams {
             min_width_px: 3,
             max_width: 0.25,
             min_rows: 0.5,
+            min_contrast: 1.35,
+            max_stray_px: 3.0,
+            side_balance: 0.7,
         }
     }
 }
@@ -74,7 +87,7 @@ pub struct Sighting {
     pub line: Option<Line>,
     /// How many lines the band holds.
     pub lines: usize,
-    /// The intensity a line's pixel reached in this frame.
+    /// The intensity a line's pixel reached in this frame, the band's rows' mean.
     pub threshold: f64,
 }
 
@@ -93,42 +106,38 @@ pub enum LineError {
     },
 }
 
-/// The statistics of the preceding frames' bands.
+/// Intensity statistics relative to each row's median (the ground's brightness
+/// there): the mean and variance of `pixel / median`.
 #[derive(Clone, Copy, Debug, PartialEq)]
-struct Running {
+struct Relative {
     mean: f64,
     variance: f64,
-    median: f64,
 }
 
-/// One band's intensity statistics, from its histogram.
-fn statistics(pixels: &[u8]) -> Running {
-    let mut histogram = [0u32; 256];
-    for &p in pixels {
+/// A row's median and its relative mean and second moment, from its histogram;
+/// none for a black row.
+fn row_statistics(row: &[u8], histogram: &mut [u32; 256]) -> Option<(f64, f64, f64)> {
+    histogram.fill(0);
+    for &p in row {
         histogram[usize::from(p)] += 1;
     }
-    let n = pixels.len().max(1) as f64;
-    let (mut sum, mut squares) = (0.0, 0.0);
+    let half = row.len().div_ceil(2) as u32;
+    let (mut below, mut median) = (0u32, 0usize);
+    let (mut sum, mut squares) = (0u64, 0u64);
     for (level, &count) in histogram.iter().enumerate() {
-        let (l, c) = (level as f64, f64::from(count));
+        if below < half {
+            below += count;
+            median = level;
+        }
+        let (l, c) = (level as u64, u64::from(count));
         sum += l * c;
         squares += l * l * c;
     }
-    let mean = sum / n;
-    let mut below = 0u32;
-    let half = pixels.len().div_ceil(2) as u32;
-    let median = histogram
-        .iter()
-        .position(|&c| {
-            below += c;
-            below >= half
-        })
-        .unwrap_or(0) as f64;
-    Running {
-        mean,
-        variance: (squares / n - mean * mean).max(0.0),
-        median,
+    if median == 0 {
+        return None;
     }
+    let (n, m) = (row.len() as f64, median as f64);
+    Some((m, sum as f64 / n / m, squares as f64 / n / (m * m)))
 }
 
 /// A run of bright pixels in one row: its centre column and its row.
@@ -150,8 +159,9 @@ impl Track {
         self.crossings[self.crossings.len() - 1]
     }
 
-    /// The straight line `x = offset + slant · (row − middle)` through the crossings.
-    fn fit(&self, middle: f64) -> (f64, f64) {
+    /// The straight line `x = offset + slant · (row − middle)` through the
+    /// crossings, and how far they stray from it (RMS, pixels).
+    fn fit(&self, middle: f64) -> (f64, f64, f64) {
         let n = self.crossings.len() as f64;
         let my = self.crossings.iter().map(|c| c.row as f64).sum::<f64>() / n;
         let mx = self.crossings.iter().map(|c| c.centre).sum::<f64>() / n;
@@ -162,7 +172,17 @@ impl Track {
             syy += dy * dy;
         }
         let slant = if syy > 0.0 { sxy / syy } else { 0.0 };
-        (mx + slant * (middle - my), slant)
+        let stray = self
+            .crossings
+            .iter()
+            .map(|c| (c.centre - mx - slant * (c.row as f64 - my)).powi(2))
+            .sum::<f64>();
+        (mx + slant * (middle - my), slant, (stray / n).sqrt())
+    }
+
+    /// The crossings' mean width, pixels.
+    fn width(&self) -> f64 {
+        self.crossings.iter().map(|c| c.width as f64).sum::<f64>() / self.crossings.len() as f64
     }
 }
 
@@ -170,7 +190,7 @@ impl Track {
 #[derive(Clone, Debug)]
 pub struct LineDetector {
     params: LineParams,
-    running: Option<Running>,
+    running: Option<Relative>,
     last: Option<f64>,
 }
 
@@ -222,19 +242,39 @@ impl LineDetector {
                 height,
             });
         }
-        let now = statistics(band);
-        let before = self.running.unwrap_or(now);
-        let gain = if before.median > 0.0 {
-            now.median / before.median
-        } else {
-            1.0
-        };
-        let threshold = gain * (before.mean + self.params.sigmas * before.variance.sqrt());
-        // The threshold as an integer level: a pixel is bright when above it.
-        let level = threshold.floor().clamp(0.0, 255.0) as u8;
+        // Each row's median, and this frame's statistics relative to them.
+        let mut histogram = [0u32; 256];
+        let rows_seen: Vec<Option<(f64, f64, f64)>> = band
+            .chunks_exact(width)
+            .map(|row| row_statistics(row, &mut histogram))
+            .collect();
+        let lit: Vec<(f64, f64, f64)> = rows_seen.iter().flatten().copied().collect();
+        let now = (!lit.is_empty()).then(|| {
+            let n = lit.len() as f64;
+            let mean = lit.iter().map(|r| r.1).sum::<f64>() / n;
+            let second = lit.iter().map(|r| r.2).sum::<f64>() / n;
+            Relative {
+                mean,
+                variance: (second - mean * mean).max(0.0),
+            }
+        });
+        let before = self.running.or(now);
+        let relative = before.map_or(f64::INFINITY, |b| {
+            (b.mean + self.params.sigmas * b.variance.sqrt()).max(self.params.min_contrast)
+        });
         let max_width = (self.params.max_width * width as f64) as usize;
         let mut tracks: Vec<Track> = Vec::new();
-        for (r, row) in band.chunks_exact(width).enumerate() {
+        // Rows a line may skip (where a shadow's edge crosses it, say).
+        let max_gap = (rows / 8).max(3);
+        let mut threshold = 0.0;
+        for (r, (row, seen)) in band.chunks_exact(width).zip(&rows_seen).enumerate() {
+            let Some((median, _, _)) = *seen else {
+                continue;
+            };
+            // A pixel is bright when above this row's threshold, an integer level.
+            let row_threshold = median * relative;
+            threshold += row_threshold / rows as f64;
+            let level = row_threshold.floor().clamp(0.0, 255.0) as u8;
             let mut x = 0;
             while x < width {
                 if row[x] <= level {
@@ -246,40 +286,57 @@ impl LineDetector {
                     x += 1;
                 }
                 let run = x - start;
-                if run >= self.params.min_width_px && run <= max_width {
+                // A line has ground on both sides, alike (a run cut by the image's
+                // edge, or bounded by a shadow's, does not).
+                let beside = |from: usize, to: usize| {
+                    let side = &row[from..to];
+                    side.iter().map(|&p| f64::from(p)).sum::<f64>() / side.len().max(1) as f64
+                };
+                let grounded = start > 0 && x < width && {
+                    let (left, right) = (
+                        beside(start.saturating_sub(run), start),
+                        beside(x, (x + run).min(width)),
+                    );
+                    left.min(right) >= self.params.side_balance * left.max(right)
+                };
+                if grounded && run >= self.params.min_width_px && run <= max_width {
                     let crossing = Crossing {
                         row: r,
                         centre: (start + x - 1) as f64 / 2.0,
                         width: run,
                     };
-                    join(&mut tracks, crossing);
+                    join(&mut tracks, crossing, max_gap);
                 }
             }
         }
-        self.running = Some(match self.running {
-            None => now,
-            Some(r) => {
-                let a = 1.0 / self.params.memory.max(1.0);
-                Running {
-                    mean: r.mean + a * (now.mean - r.mean),
-                    variance: r.variance + a * (now.variance - r.variance),
-                    median: r.median + a * (now.median - r.median),
+        if let Some(now) = now {
+            self.running = Some(match self.running {
+                None => now,
+                Some(r) => {
+                    let a = 1.0 / self.params.memory.max(1.0);
+                    Relative {
+                        mean: r.mean + a * (now.mean - r.mean),
+                        variance: r.variance + a * (now.variance - r.variance),
+                    }
                 }
-            }
-        });
+            });
+        }
+        mend(&mut tracks, max_gap);
         let needed = (self.params.min_rows * rows as f64).ceil() as usize;
         let middle = (rows - 1) as f64 / 2.0;
         let centre = (width - 1) as f64 / 2.0;
         let lines: Vec<Line> = tracks
             .iter()
             .filter(|t| t.crossings.len() >= needed.max(2))
-            .map(|t| {
-                let (x, slant) = t.fit(middle);
-                Line {
+            .filter_map(|t| {
+                let (x, slant, stray) = t.fit(middle);
+                // Painted lines are straight over the band; chains of the ground's
+                // bright grain are not.
+                (stray <= self.params.max_stray_px + 0.25 * t.width()).then_some(Line {
                     offset_px: x - centre,
                     slant,
                     rows: t.crossings.len(),
-                }
+                })
             })
             .collect();
         let from = self.last.unwrap_or(0.0);
@@ -299,22 +356,88 @@ impl LineDetector {
     }
 }
 
-/// Adds `crossing` to the track whose last crossing, a row or two above, lies
-/// nearest and within reach, or starts a track.
-fn join(tracks: &mut Vec<Track>, crossing: Crossing) {
-    let reach = |c: &Crossing| (c.width.max(crossing.width) as f64).max(4.0);
+/// Joins tracks that are one line broken where a few rows lost it (a shadow's
+/// edge crossing the band): one ends where the other begins, within `max_gap`
+/// rows, and each one's straight line meets the other's end.
+fn mend(tracks: &mut Vec<Track>, max_gap: usize) {
+    tracks.sort_by_key(|t| t.crossings[0].row);
+    'again: loop {
+        for i in 0..tracks.len() {
+            for j in i + 1..tracks.len() {
+                let (a, b) = (&tracks[i], &tracks[j]);
+                let (end, begin) = (a.last(), b.crossings[0]);
+                if a.crossings.len() < 3
+                    || b.crossings.len() < 3
+                    || begin.row + 2 < end.row
+                    || begin.row > end.row + max_gap
+                {
+                    continue;
+                }
+                let reach = a.width().max(b.width()).max(4.0);
+                let (a_there, _, _) = a.fit(begin.row as f64);
+                let (b_there, _, _) = b.fit(end.row as f64);
+                if (a_there - begin.centre).abs() <= reach && (b_there - end.centre).abs() <= reach
+                {
+                    let b = tracks.remove(j);
+                    let end = tracks[i].last().row;
+                    tracks[i]
+                        .crossings
+                        .extend(b.crossings.into_iter().filter(|c| c.row > end));
+                    continue 'again;
+                }
+            }
+        }
+        return;
+    }
+}
+
+/// Adds `crossing` to the track whose last crossing, at most `max_gap` rows above,
+/// is the latest and then the nearest within reach (the wider crossing's width,
+/// and a pixel more for each row between), or starts a track. A crossing a few pixels from a track's
+/// crossing in the same row is a piece of it (a line split by a dark speck): the
+/// two become one.
+fn join(tracks: &mut Vec<Track>, crossing: Crossing, max_gap: usize) {
+    let span = |c: &Crossing| {
+        let half = (c.width as f64 - 1.0) / 2.0;
+        (c.centre - half, c.centre + half)
+    };
+    let (start, end) = span(&crossing);
+    if let Some(piece) = tracks.iter_mut().find_map(|t| {
+        let last = t.crossings.last_mut()?;
+        let (s, e) = span(last);
+        let apart = (start - e).max(s - end);
+        let close = (0.25 * last.width.max(crossing.width) as f64).max(4.0);
+        (last.row == crossing.row && apart <= close).then_some(last)
+    }) {
+        let (s, e) = span(piece);
+        let (s, e) = (s.min(start), e.max(end));
+        piece.centre = (s + e) / 2.0;
+        piece.width = (e - s) as usize + 1;
+        return;
+    }
+    let reach = |c: &Crossing| {
+        let gap = (crossing.row - c.row) as f64;
+        (c.width.max(crossing.width) as f64).max(4.0) + gap - 1.0
+    };
     let nearest = tracks
         .iter_mut()
         .filter(|t| {
             let last = t.last();
             last.row < crossing.row
-                && crossing.row - last.row <= 3
+                && crossing.row - last.row <= max_gap
                 && (last.centre - crossing.centre).abs() <= reach(&last)
         })
         .min_by(|a, b| {
-            (a.last().centre - crossing.centre)
-                .abs()
-                .total_cmp(&(b.last().centre - crossing.centre).abs())
+            // The track extended most recently, then the nearest: a line's
+            // crossings stay together rather than alternate with a speck's track.
+            let key = |t: &Track| {
+                (
+                    crossing.row - t.last().row,
+                    (t.last().centre - crossing.centre).abs(),
+                )
+            };
+            let (ka, kb) = (key(a), key(b));
+            ka.0.cmp(&kb.0).then(ka.1.total_cmp(&kb.1))
         });
     match nearest {
         Some(track) => track.crossings.push(crossing),
