@@ -211,6 +211,7 @@ mod shipped {
                 "flat",
                 "latency",
                 "low-friction",
+                "mobot",
                 "patches"
             ]
         );
