@@ -52,11 +52,34 @@ const LIGHT: [f32; 3] = [0.36, 0.48, 0.8];
 /// The white margin around a chessboard's squares, in squares.
 const BOARD_MARGIN: f32 = 1.0;
 
-struct Patch {
+/// A rectangle on the ground.
+struct Rect {
     center: [f32; 2],
-    /// The patch's x axis in the world (cos, sin of its yaw).
+    /// Its x axis in the world (cos, sin of its yaw).
     axis: [f32; 2],
     half: [f32; 2],
+}
+
+impl Rect {
+    fn new(center: [f64; 2], size: [f64; 2], yaw: f64) -> Rect {
+        Rect {
+            center: center.map(|v| v as f32),
+            axis: [yaw.cos() as f32, yaw.sin() as f32],
+            half: size.map(|v| 0.5 * v as f32),
+        }
+    }
+
+    /// How far `(x, y)` lies outside it along its axes, m (≤ 0 inside).
+    fn outside(&self, x: f32, y: f32) -> f32 {
+        let (dx, dy) = (x - self.center[0], y - self.center[1]);
+        let along = (dx * self.axis[0] + dy * self.axis[1]).abs() - self.half[0];
+        let across = (-dx * self.axis[1] + dy * self.axis[0]).abs() - self.half[1];
+        along.max(across)
+    }
+}
+
+struct Patch {
+    area: Rect,
     color: [f32; 3],
 }
 
@@ -78,9 +101,7 @@ struct Block {
 
 /// A stretch of different light on the ground.
 struct Lit {
-    center: [f32; 2],
-    axis: [f32; 2],
-    half: [f32; 2],
+    area: Rect,
     gain: f32,
     edge: f32,
 }
@@ -89,10 +110,7 @@ impl Lit {
     /// How much of its gain reaches `(x, y)`: 1 inside, 0 outside, a linear fade
     /// over `edge` across its border.
     fn weight(&self, x: f32, y: f32) -> f32 {
-        let (dx, dy) = (x - self.center[0], y - self.center[1]);
-        let along = (dx * self.axis[0] + dy * self.axis[1]).abs() - self.half[0];
-        let across = (-dx * self.axis[1] + dy * self.axis[0]).abs() - self.half[1];
-        let outside = along.max(across);
+        let outside = self.area.outside(x, y);
         if self.edge > 0.0 {
             (0.5 - outside / self.edge).clamp(0.0, 1.0)
         } else if outside <= 0.0 {
@@ -170,9 +188,7 @@ impl Scene {
             .patch
             .iter()
             .map(|p| Patch {
-                center: p.center.map(|v| v as f32),
-                axis: [p.yaw.cos() as f32, p.yaw.sin() as f32],
-                half: p.size.map(|v| 0.5 * v as f32),
+                area: Rect::new(p.center, p.size, p.yaw),
                 color: colour(p.color),
             })
             .collect();
@@ -223,9 +239,7 @@ impl Scene {
             .lighting
             .iter()
             .map(|l| Lit {
-                center: l.center.map(|v| v as f32),
-                axis: [l.yaw.cos() as f32, l.yaw.sin() as f32],
-                half: l.size.map(|v| 0.5 * v as f32),
+                area: Rect::new(l.center, l.size, l.yaw),
                 gain: l.gain as f32,
                 edge: l.edge as f32,
             })
@@ -272,10 +286,7 @@ impl Scene {
             }
         }
         for p in &self.patches {
-            let (dx, dy) = (x - p.center[0], y - p.center[1]);
-            let along = dx * p.axis[0] + dy * p.axis[1];
-            let across = -dx * p.axis[1] + dy * p.axis[0];
-            if along.abs() <= p.half[0] && across.abs() <= p.half[1] {
+            if p.area.outside(x, y) <= 0.0 {
                 return p.color;
             }
         }

@@ -88,6 +88,18 @@ fn reflect(i: i32, n: i32) -> i32 {
     if m < n { m } else { period - m }
 }
 
+/// A pixel's neighbour index `i` (one past either end at most) reflected into
+/// `0..n`, without [`reflect`]'s division.
+fn beside(i: i32, n: i32) -> i32 {
+    if i < 0 {
+        1.min(n - 1)
+    } else if i >= n {
+        (n - 2).max(0)
+    } else {
+        i
+    }
+}
+
 /// One level's image as the tracker reads it: borders reflected.
 struct Level<'a>(&'a Grey);
 
@@ -184,34 +196,9 @@ impl Level<'_> {
         if x < 0 || x >= w || y < 0 || y >= h {
             return (0, 0);
         }
-        let up = if y > 0 {
-            y - 1
-        } else if h > 1 {
-            1
-        } else {
-            0
-        };
-        let down = if y < h - 1 {
-            y + 1
-        } else if h > 1 {
-            h - 2
-        } else {
-            0
-        };
-        let left = if x > 0 {
-            x - 1
-        } else if w > 1 {
-            1
-        } else {
-            0
-        };
-        let right = if x < w - 1 {
-            x + 1
-        } else if w > 1 {
-            w - 2
-        } else {
-            0
-        };
+        // The neighbours, reflected about the edge (`calcScharrDeriv`'s border).
+        let (up, down) = (beside(y - 1, h), beside(y + 1, h));
+        let (left, right) = (beside(x - 1, w), beside(x + 1, w));
         let row = |y: i32, x: i32| i32::from(self.0.pixels[(y * w + x) as usize]);
         let smooth = |x: i32| 3 * (row(up, x) + row(down, x)) + 10 * row(y, x);
         let diff = |x: i32| row(down, x) - row(up, x);
