@@ -224,31 +224,24 @@ fn main() -> ExitCode {
             #[cfg(feature = "opencv")]
             opencv,
         } => {
-            use untether_shell::bench::vision;
-            let Some(work) = vision::Work::named(&work) else {
-                eprintln!("untether bench-vision: no work {work:?}: line, track or grey");
-                return ExitCode::from(2);
-            };
-            let views = vision::views();
-            let start = std::time::Instant::now();
-            #[cfg(feature = "opencv")]
-            let checksum = if opencv {
-                match vision::opencv_frames(work, &views, frames) {
-                    Ok(c) => c,
-                    Err(e) => {
-                        eprintln!("untether bench-vision: OpenCV: {e}");
-                        return ExitCode::FAILURE;
-                    }
-                }
-            } else {
-                vision::frames(work, &views, frames)
-            };
             #[cfg(not(feature = "opencv"))]
-            let checksum = vision::frames(work, &views, frames);
-            println!("checksum {checksum}");
+            let opencv = false;
+            use untether_shell::bench::vision::{VisionBenchError, run as run_vision};
+            let ran = match run_vision(&work, frames, opencv) {
+                Ok(ran) => ran,
+                Err(e) => {
+                    eprintln!("untether bench-vision: {e}");
+                    let usage = matches!(e, VisionBenchError::UnknownWork { .. });
+                    return if usage {
+                        ExitCode::from(2)
+                    } else {
+                        ExitCode::FAILURE
+                    };
+                }
+            };
+            println!("checksum {}", ran.checksum);
             if time && frames > 0 {
-                let per_frame = start.elapsed().as_secs_f64() / frames as f64;
-                println!("{:.3} ms a frame", per_frame * 1e3);
+                println!("{:.3} ms a frame", ran.per_frame_s * 1e3);
             }
             return ExitCode::SUCCESS;
         }

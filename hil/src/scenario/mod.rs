@@ -1,3 +1,4 @@
+// Kept whole (730 lines): one serde type per scenario table with its defaults, the file format's reference beside docs/scenarios.md.
 //! Scenario files: the world, the robot's start, the sensors' error models, the
 //! links and their faults, in TOML. docs/scenarios.md documents every key, its unit
 //! and its default; a key this code does not know, or a value outside its range, is

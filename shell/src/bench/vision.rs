@@ -83,6 +83,56 @@ pub fn pavement(shift: [f64; 2]) -> Vec<u8> {
     rgb
 }
 
+/// Why a vision workload could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum VisionBenchError {
+    /// A work name that is not one of [`Work`]'s.
+    #[error("no work {name:?}: line, track or grey")]
+    UnknownWork {
+        /// The name given.
+        name: String,
+    },
+    /// OpenCV refused the reference work.
+    #[cfg(feature = "opencv")]
+    #[error("OpenCV: {0}")]
+    OpenCv(#[from] opencv::Error),
+}
+
+/// What a run of a workload gave: its checksum, and the wall time a frame took
+/// (the views' making not counted).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ran {
+    /// The checksum of what it found.
+    pub checksum: f64,
+    /// Seconds a frame.
+    pub per_frame_s: f64,
+}
+
+/// Runs the work named `work` on `frames` frames of the stream, ours or (with
+/// `opencv`, host builds) OpenCV's.
+pub fn run(work: &str, frames: u64, opencv: bool) -> Result<Ran, VisionBenchError> {
+    let work = Work::named(work).ok_or_else(|| VisionBenchError::UnknownWork {
+        name: work.to_string(),
+    })?;
+    let views = views();
+    let start = std::time::Instant::now();
+    #[cfg(feature = "opencv")]
+    let checksum = if opencv {
+        opencv_frames(work, &views, frames)?
+    } else {
+        self::frames(work, &views, frames)
+    };
+    #[cfg(not(feature = "opencv"))]
+    let checksum = {
+        let _ = opencv;
+        self::frames(work, &views, frames)
+    };
+    Ok(Ran {
+        checksum,
+        per_frame_s: start.elapsed().as_secs_f64() / frames.max(1) as f64,
+    })
+}
+
 /// The stream's two views, RGB.
 pub fn views() -> [Vec<u8>; 2] {
     [pavement([0.0, 0.0]), pavement([3.4, -2.2])]
@@ -258,5 +308,7 @@ mod tests {
         assert!(frames(Work::Track, &views, 4).is_finite());
         assert_eq!(Work::named("track"), Some(Work::Track));
         assert_eq!(Work::named("edges"), None);
+        let e = run("edges", 1, false).unwrap_err().to_string();
+        assert_eq!(e, "no work \"edges\": line, track or grey");
     }
 }

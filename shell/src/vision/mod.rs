@@ -89,6 +89,18 @@ impl Grey {
     }
 }
 
+/// `i` reflected into `0..n` about the edge pixels (OpenCV's `BORDER_REFLECT_101`:
+/// `… 2 1 | 0 1 2 …`).
+pub(crate) fn reflect(i: isize, n: usize) -> usize {
+    let n = n as isize;
+    if n == 1 {
+        return 0;
+    }
+    let period = 2 * (n - 1);
+    let m = i.rem_euclid(period);
+    (if m < n { m } else { period - m }) as usize
+}
+
 fn check(got: usize, width: usize, height: usize, per_pixel: usize) -> Result<(), ImageError> {
     if width
         .checked_mul(height)

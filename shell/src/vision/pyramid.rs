@@ -5,18 +5,7 @@
 //! sum rounded to the nearest level. Integer arithmetic throughout: the board's
 //! build has no SSE, and the host's OpenCV gives the same bytes.
 
-use super::Grey;
-
-/// `i` reflected into `0..n` about the edge pixels (`BORDER_REFLECT_101`).
-fn reflect(i: isize, n: usize) -> usize {
-    let n = n as isize;
-    if n == 1 {
-        return 0;
-    }
-    let period = 2 * (n - 1);
-    let m = i.rem_euclid(period);
-    (if m < n { m } else { period - m }) as usize
-}
+use super::{Grey, reflect};
 
 /// `image` halved as OpenCV's `pyrDown` halves it; an image of one pixel stays as
 /// it is.
