@@ -27,33 +27,52 @@ pub trait Recorder {
     fn finish(&mut self) -> io::Result<()>;
 }
 
-/// The MCAP recording of a HIL run ([`HIL`]'s channels). Log times are the wall
-/// clock (Unix ns) when a message was written, as in `untether`'s recordings, so the
-/// two files of a run line up; the truth carries the simulated time.
+/// The MCAP recording of a HIL run ([`HIL`]'s channels). Log times are those of
+/// `untether`'s recordings, so the two files of a run line up: the wall clock (Unix
+/// ns) when a message was written; or in lock-step, the robot's clock (ns) at the
+/// newest state, so a lock-step run records the same times every run. The truth
+/// carries the simulated time.
 pub struct McapLog<W: Write + Seek> {
     file: McapWriter<W>,
     last_flush_us: u64,
+    /// Log times from the robot's clock, the newest state's (µs), if `Some`.
+    robot_us: Option<u64>,
 }
 
 impl<W: Write + Seek> McapLog<W> {
-    /// Starts a recording on `out`.
+    /// Starts a recording on `out`, its log times the wall's.
     pub fn new(out: W) -> io::Result<Self> {
         let library = concat!("untether-hil ", env!("CARGO_PKG_VERSION"));
         Ok(McapLog {
             file: McapWriter::new(out, library, &HIL)?,
             last_flush_us: 0,
+            robot_us: None,
         })
+    }
+
+    /// Its log times from the robot's clock instead (a lock-step run).
+    pub fn on_robot_clock(mut self) -> Self {
+        self.robot_us = Some(0);
+        self
+    }
+
+    fn now_ns(&self) -> u64 {
+        self.robot_us
+            .map_or_else(now_ns, |us| us.saturating_mul(1000))
     }
 }
 
 impl<W: Write + Seek> Recorder for McapLog<W> {
     fn command(&mut self, _time_us: u64, command: &Command) -> io::Result<()> {
-        self.file.write(&COMMAND, now_ns(), command)
+        self.file.write(&COMMAND, self.now_ns(), command)
     }
 
     fn tick(&mut self, tick: &Tick) -> io::Result<()> {
         let t = &tick.truth;
-        let at = now_ns();
+        if let Some(us) = &mut self.robot_us {
+            *us = tick.state.robot_time;
+        }
+        let at = self.now_ns();
         self.file.write(&STATE, at, &tick.state)?;
         for frame in &tick.mocap {
             self.file.write(&MOCAP, at, frame)?;

@@ -149,9 +149,10 @@ pub struct Server {
     applied: Vec<(u64, Command)>,
     /// Real time: camera frames waiting for their hand-over time.
     frames: VecDeque<Captured>,
-    /// Real time: when the last tick's state went out (link clock) and the
-    /// simulated time it was sampled at, µs.
-    last_tick: (u64, u64),
+    /// Real time: the least a state has gone out to the peer (link clock) after the
+    /// simulated time it was sampled at, µs (negative: before it, the tick simulated
+    /// ahead); `None` before the first.
+    least_lag_us: Option<i64>,
 }
 
 fn micros(d: Duration) -> u64 {
@@ -200,7 +201,7 @@ impl Server {
             command_since_state: false,
             applied: Vec::new(),
             frames: VecDeque::new(),
-            last_tick: (0, 0),
+            least_lag_us: None,
         })
     }
 
@@ -496,14 +497,15 @@ impl Server {
     }
 
     /// Real time: the link clock (µs since the start) at which a frame handed over
-    /// at simulated `deliver_us` goes out: as long after the last tick's state went
-    /// out as it is after that state's sampling. A tick is simulated in a burst and
-    /// its state sent at the burst's end, so the states' own timeline (what the
-    /// onboard computer times the world by) runs behind the wall by however long
-    /// the bursts take; the frames keep to that timeline, not to the wall's.
+    /// at simulated `deliver_us` goes out: on the states' own timeline as the
+    /// onboard computer's clock map reads it, by the least-delayed state. A tick is
+    /// simulated in a burst and its state sent at the burst's end, so the states run
+    /// behind the wall by however long the bursts take, and the onboard computer
+    /// takes the least of those lags (`untether_core::time::ClockMap`): the frames
+    /// keep to that timeline, so that a camera's latency measured against the
+    /// states is the one the scenario gives, however loaded the machine.
     fn frame_due_us(&self, deliver_us: u64) -> u64 {
-        let (sent_us, sampled_us) = self.last_tick;
-        (sent_us + deliver_us).saturating_sub(sampled_us)
+        deliver_us.saturating_add_signed(self.least_lag_us.unwrap_or(0))
     }
 
     /// Real time: sends the waiting camera frames whose hand-over time has come.
@@ -536,20 +538,14 @@ impl Server {
             }
             // Each at its own time.
             Pace::Realtime => {
-                self.last_tick = (self.link_now(started), tick.truth.time_us);
                 self.frames.extend(tick.frames.iter().cloned());
                 self.send_due_frames(started)?;
             }
         }
+        // The tick's motion-capture frames before its state, as its camera frames:
+        // an onboard computer that reads them on the state finds them all there, so
+        // in lock-step each is read on the same tick every run.
         let mut buffer = [0u8; MAX_FRAME];
-        if let Some(peer) = self.peer
-            && let Ok(frame) = protocol::encode(&Message::State(tick.state), &mut buffer)
-        {
-            let now = self.link_now(started);
-            self.from_robot.send(now, frame, peer);
-            self.counters.states_sent += 1;
-        }
-        self.deliver(started)?;
         for frame in &tick.mocap {
             if let Ok(bytes) = protocol::encode(&Message::Mocap(*frame), &mut buffer) {
                 for &to in &self.subscribers {
@@ -558,6 +554,18 @@ impl Server {
                 }
             }
         }
+        if let Some(peer) = self.peer
+            && let Ok(frame) = protocol::encode(&Message::State(tick.state), &mut buffer)
+        {
+            let now = self.link_now(started);
+            self.from_robot.send(now, frame, peer);
+            self.counters.states_sent += 1;
+            if self.pace == Pace::Realtime {
+                let lag = now as i64 - tick.truth.time_us as i64;
+                self.least_lag_us = Some(self.least_lag_us.map_or(lag, |l| l.min(lag)));
+            }
+        }
+        self.deliver(started)?;
         Ok(())
     }
 }

@@ -11,14 +11,15 @@ use untether_core::time::Instant;
 use crate::controller::{Controller, TickReport};
 use crate::estimate::{Estimated, Estimation};
 
-/// A message and when it was read: the wall clock (Unix ns, the recording's log
-/// time) and the onboard clock.
+/// A message and when it was read, on the recording's clock ([`LogClock`]).
+///
+/// [`LogClock`]: crate::record::LogClock
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Read<T> {
     /// The message.
     pub message: T,
-    /// When it was read, Unix ns.
-    pub unix_ns: u64,
+    /// When it was read, the recording's log time, ns.
+    pub log_ns: u64,
 }
 
 /// What the controller decided in a tick it commanded the robot.
@@ -30,8 +31,8 @@ pub struct Control {
     pub answered: u64,
     /// The feet held planted for that state, as the estimate took them.
     pub stance: [bool; 4],
-    /// When the command was sent, Unix ns.
-    pub sent_unix_ns: u64,
+    /// When the command was sent, the recording's log time, ns.
+    pub sent_log_ns: u64,
 }
 
 /// One tick.
@@ -40,7 +41,7 @@ pub struct TickRecord {
     /// The controller's clock: one period per tick run.
     pub time: Instant,
     /// Every robot state read this tick, in order, as the estimation stage took it,
-    /// with when it was read (Unix ns).
+    /// with when it was read (the recording's log time).
     pub states: Vec<Read<Estimated>>,
     /// Motion-capture frames read this tick.
     pub mocap: Vec<Read<MocapFrame>>,
@@ -75,8 +76,8 @@ pub struct ReadState {
     pub state: State,
     /// When it was read, on the onboard clock.
     pub read_at: Instant,
-    /// When it was read, Unix ns.
-    pub unix_ns: u64,
+    /// When it was read, the recording's log time, ns.
+    pub log_ns: u64,
 }
 
 /// The onboard stack's work in a tick: the estimation stage, then the controller.
@@ -146,7 +147,7 @@ impl Tick {
             let estimated = self.estimation.state(&read.state, read.read_at, stance);
             record.states.push(Read {
                 message: estimated,
-                unix_ns: read.unix_ns,
+                log_ns: read.log_ns,
             });
         }
         if let Some(last) = states.last() {
@@ -178,7 +179,7 @@ impl Tick {
             report,
             answered: state.robot_time,
             stance: planned,
-            sent_unix_ns: 0,
+            sent_log_ns: 0,
         };
         record.control = Some(control);
         Some(control)

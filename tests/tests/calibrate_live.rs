@@ -53,9 +53,10 @@ fn the_latency_is_calibrated_on_a_live_robot() {
     let lag = found["stamp_lag_ms"].as_f64().unwrap();
     // The same capture lock-step, where every frame carries the robot clock of its
     // hand-over. Live, the real-time HIL sends each frame at its own time on the
-    // states' timeline, but sharing two cores with the onboard program it falls
-    // behind and catches up a tick at a time: runs of the live capture came out
-    // 48–61 ms against the lock-step 61.9 ms (the README's figures).
+    // states' timeline as the capture's clock map reads it (by the least-delayed
+    // state), so a loaded machine delays a frame's read, not the timeline: runs of
+    // the live capture came out 63.3–65.2 ms, 67.6–68.9 ms on a loaded machine,
+    // against the lock-step 61.9 ms (the README's figures).
     let out = temp("lockstep-latency.yml");
     let output = Command::new(binary("untether"))
         .args(["calibrate", "latency", "--json", "--scenario"])

@@ -149,7 +149,16 @@ fn run(cli: &Cli) -> Result<(), HilError> {
     });
     let mut mcap = record_path
         .as_deref()
-        .map(|path| create(path, McapLog::new))
+        .map(|path| {
+            create(path, |file| {
+                let log = McapLog::new(file)?;
+                Ok(if cli.lockstep {
+                    log.on_robot_clock()
+                } else {
+                    log
+                })
+            })
+        })
         .transpose()?;
     let mut truth = cli
         .truth

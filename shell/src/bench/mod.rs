@@ -95,7 +95,7 @@ fn walking_ticks(ticks: u64, models: &mut [Model]) -> f64 {
         let read = ReadState {
             state,
             read_at: Instant::from_micros(state.robot_time),
-            unix_ns: 0,
+            log_ns: 0,
         };
         if let Some(control) = tick.run(&mut record, &[read])
             && let Some(command) = &control.report.command

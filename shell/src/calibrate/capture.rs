@@ -16,6 +16,7 @@ use crate::camera::{CameraError, Frame, FrameSource, FreezeWatch, SourceSpec, St
 use crate::config::Config;
 use crate::estimate::PoseHistory;
 use untether_core::protocol::{Message, MocapFrame, State};
+use untether_core::time::{ClockMap, Instant};
 
 use crate::link::{LinkCounters, MocapLink, RobotLink, Source, UdpRobotLink};
 use crate::lockstep::{LockstepHil, WalkError};
@@ -127,14 +128,14 @@ impl<'a> Capture<'a> {
     }
 }
 
-/// What a capture hands over, each with the onboard clock at its arrival.
+/// What a capture hands over, each stamped by the onboard clock.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Captured {
     /// A camera frame (its arrival stamp is in it).
     Frame(Frame),
     /// A robot state.
     State {
-        /// The onboard clock when it arrived, µs.
+        /// Its robot time on the onboard clock (by the least-delayed state), µs.
         onboard_us: u64,
         /// The state.
         state: State,
@@ -165,10 +166,16 @@ impl Clock {
         }
     }
 
-    /// A state came: its onboard stamp.
-    fn state(&self, state: &State) -> u64 {
+    /// A state came: its onboard stamp, the robot's clock mapped onto the onboard
+    /// clock by the least-delayed state seen (as the estimator maps it), so that a
+    /// control loop that reads late does not move the states' timeline against the
+    /// frames'. In lock-step the map is the identity.
+    fn state(&self, state: &State, map: &mut ClockMap) -> u64 {
         self.latest.store(state.robot_time, Ordering::Relaxed);
-        self.now_us()
+        let now = self.now_us();
+        let remote = Instant::from_micros(state.robot_time);
+        map.observe(remote, Instant::from_micros(now));
+        map.to_local(remote).map_or(now, Instant::micros)
     }
 }
 
@@ -176,6 +183,7 @@ impl Clock {
 struct TeeLink<'a> {
     link: &'a mut dyn RobotLink,
     clock: Clock,
+    map: ClockMap,
     out: mpsc::Sender<Captured>,
 }
 
@@ -184,7 +192,7 @@ impl Source<State> for TeeLink<'_> {
         let state = self.link.try_receive()?;
         if let Some(state) = state {
             let _ = self.out.send(Captured::State {
-                onboard_us: self.clock.state(&state),
+                onboard_us: self.clock.state(&state, &mut self.map),
                 state,
             });
         }
@@ -359,6 +367,7 @@ pub fn run_with_states(
             let mut link = TeeLink {
                 link: &mut link,
                 clock: clock.clone(),
+                map: ClockMap::new(),
                 out: states.clone(),
             };
             let mut mocap = mocap.as_mut().map(|m| TeeMocap {

@@ -14,6 +14,10 @@
 //! (`odometry.recorded`), run on the writer thread, off the loop, on the same
 //! states, stance sets and commands.
 
+mod clock;
+
+pub use clock::LogClock;
+
 use std::fs::File;
 use std::io::{self, BufWriter};
 use std::net::SocketAddr;
@@ -34,7 +38,7 @@ use untether_recording::foxglove::{
     CameraCalibration, CompressedImage, FrameTransform, Log, Pose, PoseInFrame, Time,
 };
 use untether_recording::messages::{CameraFrame, ControllerTick, OperatorExchange};
-use untether_recording::{Channel, McapWriter, now_ns};
+use untether_recording::{Channel, McapWriter};
 
 use crate::tick::TickRecord;
 
@@ -147,6 +151,7 @@ pub struct Recorder {
     sender: SyncSender<Queued>,
     writer: Option<JoinHandle<io::Result<u64>>>,
     dropped: u64,
+    clock: LogClock,
 }
 
 impl Recorder {
@@ -163,6 +168,7 @@ impl Recorder {
             sender,
             writer: Some(writer),
             dropped: 0,
+            clock: LogClock::wall(),
         })
     }
 
@@ -171,9 +177,15 @@ impl Recorder {
         &self.path
     }
 
+    /// The clock its log times are read from (the wall's until the run follows the
+    /// robot's).
+    pub fn clock(&self) -> &LogClock {
+        &self.clock
+    }
+
     /// Queues an entry, stamped now; drops it (counted) if the writer is behind.
     pub fn record(&mut self, entry: Entry) {
-        if !queue(&self.sender, entry) {
+        if !queue(&self.sender, &self.clock, entry) {
             if self.dropped == 0 {
                 tracing::warn!(
                     "recording {}: dropping entries (the writer is behind or failed)",
@@ -186,7 +198,7 @@ impl Recorder {
 
     /// A handle that other threads (the log) can record through.
     pub fn sink(&self) -> Sink {
-        Sink(self.sender.clone())
+        Sink(self.sender.clone(), self.clock.clone())
     }
 
     /// Writes what is queued, closes the file and reports what it holds.
@@ -211,18 +223,18 @@ impl Recorder {
 
 /// Records from another thread: see [`Recorder::sink`].
 #[derive(Clone)]
-pub struct Sink(SyncSender<Queued>);
+pub struct Sink(SyncSender<Queued>, LogClock);
 
 impl Sink {
     /// Queues an entry, stamped now; false if it was dropped.
     pub fn record(&self, entry: Entry) -> bool {
-        queue(&self.0, entry)
+        queue(&self.0, &self.1, entry)
     }
 }
 
-fn queue(sender: &SyncSender<Queued>, entry: Entry) -> bool {
+fn queue(sender: &SyncSender<Queued>, clock: &LogClock, entry: Entry) -> bool {
     let message = Queued {
-        at_ns: now_ns(),
+        at_ns: clock.now_ns(),
         entry: Some(entry),
     };
     match sender.try_send(message) {
@@ -293,31 +305,32 @@ fn world_pose(robot_time: u64, pose: &Isometry3) -> PoseInFrame {
 /// ones), its motion capture, its command and the controller's view.
 fn write_tick(
     file: &mut RunFile,
+    at: u64,
     tick: &TickRecord,
     models: &mut [(Channel<PoseInFrame>, Model)],
 ) -> io::Result<()> {
     for read in &tick.states {
         let e = &read.message;
-        file.write(&STATE, read.unix_ns, &e.state)?;
+        file.write(&STATE, read.log_ns, &e.state)?;
         file.write(
             &FUSED_ODOMETRY,
-            read.unix_ns,
+            read.log_ns,
             &world_pose(e.state.robot_time, &e.pose),
         )?;
         for (channel, model) in models.iter_mut() {
             odometry::feed(model, &e.state, e.stance, e.command.as_ref());
             file.write(
                 channel,
-                read.unix_ns,
+                read.log_ns,
                 &world_pose(e.state.robot_time, &model.pose()),
             )?;
         }
     }
     for read in &tick.mocap {
-        file.write(&MOCAP, read.unix_ns, &read.message)?;
+        file.write(&MOCAP, read.log_ns, &read.message)?;
         file.write(
             &MOCAP_TRANSFORM,
-            read.unix_ns,
+            read.log_ns,
             &FrameTransform::from_mocap(&read.message),
         )?;
     }
@@ -325,11 +338,11 @@ fn write_tick(
         let report = &control.report;
         let at = match (&report.command, tick.states.last()) {
             (Some(command), _) => {
-                file.write(&COMMAND, control.sent_unix_ns, command)?;
-                control.sent_unix_ns
+                file.write(&COMMAND, control.sent_log_ns, command)?;
+                control.sent_log_ns
             }
-            (None, Some(read)) => read.unix_ns,
-            (None, None) => untether_recording::now_ns(),
+            (None, Some(read)) => read.log_ns,
+            (None, None) => at,
         };
         let view = ControllerTick {
             time_us: tick.time.micros(),
@@ -362,7 +375,7 @@ fn write_entry(
             if let Some(start) = tick.started {
                 *models = start_models(off_loop, start);
             }
-            write_tick(file, tick, models)
+            write_tick(file, at, tick, models)
         }
         Entry::Operator(exchange) => {
             let Exchange {

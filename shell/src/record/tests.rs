@@ -45,12 +45,12 @@ fn a_recording_holds_every_channel_and_reads_back() {
             body_id: 0,
             ..frame
         },
-        unix_ns: 5,
+        log_ns: 5,
     });
     let read = ReadState {
         state,
         read_at: Instant::from_micros(state.robot_time),
-        unix_ns: 6,
+        log_ns: 6,
     };
     tick.run(&mut record, &[read]);
     record.control = Some(Control {
@@ -64,7 +64,7 @@ fn a_recording_holds_every_channel_and_reads_back() {
         },
         answered: state.robot_time,
         stance: [true; 4],
-        sent_unix_ns: 7,
+        sent_log_ns: 7,
     });
     recorder.record(Entry::Tick(Box::new(record)));
     recorder.record(Entry::Operator(Box::new(Exchange {

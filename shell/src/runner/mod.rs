@@ -25,7 +25,6 @@ use untether_core::protocol::{
     BehaviourKind, Estop, Message, MocapFrame, Outcome, Peer, Refusal, Release, Status,
 };
 use untether_core::time::Instant;
-use untether_recording::now_ns;
 
 pub use schedule::{OnboardClock, Pace, ROBOT_WAIT, Schedule, Wake};
 pub use stats::RunSummary;
@@ -38,7 +37,7 @@ use crate::estimate::{Estimation, PoseHistory};
 use crate::link::{RobotLink, Source};
 use crate::operator::{OperatorServer, Request};
 use crate::plan::{Next, PlanStep, Sequence};
-use crate::record::{Entry, Exchange, Recorder};
+use crate::record::{Entry, Exchange, LogClock, Recorder};
 use crate::tick::{Read, ReadState, Tick, TickRecord};
 
 /// The control period.
@@ -125,6 +124,14 @@ pub fn run(
     let mut sequence = Sequence::new(plan);
     let mut stats = Stats::new(link.counters());
     let mut states: Vec<ReadState> = Vec::new();
+    // The recording's clock: paced by the robot, its clock (a lock-step run records
+    // the same log times every run).
+    let log = recorder
+        .as_deref()
+        .map_or_else(LogClock::wall, |r| r.clock().clone());
+    if pace != Pace::Wall {
+        log.follow_robot();
+    }
     // The camera stamps a frame without a clock mark by the onboard clock: the wall's
     // since the start, or paced by the robot, the newest state's robot time.
     let newest_robot_us = Arc::new(AtomicU64::new(0));
@@ -149,7 +156,7 @@ pub fn run(
     loop {
         states.clear();
         let clock = schedule.clock();
-        let Some(wake) = schedule.wait(|| read_states(link, &clock, &mut states))? else {
+        let Some(wake) = schedule.wait(|| read_states(link, &clock, &log, &mut states))? else {
             break;
         };
         stats.woke(&wake);
@@ -172,7 +179,7 @@ pub fn run(
             receive: wake.woke.elapsed(),
             ..Marks::default()
         };
-        read_states(link, &clock, &mut states)?;
+        read_states(link, &clock, &log, &mut states)?;
         if let Some(newest) = states.last() {
             newest_robot_us.store(newest.state.robot_time, Ordering::Relaxed);
         }
@@ -187,7 +194,7 @@ pub fn run(
             while let Some(frame) = source.try_receive()? {
                 record.mocap.push(Read {
                     message: frame,
-                    unix_ns: now_ns(),
+                    log_ns: log.now_ns(),
                 });
             }
         }
@@ -222,7 +229,7 @@ pub fn run(
             if let Some(command) = control.report.command {
                 link.send(&Message::Command(command))?;
                 if let Some(c) = &mut record.control {
-                    c.sent_unix_ns = now_ns();
+                    c.sent_log_ns = log.now_ns();
                 }
             }
             if let Some(why) = control.report.rejected {
@@ -289,13 +296,14 @@ fn hand_on(recorder: Option<&mut Recorder>, record: TickRecord) {
 fn read_states(
     link: &mut dyn RobotLink,
     clock: &OnboardClock,
+    log: &LogClock,
     states: &mut Vec<ReadState>,
 ) -> std::io::Result<bool> {
     while let Some(state) = link.try_receive()? {
         states.push(ReadState {
             state,
             read_at: clock.read(&state),
-            unix_ns: now_ns(),
+            log_ns: log.read_state(state.robot_time),
         });
     }
     Ok(!states.is_empty())
