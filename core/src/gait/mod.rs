@@ -3,8 +3,11 @@
 //! A gait is a pure function of time once started: [`Gait::sample`] gives, for any
 //! instant, every foot's target in the body frame, which feet are in stance, and the
 //! phase. Joint targets follow by the core's inverse kinematics
-//! ([`Gait::joint_targets`]). New parameters take effect at the next cycle boundary,
-//! so a change never makes a planted foot jump.
+//! ([`Gait::joint_targets`]). New parameters take effect at the next cycle boundary;
+//! a foot planted then stays where it is and moves on under the new parameters (the
+//! difference is carried until it lifts, and its swing takes it out), and the body
+//! shift moves on from where the old cycle left it, so a change never makes a foot
+//! or the body jump.
 //!
 //! **Stance.** Each foot is planted for part of the cycle. While planted it moves
 //! in the body frame as the ground does under a body that advances `step_length` and
@@ -236,6 +239,18 @@ pub struct Gait {
     home_angles: [Option<[Real; 3]>; 4],
     cycle_start: Instant,
     cycle: u64,
+    /// After a change of parameters, in the first cycle under the new ones: that
+    /// cycle, the parameters before it, and how far each foot planted at the
+    /// change is from where the new parameters put it (until it lifts).
+    switch: Option<Switch>,
+}
+
+/// A change of parameters at a cycle boundary: see [`Gait::switch`].
+#[derive(Clone, Copy, Debug)]
+struct Switch {
+    cycle: u64,
+    before: GaitParams,
+    carry: [Vector3; 4],
 }
 
 /// Where each leg's swing starts in the cycle, and how long it lasts (cycle units).
@@ -302,6 +317,7 @@ impl Gait {
             home_angles: [None; 4],
             cycle_start: now,
             cycle: 0,
+            switch: None,
         };
         gait.home_angles = gait.solve_homes();
         Ok(gait)
@@ -406,9 +422,14 @@ impl Gait {
         let (start, length) = swing_window(self.kind, leg, self.params.swing_fraction);
         let stance_length = 1.0 - length;
         let since_swing = rem_euclid(phase - start, 1.0);
+        // A foot planted at a change of parameters is carried until it lifts.
+        let carry = match self.switch {
+            Some(sw) if sw.cycle == self.cycle && phase < start + length => sw.carry[leg.index()],
+            _ => Vector3::zeros(),
+        };
         if !planted(self.kind, leg, self.params.swing_fraction, phase) {
             let s = since_swing / length;
-            let lift = self.stance_point(leg, stance_length / 2.0);
+            let lift = self.stance_point(leg, stance_length / 2.0) + carry;
             let land = self.stance_point(leg, -stance_length / 2.0);
             let along = smooth(s);
             let mut p = lift + (land - lift) * along;
@@ -416,8 +437,20 @@ impl Gait {
             (p, false)
         } else {
             let tau = since_swing - length - stance_length / 2.0;
-            (self.stance_point(leg, tau), true)
+            (self.stance_point(leg, tau) + carry, true)
         }
+    }
+
+    /// The gait as it was before the change of parameters this cycle began with.
+    fn before_switch(&self) -> Option<Gait> {
+        self.switch
+            .filter(|sw| sw.cycle == self.cycle)
+            .map(|sw| Gait {
+                params: sw.before,
+                switch: None,
+                cycle: self.cycle.wrapping_sub(1),
+                ..*self
+            })
     }
 
     /// The body shift at `phase` (crawl only): at each swing's middle the body
@@ -428,27 +461,46 @@ impl Gait {
         if self.kind != GaitKind::Crawl {
             return Vector3::zeros();
         }
-        let target = |quarter: usize| {
-            let mid = (quarter as Real + 0.5) / 4.0;
-            let mut centroid = Vector3::zeros();
-            for leg in Leg::ALL {
-                let (p, stance) = self.nominal(leg, mid);
-                if stance {
-                    centroid += p / 3.0;
-                }
-            }
-            Vector3::new(
-                centroid.x * CRAWL_SHIFT_FORE_AFT,
-                centroid.y * CRAWL_SHIFT_ACROSS,
-                0.0,
-            )
-        };
-        // From the middle of swing k to the middle of swing k + 1.
+        // From the middle of swing k to the middle of swing k + 1: late in a cycle,
+        // to the next cycle's first swing, where no foot is carried. Early in the
+        // first cycle after a change, the way on to its first swing starts where
+        // the old cycle left the body at the boundary, halfway from its last
+        // swing's point to its next first swing's.
         let q = rem_euclid(phase * 4.0 - 0.5, 4.0);
         let k = (q as usize).min(3);
-        let from = target(k);
-        let to = target((k + 1) % 4);
+        let late = k == 3 && phase >= 0.5;
+        let to = if late {
+            Gait {
+                switch: None,
+                ..*self
+            }
+            .shift_target(0)
+        } else {
+            self.shift_target((k + 1) % 4)
+        };
+        let from = match self.before_switch() {
+            Some(before) if k == 3 && !late => before.shift_target(3) + before.shift_target(0) - to,
+            _ => self.shift_target(k),
+        };
         from + (to - from) * smooth(q - k as Real)
+    }
+
+    /// Where the body shift is at the middle of swing `quarter` (crawl): over the
+    /// support triangle of the other three feet.
+    fn shift_target(&self, quarter: usize) -> Vector3 {
+        let mid = (quarter as Real + 0.5) / 4.0;
+        let mut centroid = Vector3::zeros();
+        for leg in Leg::ALL {
+            let (p, stance) = self.nominal(leg, mid);
+            if stance {
+                centroid += p / 3.0;
+            }
+        }
+        Vector3::new(
+            centroid.x * CRAWL_SHIFT_FORE_AFT,
+            centroid.y * CRAWL_SHIFT_ACROSS,
+            0.0,
+        )
     }
 
     /// Where the gait is at `now` without advancing it: the cycles that ended by
@@ -489,12 +541,31 @@ impl Gait {
     pub fn sample(&mut self, now: Instant) -> GaitSample {
         let at = self.cycle_at(now);
         let switched = at.params != self.params;
+        // The old cycle as it ended: every foot has swung in it, none is carried.
+        let before = Gait {
+            switch: None,
+            ..*self
+        };
         self.cycle_start = at.start;
         self.cycle += at.ended;
         self.params = at.params;
         self.pending = at.pending;
         if switched {
             self.home_angles = self.solve_homes();
+            // Each foot planted at the boundary stays where the old cycle left it.
+            let mut carry = [Vector3::zeros(); 4];
+            self.switch = None;
+            for leg in Leg::ALL {
+                let (was, planted) = before.nominal(leg, 0.0);
+                if planted {
+                    carry[leg.index()] = was - self.nominal(leg, 0.0).0;
+                }
+            }
+            self.switch = Some(Switch {
+                cycle: self.cycle,
+                before: before.params,
+                carry,
+            });
         }
         let phase = at.phase;
         let shift = self.body_shift(phase);

@@ -224,3 +224,76 @@ fn bad_parameters_are_named_and_new_ones_wait_for_the_cycle() {
     gait.sample(Instant::from_millis(2500));
     assert_eq!(gait.params().period, 1.2);
 }
+
+/// The largest a planted foot and the body shift move in 1 ms over four cycles of
+/// `kind`, its parameters changed to `changed` (if given) after half a cycle.
+fn largest_motion(kind: GaitKind, base: GaitParams, changed: Option<GaitParams>) -> (Real, Real) {
+    let mut gait = Gait::new(kind, base, LITTLEDOG, Instant::ZERO).unwrap();
+    let mut last = gait.sample(Instant::ZERO);
+    let mut last_shift = gait.body_shift(0.0);
+    let (mut foot, mut body): (Real, Real) = (0.0, 0.0);
+    for ms in 1..(base.period * 4000.0) as u64 {
+        if let Some(changed) = changed
+            && ms == (base.period * 500.0) as u64
+        {
+            gait.set_params(changed).unwrap();
+        }
+        let s = gait.sample(Instant::from_millis(ms));
+        let shift = gait.body_shift(s.phase);
+        for leg in 0..4 {
+            if s.stance[leg] && last.stance[leg] {
+                foot = foot.max((s.feet[leg] - last.feet[leg]).norm());
+            }
+        }
+        body = body.max((shift - last_shift).norm());
+        last = s;
+        last_shift = shift;
+    }
+    if let Some(changed) = changed {
+        assert_eq!(gait.params(), changed);
+    }
+    (foot, body)
+}
+
+/// A change of step length, steering or period at a cycle boundary, in either
+/// gait: the feet planted then stay where they are and move on, and so does the
+/// body, no faster than an unchanged walk of either parameters moves them.
+#[test]
+fn a_change_of_parameters_moves_no_planted_foot_and_no_body_at_once() {
+    for (kind, base) in [
+        (GaitKind::Crawl, GaitParams::CRAWL),
+        (GaitKind::Trot, GaitParams::TROT),
+    ] {
+        let changes = [
+            GaitParams {
+                step_length: base.step_length / 2.0,
+                ..base
+            },
+            GaitParams {
+                step_length: 0.0,
+                steering: 1.0,
+                ..base
+            },
+            GaitParams {
+                steering: -1.0,
+                period: base.period * 0.75,
+                ..base
+            },
+        ];
+        for changed in changes {
+            let (foot, body) = largest_motion(kind, base, Some(changed));
+            let (a, b) = largest_motion(kind, base, None);
+            let (c, d) = largest_motion(kind, changed, None);
+            // A planted foot moves 0.03–0.2 mm a millisecond walking; a jump at the
+            // change would be millimetres.
+            assert!(
+                foot <= 1.5 * a.max(c) + 1e-6,
+                "{kind:?} {changed:?}: a planted foot moved {foot} m in 1 ms, unchanged {a} / {c}"
+            );
+            assert!(
+                body <= 1.5 * b.max(d) + 1e-6,
+                "{kind:?} {changed:?}: the body moved {body} m in 1 ms, unchanged {b} / {d}"
+            );
+        }
+    }
+}
