@@ -179,6 +179,8 @@ struct EvalArgs {
 enum Action {
     Stand,
     Walk,
+    /// Walk along the line the camera sees.
+    LineFollow,
     Sway,
     Wiggle,
     Crouch,
@@ -483,6 +485,7 @@ fn ctl(
         Action::Status | Action::Estop | Action::Release => None,
         Action::Stand => Some("stand"),
         Action::Walk => Some("walk"),
+        Action::LineFollow => Some("line-follow"),
         Action::Sway => Some("sway"),
         Action::Wiggle => Some("wiggle"),
         Action::Crouch => Some("crouch"),

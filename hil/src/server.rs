@@ -528,12 +528,14 @@ impl Server {
         match self.pace {
             // The tick's camera frames first: a lock-step onboard computer reading
             // on the state finds them there, so a run repeats. Each carries the
-            // onboard clock of its arrival (the robot's clock stands in for it).
+            // onboard clock of its arrival (the robot's clock stands in for it);
+            // a sync mark after them says the tick's frames are all written.
             Pace::Lockstep => {
                 if let Some(stream) = &mut self.camera {
                     for frame in &tick.frames {
                         stream.send(frame, Some(self.sim.robot_clock_us(frame.deliver_us)))?;
                     }
+                    stream.sync(tick.state.robot_time)?;
                 }
             }
             // Each at its own time.

@@ -2,10 +2,11 @@
 //! --behaviour walk,gait=crawl,steps=40 --behaviour stop`.
 //!
 //! Each item is a behaviour name, then `key=value` pairs: `for=SECONDS` or
-//! `steps=N` (walk: gait cycles) end it and start the next; an item without either
+//! `steps=N` (walk, line-follow: gait cycles) end it and start the next; an item without either
 //! runs until an operator switches or the run ends. Parameters: walk `gait`
-//! (crawl|trot), `speed` (m/s), `steer` ([-1, 1]); sway and wiggle `amplitude`,
-//! `period`. Omitted parameters come from the configuration.
+//! (crawl|trot), `speed` (m/s), `steer` ([-1, 1]); line-follow `gait`, `speed`
+//! (its steering is the line's); sway and wiggle `amplitude`, `period`. Omitted
+//! parameters come from the configuration.
 
 use std::time::Duration;
 
@@ -138,7 +139,7 @@ pub enum PlanError {
         value: String,
     },
     /// `steps=` on a behaviour that has no gait cycles.
-    #[error("{item:?}: steps= is for walk only")]
+    #[error("{item:?}: steps= is for walk and line-follow only")]
     StepsNotWalking {
         /// The whole item.
         item: String,
@@ -226,7 +227,9 @@ pub fn parse_step(text: &str, config: &Config) -> Result<PlanStep, PlanError> {
         },
         other => other,
     })?;
-    if matches!(until, Until::Steps(_)) && !matches!(behaviour, Behaviour::Walk(_)) {
+    if matches!(until, Until::Steps(_))
+        && !matches!(behaviour, Behaviour::Walk(_) | Behaviour::LineFollow(_))
+    {
         return Err(PlanError::StepsNotWalking { item: text.into() });
     }
     Ok(PlanStep { behaviour, until })
@@ -247,24 +250,29 @@ pub struct Parameters {
     pub period: Option<f32>,
 }
 
-/// The behaviour `name` (stand, walk, sway, wiggle, crouch, stop) with these
+/// The behaviour `name` (stand, walk, line-follow, sway, wiggle, crouch, stop) with these
 /// parameters, defaults from `config`.
 pub fn behaviour(name: &str, p: &Parameters, config: &Config) -> Result<Behaviour, PlanError> {
     Ok(match name {
         "stand" => Behaviour::Stand,
         "crouch" => Behaviour::Crouch,
         "stop" => Behaviour::Stop,
-        "walk" => {
+        "walk" | "line-follow" => {
             let section = match p.gait {
                 Gait::Crawl => &config.crawl,
                 Gait::Trot => &config.trot,
             };
             let default_speed = (section.step_length / section.period) as f32;
-            Behaviour::Walk(Walk {
+            let walk = Walk {
                 gait: p.gait,
                 speed: p.speed.unwrap_or(default_speed),
                 steering: p.steering,
-            })
+            };
+            if name == "walk" {
+                Behaviour::Walk(walk)
+            } else {
+                Behaviour::LineFollow(walk)
+            }
         }
         "sway" | "wiggle" => {
             let base = if name == "sway" {
@@ -348,7 +356,13 @@ mod tests {
         let refusal = |item: &str| parse_step(item, &c).unwrap_err().to_string();
         assert!(refusal("fly").contains("unknown behaviour \"fly\""));
         assert!(refusal("walk,gait=gallop").contains("gait must be crawl or trot"));
-        assert!(refusal("stand,steps=3").contains("walk only"));
+        assert!(refusal("stand,steps=3").contains("walk and line-follow only"));
+        let follow = parse_step("line-follow,gait=trot,steps=20", &c).unwrap();
+        assert_eq!(follow.until, Until::Steps(20));
+        let Behaviour::LineFollow(w) = follow.behaviour else {
+            panic!("{follow:?}")
+        };
+        assert_eq!(w.gait, Gait::Trot);
         assert!(refusal("walk,speed=fast").contains("speed must be a number"));
         assert!(refusal("stand,for=-1").contains("for must be more than 0 s"));
         assert!(

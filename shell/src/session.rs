@@ -246,6 +246,8 @@ pub fn open_camera(
         record_hz: config.record_hz,
         jpeg_quality: config.jpeg_quality as u8,
         wait_when_busy: false,
+        line: None,
+        seen_through: Arc::default(),
     }))
 }
 

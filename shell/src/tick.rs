@@ -8,8 +8,11 @@ use untether_core::Isometry3;
 use untether_core::protocol::{MocapFrame, State};
 use untether_core::time::Instant;
 
+use std::sync::{Arc, Mutex};
+
 use crate::controller::{Controller, TickReport};
 use crate::estimate::{Estimated, Estimation};
+use crate::vision::follow::{FollowParams, Follower, LinePath};
 
 /// A message and when it was read, on the recording's clock ([`LogClock`]).
 ///
@@ -87,6 +90,10 @@ pub struct Tick {
     /// The stance set the last estimated state was taken with.
     in_force: [bool; 4],
     newest: Option<State>,
+    /// The line the camera casts on the ground, and its follower (`line-follow`).
+    guide: Option<(Arc<Mutex<LinePath>>, Follower)>,
+    /// Whether a line-follow walked at the last tick.
+    following: bool,
 }
 
 impl Tick {
@@ -97,7 +104,16 @@ impl Tick {
             controller,
             in_force: [true; 4],
             newest: None,
+            guide: None,
+            following: false,
         }
+    }
+
+    /// Steers a line-follow along `path` (the camera thread extends it) with
+    /// `params`; without it a line-follow is refused.
+    pub fn guide(&mut self, path: Arc<Mutex<LinePath>>, params: FollowParams) {
+        self.guide = Some((path, Follower::new(params)));
+        self.controller.set_guided(true);
     }
 
     /// The controller, to hand it requests.
@@ -159,6 +175,30 @@ impl Tick {
         }
     }
 
+    /// A line-follow's steering at `now`: its follower on the path, from the newest
+    /// estimate of the body.
+    fn pilot(&mut self, now: Instant) {
+        let tightest = self.controller.following();
+        let started = tightest.is_some() && !self.following;
+        self.following = tightest.is_some();
+        let (Some((path, follower)), Some(tightest), Some(body)) = (
+            &mut self.guide,
+            tightest,
+            self.estimation.newest().map(|e| e.pose),
+        ) else {
+            return;
+        };
+        if started {
+            *follower = Follower::new(*follower.params());
+        }
+        let Ok(mut path) = path.lock() else {
+            return;
+        };
+        let steer = follower.steer(now, &body, &mut path, tightest);
+        drop(path);
+        self.controller.steer(now, steer);
+    }
+
     /// The stance set in force: the one the last state was estimated with (what a
     /// tick that will not control takes its states with).
     pub fn stance_in_force(&self) -> [bool; 4] {
@@ -169,6 +209,7 @@ impl Tick {
     /// into `record` with `planned`, the stance set its state was estimated with;
     /// the command to send, once a behaviour runs.
     pub fn control(&mut self, record: &mut TickRecord, planned: [bool; 4]) -> Option<Control> {
+        self.pilot(record.time);
         let fresh = record.newest_state().copied();
         let report = self.controller.tick(record.time, fresh.as_ref())?;
         let state = self.newest?;

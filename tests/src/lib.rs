@@ -10,6 +10,7 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod calibrations;
 pub mod controlled;
 pub mod recording;
 pub mod trial;

@@ -8,6 +8,7 @@ use std::time::{Duration, Instant};
 
 use untether_core::protocol::Message;
 use untether_shell::camera::{CameraError, StreamCamera};
+use untether_tests::calibrations::default_camera;
 use untether_tests::recording::Recording;
 use untether_tests::trial::{scenario, temp};
 use untether_tests::{Process, RobotLinkClient, command, joint_targets, stand_feet};
@@ -151,15 +152,6 @@ fn lockstep_frames_repeat_bit_for_bit_and_come_as_the_truth_says() {
     }
 }
 
-/// An OpenCV FileStorage matrix of doubles, as `cv::FileStorage` writes one.
-fn matrix(key: &str, rows: usize, cols: usize, data: &[f64]) -> String {
-    let data: Vec<String> = data.iter().map(|v| format!("{v:e}")).collect();
-    format!(
-        "{key}: !!opencv-matrix\n   rows: {rows}\n   cols: {cols}\n   dt: d\n   data: [ {} ]\n",
-        data.join(", ")
-    )
-}
-
 /// A camera run's files: `untether run --camera` against the HIL on the
 /// compensation scenario (one frame in ten stale), lock-step or in real time, with
 /// the default camera's true calibrations; its recording, the HIL's, its summary.
@@ -174,53 +166,7 @@ fn camera_run(lockstep: bool) -> CameraRun {
     let tag = if lockstep { "lockstep" } else { "realtime" };
     // The default camera's true calibrations, as the three `calibrate` commands
     // write them.
-    let intrinsics = temp(&format!("run-{tag}-intrinsics.yml"));
-    std::fs::write(
-        &intrinsics,
-        format!(
-            "%YAML:1.0\n---\nimage_width: 640\nimage_height: 480\n{}{}",
-            matrix(
-                "camera_matrix",
-                3,
-                3,
-                &[550.0, 0.0, 319.5, 0.0, 550.0, 239.5, 0.0, 0.0, 1.0]
-            ),
-            matrix(
-                "distortion_coefficients",
-                5,
-                1,
-                &[-0.12, 0.03, 0.0, 0.0, 0.0]
-            ),
-        ),
-    )
-    .unwrap();
-    let extrinsics = temp(&format!("run-{tag}-extrinsics.yml"));
-    std::fs::write(
-        &extrinsics,
-        format!(
-            "%YAML:1.0\n---\n{}{}",
-            matrix("camera_in_body_position_m", 3, 1, &[0.0, 0.0, 0.14]),
-            matrix("camera_in_body_rpy_rad", 3, 1, &[0.0, 0.45, 0.0]),
-        ),
-    )
-    .unwrap();
-    let latency = temp(&format!("run-{tag}-latency.yml"));
-    std::fs::write(
-        &latency,
-        "%YAML:1.0\n---\nstamp_lag_ms: 60.\nstamp: arrival\n",
-    )
-    .unwrap();
-    let config = temp(&format!("run-{tag}-camera.toml"));
-    std::fs::write(
-        &config,
-        format!(
-            "[camera]\nintrinsics = {:?}\nextrinsics = {:?}\nlatency = {:?}\nrecord_hz = 2.0\n",
-            intrinsics.display().to_string(),
-            extrinsics.display().to_string(),
-            latency.display().to_string()
-        ),
-    )
-    .unwrap();
+    let files = default_camera(&format!("run-{tag}"), "record_hz = 2.0\n");
     let truth_file = temp(&format!("run-{tag}-camera-hil.mcap"));
     let mut hil_args = vec!["--scenario".to_string(), scenario("compensation.toml")];
     if lockstep {
@@ -257,7 +203,7 @@ fn camera_run(lockstep: bool) -> CameraRun {
             "--camera",
             &camera,
             "--config",
-            config.to_str().unwrap(),
+            files.config.to_str().unwrap(),
             "--record",
             record.to_str().unwrap(),
             "--behaviour",
@@ -291,7 +237,7 @@ fn camera_run(lockstep: bool) -> CameraRun {
         truth: Recording::read(&truth_file),
         summary,
     };
-    for file in [intrinsics, extrinsics, latency, config, truth_file, record] {
+    for file in [truth_file, record] {
         let _ = std::fs::remove_file(file);
     }
     run

@@ -33,6 +33,13 @@
 //! 5       3     zero
 //! 8       8     the onboard clock at the next frame's arrival, µs
 //! ```
+//!
+//! And after each 10 ms tick's frames, before the tick's robot state, a
+//! [`SyncMark`] of the same layout (magic "UTCS"): every frame handed over up to
+//! that onboard clock is written. A reader that has taken every frame before the
+//! mark has seen all the camera will give up to then, so a lock-step onboard
+//! computer can wait for its vision of them before it acts on the state, and a run
+//! repeats.
 
 mod lens;
 
@@ -62,30 +69,59 @@ pub struct ClockMark {
 impl ClockMark {
     /// The mark's bytes.
     pub fn encode(&self) -> [u8; MARK_LEN] {
-        let mut b = [0u8; MARK_LEN];
-        b[0..4].copy_from_slice(&MARK_MAGIC);
-        b[4] = VERSION;
-        b[8..16].copy_from_slice(&self.onboard_us.to_le_bytes());
-        b
+        encode_mark(MARK_MAGIC, self.onboard_us)
     }
 
     /// Reads a mark, checking every rule.
     pub fn decode(b: &[u8; MARK_LEN]) -> Result<ClockMark, HeaderError> {
-        if b[0..4] != MARK_MAGIC {
-            return Err(HeaderError::BadMagic);
-        }
-        if b[4] != VERSION {
-            return Err(HeaderError::UnsupportedVersion(b[4]));
-        }
-        if b[5..8] != [0, 0, 0] {
-            return Err(HeaderError::BadPadding);
-        }
-        let mut t = [0u8; 8];
-        t.copy_from_slice(&b[8..16]);
-        Ok(ClockMark {
-            onboard_us: u64::from_le_bytes(t),
-        })
+        decode_mark(MARK_MAGIC, b).map(|onboard_us| ClockMark { onboard_us })
     }
+}
+
+/// The first four bytes of a lock-step sync mark.
+pub const SYNC_MAGIC: [u8; 4] = *b"UTCS";
+
+/// In lock-step, after a tick's frames: every frame handed over up to this onboard
+/// clock has been written.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SyncMark {
+    /// The onboard clock, µs (in lock-step, the robot's clock: the tick's state's).
+    pub onboard_us: u64,
+}
+
+impl SyncMark {
+    /// The mark's bytes.
+    pub fn encode(&self) -> [u8; MARK_LEN] {
+        encode_mark(SYNC_MAGIC, self.onboard_us)
+    }
+
+    /// Reads a mark, checking every rule.
+    pub fn decode(b: &[u8; MARK_LEN]) -> Result<SyncMark, HeaderError> {
+        decode_mark(SYNC_MAGIC, b).map(|onboard_us| SyncMark { onboard_us })
+    }
+}
+
+fn encode_mark(magic: [u8; 4], onboard_us: u64) -> [u8; MARK_LEN] {
+    let mut b = [0u8; MARK_LEN];
+    b[0..4].copy_from_slice(&magic);
+    b[4] = VERSION;
+    b[8..16].copy_from_slice(&onboard_us.to_le_bytes());
+    b
+}
+
+fn decode_mark(magic: [u8; 4], b: &[u8; MARK_LEN]) -> Result<u64, HeaderError> {
+    if b[0..4] != magic {
+        return Err(HeaderError::BadMagic);
+    }
+    if b[4] != VERSION {
+        return Err(HeaderError::UnsupportedVersion(b[4]));
+    }
+    if b[5..8] != [0, 0, 0] {
+        return Err(HeaderError::BadPadding);
+    }
+    let mut t = [0u8; 8];
+    t.copy_from_slice(&b[8..16]);
+    Ok(u64::from_le_bytes(t))
 }
 
 /// How the pixels are laid out.
@@ -161,7 +197,7 @@ impl core::fmt::Display for HeaderError {
                     "frame size {width} × {height} (each side 1 … {MAX_SIDE})"
                 )
             }
-            HeaderError::BadPadding => f.write_str("a clock mark's bytes 5 … 7 are not zero"),
+            HeaderError::BadPadding => f.write_str("a mark's bytes 5 … 7 are not zero"),
             HeaderError::BadFlags(b) => write!(f, "unknown or inconsistent flags {b:#06x}"),
             HeaderError::BadLength(n) => {
                 write!(
@@ -308,6 +344,16 @@ mod tests {
         bad = b;
         bad[3] = b'F';
         assert_eq!(ClockMark::decode(&bad), Err(HeaderError::BadMagic));
+        // A sync mark: the same layout, its own magic.
+        let sync = SyncMark {
+            onboard_us: 5_060_000,
+        };
+        let s = sync.encode();
+        assert_eq!(&s[..4], b"UTCS");
+        assert_eq!(s[4..], b[4..]);
+        assert_eq!(SyncMark::decode(&s), Ok(sync));
+        assert_eq!(SyncMark::decode(&b), Err(HeaderError::BadMagic));
+        assert_eq!(ClockMark::decode(&s), Err(HeaderError::BadMagic));
     }
 
     #[test]

@@ -264,6 +264,9 @@ pub enum Behaviour {
     Crouch,
     /// Stop whatever runs and go to the safe crouch.
     Stop,
+    /// Walk along the painted line the camera sees (the Mobot race, thesis 3.3):
+    /// the walk's steering comes from the line, not from the request.
+    LineFollow(Walk),
 }
 
 /// Which behaviour runs, without parameters (for status replies).
@@ -284,6 +287,8 @@ pub enum BehaviourKind {
     Crouch,
     /// `stop`.
     Stop,
+    /// `line-follow`.
+    LineFollow,
 }
 
 impl Behaviour {
@@ -296,6 +301,7 @@ impl Behaviour {
             Behaviour::Wiggle(_) => BehaviourKind::Wiggle,
             Behaviour::Crouch => BehaviourKind::Crouch,
             Behaviour::Stop => BehaviourKind::Stop,
+            Behaviour::LineFollow(_) => BehaviourKind::LineFollow,
         }
     }
 }
@@ -467,7 +473,7 @@ impl Message {
             }
             Message::Mocap(m) => all(&m.position) && all(&m.orientation),
             Message::Behaviour(b) => match b.behaviour {
-                Behaviour::Walk(w) => all(&[w.speed, w.steering]),
+                Behaviour::Walk(w) | Behaviour::LineFollow(w) => all(&[w.speed, w.steering]),
                 Behaviour::Sway(e) | Behaviour::Wiggle(e) => all(&[e.amplitude, e.period]),
                 Behaviour::Stand | Behaviour::Crouch | Behaviour::Stop => true,
             },

@@ -10,7 +10,7 @@ use std::io::{self, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::time::Duration;
 
-use untether_core::camera::{ClockMark, FrameHeader, PixelFormat};
+use untether_core::camera::{ClockMark, FrameHeader, PixelFormat, SyncMark};
 
 use super::Captured;
 
@@ -110,6 +110,19 @@ impl FrameStream {
                 self.client = None;
                 self.counters.dropped += 1;
             }
+        }
+        Ok(())
+    }
+
+    /// Lock-step: tells the client, if one is connected, that every frame handed
+    /// over up to `onboard_us` (the tick's state's robot clock) is written.
+    pub fn sync(&mut self, onboard_us: u64) -> io::Result<()> {
+        self.accept()?;
+        if let Some(client) = &mut self.client
+            && client.write_all(&SyncMark { onboard_us }.encode()).is_err()
+        {
+            // Gone: the next frame finds no client and counts itself unseen.
+            self.client = None;
         }
         Ok(())
     }

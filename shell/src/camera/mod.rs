@@ -168,6 +168,13 @@ pub trait FrameSource: Send {
 
     /// What the source is, for messages.
     fn describe(&self) -> String;
+
+    /// The onboard clock up to which the source has handed over every frame it
+    /// will give, if it says (a lock-step HIL's sync marks): `next_frame` returns at
+    /// each such mark. `None` for a camera that does not know (any real one).
+    fn synced(&self) -> Option<u64> {
+        None
+    }
 }
 
 /// Where frames come from.

@@ -6,8 +6,8 @@
 //! reads the pose history the loop writes, and hands the recorder entries it may
 //! drop.
 
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
@@ -19,10 +19,15 @@ use untether_recording::foxglove::{
 use untether_recording::messages::CameraFrame;
 
 use super::{
-    Frame, FrameSource, FreezeWatch, Lens, Mount, Paired, Pairing, PairingCounts, StampLag,
+    Frame, FrameSource, FreezeWatch, Lens, Mount, Paired, PairedFrame, Pairing, PairingCounts,
+    StampLag,
 };
 use crate::estimate::PoseHistory;
 use crate::record::{CameraEntry, Entry, Sink};
+use crate::vision::Grey;
+use crate::vision::follow::{LinePath, on_ground};
+use crate::vision::line::{LineDetector, LineParams};
+use untether_core::Isometry3;
 
 /// Longest a frame waits for the control loop's estimate to reach its exposure.
 pub const POSE_WAIT: Duration = Duration::from_millis(200);
@@ -45,6 +50,43 @@ pub struct OnboardCamera {
     /// being dropped: paced by the robot (lock-step) nothing is lost, and the HIL
     /// waits; on the wall clock a late stamp would be worse than a lost frame.
     pub wait_when_busy: bool,
+    /// The path the painted line is cast onto, if the camera watches for one (its
+    /// lens and mount known): each frame paired with its pose extends it.
+    pub line: Option<Arc<Mutex<LinePath>>>,
+    /// The onboard clock up to which every frame the source gave has been paired
+    /// and looked at, by the source's sync marks (a lock-step HIL's); 0 without.
+    pub seen_through: Arc<AtomicU64>,
+}
+
+/// The line detector on the frames paired with their pose, and the path on the
+/// ground it extends.
+struct LineSight {
+    detector: LineDetector,
+    lens: Lens,
+    optical: Isometry3,
+    path: Arc<Mutex<LinePath>>,
+}
+
+impl LineSight {
+    fn see(&mut self, paired: &PairedFrame) {
+        let Ok(grey) = Grey::of_frame(&paired.frame) else {
+            return;
+        };
+        let band = self.detector.band(grey.height);
+        if let Some(line) = self.detector.detect(&grey).line
+            && let Some(segment) = on_ground(
+                &line,
+                band,
+                grey.width,
+                &self.lens,
+                &(paired.body * self.optical),
+                0.0,
+            )
+            && let Ok(mut path) = self.path.lock()
+        {
+            path.extend(paired.exposure, segment);
+        }
+    }
 }
 
 /// What the camera thread did.
@@ -149,6 +191,8 @@ fn read(
         record_hz,
         jpeg_quality,
         wait_when_busy,
+        line,
+        seen_through,
     } = camera;
     let name = source.describe();
     let (send, frames) = std::sync::mpsc::sync_channel(READ_QUEUE);
@@ -156,14 +200,15 @@ fn read(
     std::thread::scope(|scope| {
         // The reader stamps each frame as it comes, whatever the pairing is doing.
         scope.spawn(|| {
+            let mut synced = None;
             while !stop.load(Ordering::Relaxed) {
                 match source.next_frame(onboard_us, Duration::from_millis(50)) {
                     Ok(Some(frame)) if wait_when_busy => {
-                        if send.send(Ok(frame)).is_err() {
+                        if send.send(Ok(Read::Frame(frame))).is_err() {
                             return;
                         }
                     }
-                    Ok(Some(frame)) => match send.try_send(Ok(frame)) {
+                    Ok(Some(frame)) => match send.try_send(Ok(Read::Frame(frame))) {
                         Ok(()) => {}
                         Err(std::sync::mpsc::TrySendError::Full(_)) => {
                             busy.fetch_add(1, Ordering::Relaxed);
@@ -176,6 +221,15 @@ fn read(
                         return;
                     }
                 }
+                // A sync mark goes after the frames before it, and is never dropped.
+                if source.synced() != synced {
+                    synced = source.synced();
+                    if let Some(t) = synced
+                        && send.send(Ok(Read::Synced(t))).is_err()
+                    {
+                        return;
+                    }
+                }
             }
         });
         // Taken by value: once the pairing ends, the reader's next hand-over fails
@@ -185,6 +239,7 @@ fn read(
             &name,
             Pairing::new(lag, poses),
             (lens, mount, record_hz, jpeg_quality),
+            (line, seen_through),
             sink,
             stop,
         );
@@ -193,15 +248,33 @@ fn read(
     })
 }
 
+/// What the reader hands the pairing, in order.
+enum Read {
+    /// A frame.
+    Frame(Frame),
+    /// The source's sync mark: every frame up to this onboard clock was handed.
+    Synced(u64),
+}
+
 fn pair_and_record(
-    frames: std::sync::mpsc::Receiver<Result<Frame, super::CameraError>>,
+    frames: std::sync::mpsc::Receiver<Result<Read, super::CameraError>>,
     name: &str,
     mut pairing: Pairing,
     (lens, mount, record_hz, jpeg_quality): (Option<Lens>, Option<Mount>, f64, u8),
+    (line, seen_through): (Option<Arc<Mutex<LinePath>>>, Arc<AtomicU64>),
     sink: Option<Sink>,
     stop: &AtomicBool,
 ) -> CameraSummary {
     let mut freeze = FreezeWatch::default();
+    let mut sight = match (line, lens, mount) {
+        (Some(path), Some(lens), Some(mount)) => Some(LineSight {
+            detector: LineDetector::new(LineParams::default()),
+            lens,
+            optical: mount.optical_in_body(),
+            path,
+        }),
+        _ => None,
+    };
     let mut summary = CameraSummary::default();
     let mut last_image: Option<u64> = None;
     let optical = mount.map(|m| m.optical_in_body());
@@ -209,7 +282,11 @@ fn pair_and_record(
     let mut frozen = false;
     while !stop.load(Ordering::Relaxed) {
         let frame = match frames.recv_timeout(Duration::from_millis(50)) {
-            Ok(Ok(frame)) => frame,
+            Ok(Ok(Read::Frame(frame))) => frame,
+            Ok(Ok(Read::Synced(t))) => {
+                seen_through.store(t, Ordering::Release);
+                continue;
+            }
             Err(std::sync::mpsc::RecvTimeoutError::Timeout) => continue,
             Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
             Ok(Err(e)) => {
@@ -229,6 +306,9 @@ fn pair_and_record(
         }
         let exposure = pairing.exposure(&frame).micros();
         let paired = pairing.pair(frame, POSE_WAIT);
+        if let (Some(sight), Paired::Posed(p)) = (&mut sight, &paired) {
+            sight.see(p);
+        }
         let Some(sink) = &sink else {
             continue;
         };

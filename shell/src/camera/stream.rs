@@ -1,13 +1,16 @@
 //! The camera stream over TCP (docs/camera.md) as a [`FrameSource`]: the HIL's
 //! camera, or an adapter serving a real one in the same format. A lock-step HIL puts
-//! a clock mark before each frame, the onboard clock at its arrival; otherwise a
-//! frame is stamped when its last byte is read.
+//! a clock mark before each frame, the onboard clock at its arrival, and a sync mark
+//! after each tick's frames; otherwise a frame is stamped when its last byte is
+//! read.
 
 use std::io::{self, Read};
 use std::net::{SocketAddr, TcpStream};
 use std::time::{Duration, Instant};
 
-use untether_core::camera::{ClockMark, FrameHeader, HEADER_LEN, MARK_LEN, MARK_MAGIC};
+use untether_core::camera::{
+    ClockMark, FrameHeader, HEADER_LEN, MARK_LEN, MARK_MAGIC, SYNC_MAGIC, SyncMark,
+};
 
 use super::{CameraError, Frame, FrameSource};
 
@@ -19,6 +22,10 @@ pub struct StreamCamera {
     buffer: Vec<u8>,
     header: Option<FrameHeader>,
     mark: Option<ClockMark>,
+    /// The newest sync mark's onboard clock, and whether `try_frame` has yet to
+    /// return at it.
+    synced: Option<u64>,
+    fresh_sync: bool,
     frames: u64,
 }
 
@@ -37,6 +44,8 @@ impl StreamCamera {
             buffer: Vec::new(),
             header: None,
             mark: None,
+            synced: None,
+            fresh_sync: false,
             frames: 0,
         })
     }
@@ -51,11 +60,14 @@ impl StreamCamera {
     }
 
     /// The next whole frame, if one has arrived, stamped `onboard_us` unless the
-    /// stream marked its arrival.
+    /// stream marked its arrival; `None` also at a sync mark.
     pub fn try_frame(&mut self, onboard_us: u64) -> Result<Option<Frame>, CameraError> {
         loop {
             if let Some(frame) = self.take(onboard_us)? {
                 return Ok(Some(frame));
+            }
+            if std::mem::take(&mut self.fresh_sync) {
+                return Ok(None);
             }
             let mut chunk = [0u8; 64 * 1024];
             match self.socket.read(&mut chunk) {
@@ -84,6 +96,18 @@ impl StreamCamera {
             after: this.frames,
             why,
         };
+        if self.header.is_none() && self.buffer.len() >= 4 && self.buffer[..4] == SYNC_MAGIC {
+            if self.buffer.len() < MARK_LEN {
+                return Ok(None);
+            }
+            let mut bytes = [0u8; MARK_LEN];
+            bytes.copy_from_slice(&self.buffer[..MARK_LEN]);
+            let sync = SyncMark::decode(&bytes).map_err(|why| bad(self, why))?;
+            self.buffer.drain(..MARK_LEN);
+            self.synced = Some(sync.onboard_us);
+            self.fresh_sync = true;
+            return Ok(None);
+        }
         if self.header.is_none() && self.buffer.len() >= 4 && self.buffer[..4] == MARK_MAGIC {
             if self.buffer.len() < MARK_LEN {
                 return Ok(None);
@@ -131,11 +155,12 @@ impl FrameSource for StreamCamera {
         wait: Duration,
     ) -> Result<Option<Frame>, CameraError> {
         let until = Instant::now() + wait;
+        let synced = self.synced;
         loop {
             if let Some(frame) = self.try_frame(onboard_us())? {
                 return Ok(Some(frame));
             }
-            if Instant::now() >= until {
+            if self.synced != synced || Instant::now() >= until {
                 return Ok(None);
             }
             std::thread::sleep(Duration::from_micros(500));
@@ -144,6 +169,10 @@ impl FrameSource for StreamCamera {
 
     fn describe(&self) -> String {
         self.name()
+    }
+
+    fn synced(&self) -> Option<u64> {
+        self.synced
     }
 }
 

@@ -40,6 +40,7 @@ use untether_core::time::{Duration, Instant};
 use untether_core::{Real, Vector3};
 
 use crate::config::Config;
+use crate::vision::follow::Steer;
 
 /// Samples a tilt must persist for before a fall is declared (50 ms).
 const FALL_CONFIRM_TICKS: u32 = 5;
@@ -63,6 +64,8 @@ enum Running {
         /// Cycles walked before the gait started again (a resume after a stale
         /// state), so the reported count goes on.
         cycles_before: u64,
+        /// Whether the line steers it (`line-follow`), not the request.
+        follow: bool,
     },
     Sway(Exercise),
     Wiggle(Exercise),
@@ -75,6 +78,11 @@ impl Running {
     fn behaviour(&self) -> Behaviour {
         match self {
             Running::Stand => Behaviour::Stand,
+            Running::Walk {
+                request,
+                follow: true,
+                ..
+            } => Behaviour::LineFollow(*request),
             Running::Walk { request, .. } => Behaviour::Walk(*request),
             Running::Sway(e) => Behaviour::Sway(*e),
             Running::Wiggle(e) => Behaviour::Wiggle(*e),
@@ -124,6 +132,8 @@ pub enum Event {
     RobotEstop,
     /// The battery is low: crouching (a walk finishes its cycle first).
     LowBattery,
+    /// A line-follow lost the line and its search did not find it: stopping.
+    LineLost,
 }
 
 impl Event {
@@ -182,6 +192,10 @@ pub struct Controller {
     crouch_after_cycle: Option<u64>,
     /// Body-frame feet of the standing posture (the crawl's home stance).
     stand: [Vector3; 4],
+    /// Whether a line can be followed (a calibrated camera casts it on the ground).
+    guided: bool,
+    /// What the line's steering decided by itself, for the next tick's report.
+    line_event: Option<Event>,
 }
 
 fn smooth(s: Real) -> Real {
@@ -262,6 +276,77 @@ impl Controller {
             faults: Faults::NONE,
             estop: false,
             crouch_after_cycle: None,
+            guided: false,
+            line_event: None,
+        }
+    }
+
+    /// Whether a line can be followed: the camera's line is cast on the ground
+    /// (without it a `line-follow` is refused, not now).
+    pub fn set_guided(&mut self, guided: bool) {
+        self.guided = guided;
+    }
+
+    /// While a line-follow walks: the tightest curvature its gait turns, 1/m, at
+    /// the speed asked.
+    pub fn following(&self) -> Option<f64> {
+        match &self.active {
+            Some(Active {
+                running:
+                    Running::Walk {
+                        gait,
+                        request,
+                        follow: true,
+                        ..
+                    },
+                ..
+            }) if !self.holding => {
+                let params = gait.next_params();
+                let step = f64::from(request.speed) * params.period;
+                (step > 0.0).then(|| params.max_turn / step)
+            }
+            _ => None,
+        }
+    }
+
+    /// Steers the line-follow that walks at `now` by the line ([`Follower`]): the
+    /// curvature becomes the walk's steering (in force from the next cycle, as
+    /// any), a search slows it, a lost line stops the robot.
+    ///
+    /// [`Follower`]: crate::vision::follow::Follower
+    pub fn steer(&mut self, now: Instant, steer: Steer) {
+        let Some(Active {
+            running:
+                Running::Walk {
+                    gait,
+                    request,
+                    follow: true,
+                    ..
+                },
+            ..
+        }) = &mut self.active
+        else {
+            return;
+        };
+        let params = gait.next_params();
+        let full = f64::from(request.speed) * params.period;
+        let (curvature, step) = match steer {
+            Steer::Follow { curvature } => (curvature, full),
+            Steer::Search { curvature, speed } => (curvature, full * speed),
+            Steer::Lost => {
+                self.line_event = self.switch(Behaviour::Stop, now, Event::LineLost);
+                return;
+            }
+        };
+        if params.max_turn > 0.0 {
+            request.steering = (curvature * step / params.max_turn).clamp(-1.0, 1.0) as f32;
+        }
+        if (params.step_length - step).abs() > 1e-9 {
+            // Within range: a shorter step of a valid walk; a refusal keeps the last.
+            let _ = gait.set_params(untether_core::gait::GaitParams {
+                step_length: step,
+                ..params
+            });
         }
     }
 
@@ -364,8 +449,9 @@ impl Controller {
             .is_some_and(|at| (now - at).secs() >= STATE_HOLD.secs());
         self.estopped()
             || (!stopping && (self.fall.fallen() || stale))
-            || (matches!(behaviour, Behaviour::Walk(_))
+            || (matches!(behaviour, Behaviour::Walk(_) | Behaviour::LineFollow(_))
                 && self.faults.contains(Faults::LOW_BATTERY))
+            || (matches!(behaviour, Behaviour::LineFollow(_)) && !self.guided)
     }
 
     /// Checks and starts a behaviour at `now`; requested before the first robot
@@ -420,7 +506,8 @@ impl Controller {
                 }
                 Running::Wiggle(e)
             }
-            Behaviour::Walk(w) => {
+            Behaviour::Walk(w) | Behaviour::LineFollow(w) => {
+                let follows = matches!(behaviour, Behaviour::LineFollow(_));
                 let (kind, section) = match w.gait {
                     WireGait::Crawl => (GaitKind::Crawl, &self.config.crawl),
                     WireGait::Trot => (GaitKind::Trot, &self.config.trot),
@@ -433,7 +520,14 @@ impl Controller {
                 // Already walking this gait: new speed and steering from the next cycle.
                 if !self.holding
                     && let Some(Active {
-                        running: Running::Walk { gait, request, .. },
+                        running:
+                            Running::Walk {
+                                gait,
+                                request,
+                                follow,
+                                ..
+                            },
+                        kind: running_kind,
                         ..
                     }) = &mut self.active
                     && gait.kind() == kind
@@ -441,6 +535,8 @@ impl Controller {
                     return match gait.set_params(params) {
                         Ok(()) => {
                             *request = w;
+                            *follow = follows;
+                            *running_kind = behaviour.kind();
                             Ok(None)
                         }
                         Err(_) => Err(Refusal::OutOfRange),
@@ -452,6 +548,7 @@ impl Controller {
                         request: w,
                         heading: None,
                         cycles_before: 0,
+                        follow: follows,
                     },
                     Err(_) => return Err(Refusal::OutOfRange),
                 }
@@ -535,7 +632,7 @@ impl Controller {
     fn gains(&self, kind: BehaviourKind) -> PdGains {
         let g = &self.config.gains;
         match kind {
-            BehaviourKind::Walk => g.walk.wire(),
+            BehaviourKind::Walk | BehaviourKind::LineFollow => g.walk.wire(),
             BehaviourKind::Crouch | BehaviourKind::Stop => g.crouch.wire(),
             _ => g.stand.wire(),
         }
@@ -614,7 +711,8 @@ impl Controller {
         let mut event = match fresh {
             Some(state) => self.take_state(now, state),
             None => None,
-        };
+        }
+        .or(self.line_event.take());
         self.measured?;
         if self.estopped() {
             self.idle();

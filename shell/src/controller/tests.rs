@@ -369,3 +369,66 @@ fn an_operator_estop_ends_commanding_until_a_release() {
     let r = c.tick(at(1600), Some(&s)).unwrap();
     assert!(joint_distance(&targets(&r), &measured(&s)) < 1e-6);
 }
+
+fn line_follow(speed: f32) -> Behaviour {
+    Behaviour::LineFollow(Walk {
+        gait: WireGait::Crawl,
+        speed,
+        steering: 0.0,
+    })
+}
+
+/// A line-follow needs a camera that casts the line on the ground; with one, the
+/// line's curvature becomes the walk's steering, a search slows the walk, and a
+/// lost line stops the robot and says so.
+#[test]
+fn a_line_follow_steers_by_the_line_slows_to_search_and_stops_when_lost() {
+    let mut c = Controller::new(Config::default());
+    let s = state();
+    c.tick(at(0), Some(&s));
+    assert_eq!(
+        c.request(&line_follow(0.033), at(10)),
+        Outcome::Refused(Refusal::NotNow)
+    );
+    c.set_guided(true);
+    assert_eq!(c.request(&line_follow(0.033), at(10)), Outcome::Accepted);
+    assert_eq!(c.behaviour(), BehaviourKind::LineFollow);
+    let tightest = c.following().expect("following");
+    // LittleDog's crawl turns 0.25 rad a cycle of 8 cm steps at most.
+    assert!((tightest - 0.25 / (0.033 * 2.4)).abs() < 1e-3, "{tightest}");
+    run(&mut c, &s, 20, 2000);
+    let walking = |c: &Controller| match &c.active {
+        Some(Active {
+            running: Running::Walk { gait, request, .. },
+            ..
+        }) => (gait.next_params(), *request),
+        _ => panic!("walking"),
+    };
+    c.steer(at(2020), Steer::Follow { curvature: 1.0 });
+    let (params, request) = walking(&c);
+    let expected = 1.0 * 0.033 * 2.4 / 0.25;
+    assert!(
+        (f64::from(request.steering) - expected).abs() < 1e-3,
+        "{request:?}"
+    );
+    assert!((params.step_length - 0.033 * 2.4).abs() < 1e-6);
+    c.steer(
+        at(2030),
+        Steer::Search {
+            curvature: tightest,
+            speed: 0.5,
+        },
+    );
+    let (params, request) = walking(&c);
+    assert!(
+        (params.step_length - 0.5 * 0.033 * 2.4).abs() < 1e-6,
+        "{params:?}"
+    );
+    assert!(f64::from(request.steering) > 0.49, "{request:?}");
+    c.steer(at(2040), Steer::Lost);
+    let report = c.tick(at(2040), Some(&s)).expect("a report");
+    assert_eq!(report.event, Some(Event::LineLost));
+    assert!(report.event.unwrap().stops());
+    assert_eq!(c.behaviour(), BehaviourKind::Stop);
+    assert_eq!(c.following(), None);
+}

@@ -16,8 +16,8 @@ pub mod schedule;
 pub mod stats;
 
 use std::net::SocketAddr;
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use untether_core::kinematics::LITTLEDOG;
@@ -39,6 +39,7 @@ use crate::operator::{OperatorServer, Request};
 use crate::plan::{Next, PlanStep, Sequence};
 use crate::record::{Entry, Exchange, LogClock, Recorder};
 use crate::tick::{Read, ReadState, Tick, TickRecord};
+use crate::vision::follow::{FollowParams, LinePath};
 
 /// The control period.
 pub const PERIOD: Duration = Duration::from_millis(10);
@@ -135,9 +136,21 @@ pub fn run(
     // The camera stamps a frame without a clock mark by the onboard clock: the wall's
     // since the start, or paced by the robot, the newest state's robot time.
     let newest_robot_us = Arc::new(AtomicU64::new(0));
+    // Paced by the robot, how far the camera thread has seen the frames.
+    let mut seen_through = None;
     let camera = match camera {
         Some(mut camera) => {
             camera.wait_when_busy = pace != Pace::Wall;
+            // A calibrated camera casts the line it sees onto the ground, for a
+            // line-follow to steer by.
+            if camera.lens.is_some() && camera.mount.is_some() {
+                let path = Arc::new(Mutex::new(LinePath::new()));
+                camera.line = Some(Arc::clone(&path));
+                tick.guide(path, FollowParams::default());
+                if pace != Pace::Wall {
+                    seen_through = Some(Arc::clone(&camera.seen_through));
+                }
+            }
             let onboard_us: Arc<dyn Fn() -> u64 + Send + Sync> = match pace {
                 Pace::Wall => {
                     let clock = schedule.clock();
@@ -225,7 +238,18 @@ pub fn run(
         }
 
         marks.control = wake.woke.elapsed();
-        if let Some(control) = tick.run(&mut record, &states) {
+        let planned = tick.controller_state().planned_stance(record.time);
+        tick.estimate(&mut record, &states, planned);
+        if let (Some(seen), Some(state)) = (&seen_through, states.last())
+            && !saw_in_time(seen, state.state.robot_time)
+        {
+            tracing::warn!(
+                "the camera thread did not see the frames up to the state in {VISION_WAIT:?}: \
+                 the run goes on without waiting for it (and no longer repeats)"
+            );
+            seen_through = None;
+        }
+        if let Some(control) = tick.control(&mut record, planned) {
             if let Some(command) = control.report.command {
                 link.send(&Message::Command(command))?;
                 if let Some(c) = &mut record.control {
@@ -277,12 +301,34 @@ fn report_event(event: Event, behaviour: BehaviourKind) {
         Event::RobotCrouched => "the robot went to its own crouch (watchdog): stopping",
         Event::RobotEstop => "the robot's emergency stop is latched: commanding ends",
         Event::LowBattery => "low battery: crouching (a walk finishes its cycle first)",
+        Event::LineLost => "the line is lost and the search did not find it: stopping",
     };
     if event.stops() {
         tracing::warn!(?behaviour, "{why}");
     } else {
         tracing::info!(?behaviour, "{why}");
     }
+}
+
+/// Longest a robot-paced tick waits for the camera thread to see its frames.
+const VISION_WAIT: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// Paced by the robot: waits until the camera thread has seen (paired, and looked
+/// at for the line) every frame up to the state at `robot_us`, by the source's sync
+/// marks, so the line a tick steers by is the same every run; false if it did not
+/// within [`VISION_WAIT`]. A source that gives no sync marks is not waited for.
+fn saw_in_time(seen: &AtomicU64, robot_us: u64) -> bool {
+    if seen.load(Ordering::Acquire) == 0 {
+        return true;
+    }
+    let until = std::time::Instant::now() + VISION_WAIT;
+    while seen.load(Ordering::Acquire) < robot_us {
+        if std::time::Instant::now() >= until {
+            return false;
+        }
+        std::thread::sleep(std::time::Duration::from_micros(50));
+    }
+    true
 }
 
 /// Hands the tick's record to the recorder, if the run is recorded.

@@ -8,8 +8,11 @@
 //!   and the levels of a pyramid;
 //! - [`line`](mod@line): the thesis's line detector (bright against the preceding frames'
 //!   statistics, in a band across the middle);
-//! - [`lk`]: a pyramidal Lucas-Kanade tracker for a few points, OpenCV's arithmetic.
+//! - [`lk`]: a pyramidal Lucas-Kanade tracker for a few points, OpenCV's arithmetic;
+//! - [`follow`]: the line cast onto the ground as a path, and the pure pursuit
+//!   that walks it.
 
+pub mod follow;
 pub mod line;
 pub mod lk;
 pub mod pyramid;

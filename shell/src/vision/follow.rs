@@ -1,0 +1,382 @@
+//! Following a painted line (thesis 3.3, the Mobot race).
+//!
+//! The camera sees the line half a metre ahead of the body; steering by where it
+//! crosses the image would turn the robot half a metre early at every bend. So the
+//! line of each frame is cast onto the ground ([`on_ground`]: the camera's
+//! calibration and the body's pose at the frame's exposure), kept as a path in the
+//! world ([`LinePath`]), and the body steers along that path by pure pursuit
+//! ([`Follower`]): toward the first point of it a look-ahead distance away, on the
+//! arc that reaches it. A line out of sight is walked to its last point seen; then
+//! the walk slows and turns toward the side the line went, searching; then it stops
+//! and says so.
+
+use std::collections::VecDeque;
+use std::ops::Range;
+
+use nalgebra as na;
+use untether_core::camera::Lens;
+use untether_core::time::Instant;
+use untether_core::{Isometry3, Real};
+
+use super::line::Line;
+
+/// A point on the ground, world x and y, m.
+pub type Ground = na::Vector2<f64>;
+
+/// Where the line crosses the band's top and bottom rows, cast through the camera
+/// at `camera` (the optical frame in the world) onto the plane `z = ground_z`:
+/// `[near, far]`, or `None` if either ray misses the ground (the camera looking up).
+pub fn on_ground(
+    line: &Line,
+    band: Range<usize>,
+    width: usize,
+    lens: &Lens,
+    camera: &Isometry3,
+    ground_z: f64,
+) -> Option<[Ground; 2]> {
+    if band.is_empty() {
+        return None;
+    }
+    let middle = band.start as f64 + (band.len() - 1) as f64 / 2.0;
+    let centre = (width.max(1) - 1) as f64 / 2.0;
+    let cast = |row: usize| {
+        let u = centre + line.offset_px + line.slant * (row as f64 - middle);
+        let ray = camera.rotation * lens.ray(u, row as Real);
+        let origin = camera.translation.vector;
+        if ray.z >= -1e-6 {
+            return None;
+        }
+        let s = (ground_z - origin.z) / ray.z;
+        Some(Ground::new(origin.x + s * ray.x, origin.y + s * ray.y))
+    };
+    Some([cast(band.end - 1)?, cast(band.start)?])
+}
+
+/// Points the path keeps: at the spacing below, 10 m of line.
+const PATH_POINTS: usize = 1000;
+
+/// The line seen so far, as points on the ground in the order the camera came to
+/// them, and when it was last seen.
+#[derive(Clone, Debug, Default)]
+pub struct LinePath {
+    points: VecDeque<Ground>,
+    seen: Option<Instant>,
+    /// Sightings refused for landing far from the path's end (another line, a
+    /// misreading).
+    refused: u64,
+}
+
+impl LinePath {
+    /// The path points are kept apart by, m.
+    pub const SPACING: f64 = 0.01;
+    /// The furthest a sighting's near end may lie from the path's end, m: as far as
+    /// the band reaches along the ground, and the line's own width.
+    pub const JUMP: f64 = 0.3;
+
+    /// A path with no point.
+    pub fn new() -> Self {
+        LinePath::default()
+    }
+
+    /// The line a frame exposed at `at` showed, `[near, far]` on the ground: the
+    /// part beyond the path's end extends it (the first sighting starts it);
+    /// one whose near end lies more than [`LinePath::JUMP`] from the end is
+    /// refused.
+    pub fn extend(&mut self, at: Instant, [near, far]: [Ground; 2]) {
+        if let Some(end) = self.points.back()
+            && (near - end).norm() > Self::JUMP
+            && (far - end).norm() > Self::JUMP
+        {
+            self.refused += 1;
+            return;
+        }
+        self.seen = Some(self.seen.map_or(at, |s| s.max(at)));
+        let length = (far - near).norm();
+        let steps = (length / Self::SPACING).ceil().max(1.0) as usize;
+        for k in 0..=steps {
+            let p = near + (far - near) * (k as f64 / steps as f64);
+            // Beyond the end: farther from it than the spacing, and ahead of it
+            // along the sighting's direction.
+            let beyond = self.points.back().is_none_or(|end| {
+                (p - end).norm() >= Self::SPACING - 1e-9 && (p - end).dot(&(far - near)) > 0.0
+            });
+            if beyond {
+                if self.points.len() == PATH_POINTS {
+                    self.points.pop_front();
+                }
+                self.points.push_back(p);
+            }
+        }
+    }
+
+    /// The exposure of the newest sighting taken.
+    pub fn seen(&self) -> Option<Instant> {
+        self.seen
+    }
+
+    /// Sightings refused.
+    pub fn refused(&self) -> u64 {
+        self.refused
+    }
+
+    /// The points not yet passed.
+    pub fn points(&self) -> impl ExactSizeIterator<Item = &Ground> {
+        self.points.iter()
+    }
+
+    /// Forgets the points the body at `body` has passed: those behind it or within
+    /// `reach` of it, from the oldest on; the first left is the one to steer for.
+    pub fn pass(&mut self, body: &Isometry3, reach: f64) -> Option<Ground> {
+        while let Some(p) = self.points.front() {
+            let local = in_body(body, p);
+            if local.x > 0.0 && local.norm() >= reach {
+                return Some(*p);
+            }
+            self.points.pop_front();
+        }
+        None
+    }
+}
+
+/// A ground point in the body's horizontal frame (x ahead, y left), m.
+fn in_body(body: &Isometry3, p: &Ground) -> Ground {
+    let t = body.translation.vector;
+    let yaw = untether_core::odometry::heading(&body.rotation);
+    let d = Ground::new(p.x - t.x, p.y - t.y);
+    let (s, c) = yaw.sin_cos();
+    Ground::new(c * d.x + s * d.y, -s * d.x + c * d.y)
+}
+
+/// How the follower steers and when it gives up.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FollowParams {
+    /// The pure pursuit's look-ahead, m.
+    pub reach: f64,
+    /// The walk's speed while it searches, a fraction of the asked one.
+    pub search_speed: f64,
+    /// How long it searches once the path has run out, s.
+    pub search_s: f64,
+}
+
+impl Default for FollowParams {
+    fn default() -> Self {
+        FollowParams {
+            reach: 0.15,
+            search_speed: 0.5,
+            search_s: 6.0,
+        }
+    }
+}
+
+/// What the follower asks of the walk.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Steer {
+    /// Walk on with this curvature (1/m, positive to the left).
+    Follow {
+        /// Curvature, 1/m.
+        curvature: f64,
+    },
+    /// The path has run out: walk slower, turning this way, looking for it.
+    Search {
+        /// Curvature, 1/m.
+        curvature: f64,
+        /// The speed, a fraction of the asked one.
+        speed: f64,
+    },
+    /// Searched in vain: stop.
+    Lost,
+}
+
+/// Pure pursuit along a [`LinePath`], and the search when it runs out.
+#[derive(Clone, Debug)]
+pub struct Follower {
+    params: FollowParams,
+    /// When the path ran out, while it stays out.
+    out_since: Option<Instant>,
+    /// The curvature last followed, whose side a search turns to.
+    last: f64,
+}
+
+impl Follower {
+    /// A follower that has not steered yet.
+    pub fn new(params: FollowParams) -> Self {
+        Follower {
+            params,
+            out_since: None,
+            last: 0.0,
+        }
+    }
+
+    /// Its settings.
+    pub fn params(&self) -> &FollowParams {
+        &self.params
+    }
+
+    /// The steering at `now` for the body at `body` (the estimate, in the world the
+    /// path was cast in); `tightest` is the curvature the gait can turn at most.
+    pub fn steer(
+        &mut self,
+        now: Instant,
+        body: &Isometry3,
+        path: &mut LinePath,
+        tightest: f64,
+    ) -> Steer {
+        if let Some(target) = path.pass(body, self.params.reach) {
+            self.out_since = None;
+            let local = in_body(body, &target);
+            // The arc through the body, tangent to its heading, that reaches the
+            // target.
+            let curvature = (2.0 * local.y / local.norm_squared()).clamp(-tightest, tightest);
+            self.last = curvature;
+            return Steer::Follow { curvature };
+        }
+        let since = *self.out_since.get_or_insert(now);
+        if (now - since).secs() >= self.params.search_s {
+            return Steer::Lost;
+        }
+        // The way the line last bent, tightest: a line that leaves the view at a
+        // corner goes on to that side. Straight on, a search turns left.
+        let side = if self.last < 0.0 { -1.0 } else { 1.0 };
+        Steer::Search {
+            curvature: side * tightest,
+            speed: self.params.search_speed,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use untether_core::camera::Mount;
+
+    fn at(s: f64) -> Instant {
+        Instant::from_micros((s * 1e6) as u64)
+    }
+
+    fn body(x: f64, y: f64, yaw: f64) -> Isometry3 {
+        Isometry3::new(
+            untether_core::Vector3::new(x as Real, y as Real, 0.2),
+            untether_core::Vector3::new(0.0, 0.0, yaw as Real),
+        )
+    }
+
+    fn lens() -> Lens {
+        Lens {
+            width: 640,
+            height: 480,
+            fx: 500.0,
+            fy: 500.0,
+            cx: 319.5,
+            cy: 239.5,
+            distortion: [0.0; 5],
+        }
+    }
+
+    /// A camera 0.3 m up looking ahead and 30° down: a line down the image's
+    /// centre lies on the ground straight ahead, and the band's bottom row is the
+    /// nearer; a line right of the centre is right of the body.
+    #[test]
+    fn a_line_is_cast_onto_the_ground_ahead() {
+        let mount = Mount {
+            position_m: [0.0, 0.0, 0.1],
+            rpy_rad: [0.0, 30f64.to_radians() as Real, 0.0],
+        };
+        let camera = body(0.0, 0.0, 0.0) * mount.optical_in_body();
+        let straight = Line {
+            offset_px: 0.0,
+            slant: 0.0,
+            rows: 96,
+        };
+        let [near, far] = on_ground(&straight, 192..288, 640, &lens(), &camera, 0.0).unwrap();
+        assert!(near.x > 0.2 && far.x > near.x, "{near} {far}");
+        assert!(near.y.abs() < 1e-9 && far.y.abs() < 1e-9);
+        // The middle row's ray is the optical axis: 0.3 m up, 30° down.
+        let expected = 0.3 / 30f64.to_radians().tan();
+        assert!(near.x < expected && far.x > expected);
+        let right = Line {
+            offset_px: 80.0,
+            ..straight
+        };
+        let [near, far] = on_ground(&right, 192..288, 640, &lens(), &camera, 0.0).unwrap();
+        assert!(near.y < 0.0 && far.y < near.y, "{near} {far}");
+        // Looking up, nothing lands.
+        let up = Mount {
+            rpy_rad: [0.0, -30f64.to_radians() as Real, 0.0],
+            ..mount
+        };
+        let camera = body(0.0, 0.0, 0.0) * up.optical_in_body();
+        assert_eq!(
+            on_ground(&straight, 0..96, 640, &lens(), &camera, 0.0),
+            None
+        );
+    }
+
+    /// Overlapping sightings extend the path beyond its end only, evenly spaced;
+    /// one far from the end is refused; passed points are forgotten.
+    #[test]
+    fn the_path_grows_at_its_end_and_is_passed() {
+        let mut path = LinePath::new();
+        let p = |x: f64, y: f64| Ground::new(x, y);
+        path.extend(at(0.0), [p(0.4, 0.0), p(0.7, 0.0)]);
+        assert_eq!(path.points().len(), 31);
+        path.extend(at(0.1), [p(0.45, 0.001), p(0.75, 0.001)]);
+        assert_eq!(path.points().len(), 36);
+        let xs: Vec<f64> = path.points().map(|q| q.x).collect();
+        assert!(xs.windows(2).all(|w| w[1] > w[0]), "{xs:?}");
+        path.extend(at(0.2), [p(3.0, 2.0), p(3.3, 2.0)]);
+        assert_eq!((path.points().len(), path.refused()), (36, 1));
+        assert_eq!(path.seen(), Some(at(0.1)));
+        let next = path.pass(&body(0.5, 0.0, 0.0), 0.15).unwrap();
+        assert!((next.x - 0.65).abs() < 0.011, "{next}");
+        assert!(path.points().all(|q| q.x >= 0.64));
+        assert_eq!(path.pass(&body(1.0, 0.0, 0.0), 0.15), None);
+        assert_eq!(path.points().len(), 0);
+    }
+
+    /// On a line to the left the follower turns left, on one straight ahead it
+    /// goes straight; with the path run out it searches toward the line's last
+    /// bend, then stops.
+    #[test]
+    fn the_follower_pursues_then_searches_then_gives_up() {
+        let mut follower = Follower::new(FollowParams::default());
+        let mut path = LinePath::new();
+        let p = |x: f64, y: f64| Ground::new(x, y);
+        path.extend(at(0.0), [p(0.1, 0.0), p(0.5, 0.0)]);
+        match follower.steer(at(0.0), &body(0.0, 0.0, 0.0), &mut path, 3.0) {
+            Steer::Follow { curvature } => assert!(curvature.abs() < 1e-9),
+            other => panic!("{other:?}"),
+        }
+        // The body 5 cm right of the line: back toward it, to the left.
+        match follower.steer(at(0.1), &body(0.0, -0.05, 0.0), &mut path, 3.0) {
+            Steer::Follow { curvature } => assert!(curvature > 1.0, "{curvature}"),
+            other => panic!("{other:?}"),
+        }
+        // Past the end: a search to the left, the way it last turned, at the
+        // tightest curvature; after the search time, lost.
+        let beyond = body(0.6, 0.0, 0.0);
+        assert_eq!(
+            follower.steer(at(1.0), &beyond, &mut path, 3.0),
+            Steer::Search {
+                curvature: 3.0,
+                speed: 0.5
+            }
+        );
+        assert_eq!(
+            follower.steer(at(6.9), &beyond, &mut path, 3.0),
+            Steer::Search {
+                curvature: 3.0,
+                speed: 0.5
+            }
+        );
+        assert_eq!(
+            follower.steer(at(7.0), &beyond, &mut path, 3.0),
+            Steer::Lost
+        );
+        // Seen again, followed again.
+        path.extend(at(7.1), [p(0.7, 0.0), p(1.0, 0.0)]);
+        assert!(matches!(
+            follower.steer(at(7.1), &beyond, &mut path, 3.0),
+            Steer::Follow { .. }
+        ));
+    }
+}
