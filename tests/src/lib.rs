@@ -309,6 +309,56 @@ impl Drop for Process {
 }
 
 impl Process {
+    /// Starts `untether-hil` on `scenario` on ports of the system's choosing (its
+    /// robot link, motion capture and camera), with `extra` arguments after.
+    pub fn hil(scenario: &str, extra: &[&str]) -> Process {
+        let mut args = vec![
+            "--scenario",
+            scenario,
+            "--robot-port",
+            "0",
+            "--mocap-port",
+            "0",
+            "--camera-port",
+            "0",
+        ];
+        args.extend_from_slice(extra);
+        Process::start("untether-hil", &args)
+    }
+
+    /// The arguments of `untether run` against this HIL: its robot link, motion
+    /// capture and camera, paced by `pace` (`robot` or `wall`), the operator on a
+    /// port of the system's choosing.
+    pub fn run_against(&self, pace: &str) -> Vec<String> {
+        let at = |what| self.address_of(what).to_string();
+        [
+            "run".to_string(),
+            "--robot".into(),
+            at(untether_core::banner::ROBOT_LINK),
+            "--mocap".into(),
+            at(untether_core::banner::MOCAP),
+            "--pace".into(),
+            pace.into(),
+            "--operator-port".into(),
+            "0".into(),
+            "--camera".into(),
+            format!("tcp:{}", at(untether_core::banner::CAMERA)),
+        ]
+        .into()
+    }
+
+    /// Stops the program as Ctrl-C would (SIGTERM), so that it closes its
+    /// recording, and waits for it to exit.
+    pub fn terminate(mut self) {
+        let signalled = std::process::Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status()
+            .expect("kill runs");
+        assert!(signalled.success(), "kill -TERM: {signalled}");
+        self.wait_for_exit(std::time::Duration::from_secs(20))
+            .expect("the program stops when asked");
+    }
+
     /// Starts the workspace binary `name` with `args` and reads its first line.
     pub fn start(name: &str, args: &[&str]) -> Process {
         let mut command = std::process::Command::new(binary(name));

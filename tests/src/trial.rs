@@ -68,17 +68,9 @@ impl Trial {
             .unwrap_or_else(std::sync::PoisonError::into_inner);
         let truth = temp(&format!("{name}.csv"));
         let hil_recording = temp(&format!("{name}.hil.mcap"));
-        let hil = Process::start(
-            "untether-hil",
+        let hil = Process::hil(
+            scenario_path,
             &[
-                "--scenario",
-                scenario_path,
-                "--robot-port",
-                "0",
-                "--mocap-port",
-                "0",
-                "--camera-port",
-                "0",
                 "--duration",
                 &seconds.to_string(),
                 "--truth",

@@ -17,20 +17,7 @@ fn data() -> PathBuf {
 /// capture stamps states and frames by the onboard clock as they arrive.
 #[test]
 fn the_latency_is_calibrated_on_a_live_robot() {
-    let hil = untether_tests::Process::start(
-        "untether-hil",
-        &[
-            "--scenario",
-            &scenario("latency.toml"),
-            "--robot-port",
-            "0",
-            "--mocap-port",
-            "0",
-            "--camera-port",
-            "0",
-            "--no-record",
-        ],
-    );
+    let hil = untether_tests::Process::hil(&scenario("latency.toml"), &["--no-record"]);
     let robot = hil
         .address_of(untether_core::banner::ROBOT_LINK)
         .to_string();

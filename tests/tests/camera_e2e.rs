@@ -28,20 +28,12 @@ fn lockstep(
     let text = std::fs::read_to_string(scenario("camera.toml")).unwrap();
     std::fs::write(&file, format!("{text}{camera}")).unwrap();
     let recording = temp(&format!("{name}.mcap"));
-    let mut hil = Process::start(
-        "untether-hil",
+    let mut hil = Process::hil(
+        file.to_str().unwrap(),
         &[
-            "--scenario",
-            file.to_str().unwrap(),
             "--lockstep",
             "--seed",
             &seed.to_string(),
-            "--robot-port",
-            "0",
-            "--mocap-port",
-            "0",
-            "--camera-port",
-            "0",
             "--duration",
             &seconds.to_string(),
             "--record",
@@ -168,48 +160,27 @@ fn camera_run(lockstep: bool) -> CameraRun {
     // write them.
     let files = default_camera(&format!("run-{tag}"), "record_hz = 2.0\n");
     let truth_file = temp(&format!("run-{tag}-camera-hil.mcap"));
-    let mut hil_args = vec!["--scenario".to_string(), scenario("compensation.toml")];
+    let mut extra = vec!["--record", truth_file.to_str().unwrap()];
     if lockstep {
-        hil_args.push("--lockstep".into());
+        extra.push("--lockstep");
     }
-    let mut rest = vec![
-        "--robot-port",
-        "0",
-        "--mocap-port",
-        "0",
-        "--camera-port",
-        "0",
-        "--record",
-        truth_file.to_str().unwrap(),
-    ];
-    let hil_args: Vec<&str> = hil_args.iter().map(String::as_str).collect();
-    rest.splice(0..0, hil_args);
-    let hil = Process::start("untether-hil", &rest);
+    let hil = Process::hil(&scenario("compensation.toml"), &extra);
     let camera = format!("tcp:{}", hil.address_of(untether_core::banner::CAMERA));
     let record = temp(&format!("run-{tag}-camera.mcap"));
-    let mut run = Process::start(
-        "untether",
-        &[
-            "run",
-            "--robot",
-            &hil.address_of(untether_core::banner::ROBOT_LINK)
-                .to_string(),
-            "--mocap",
-            &hil.address_of(untether_core::banner::MOCAP).to_string(),
-            "--pace",
-            if lockstep { "robot" } else { "wall" },
-            "--operator-port",
-            "0",
-            "--camera",
-            &camera,
+    let mut args = hil.run_against(if lockstep { "robot" } else { "wall" });
+    args.extend(
+        [
             "--config",
             files.config.to_str().unwrap(),
             "--record",
             record.to_str().unwrap(),
             "--behaviour",
             "stand,for=4",
-        ],
+        ]
+        .map(String::from),
     );
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let mut run = Process::start("untether", &args);
     assert!(
         run.first_line.contains(&format!("camera {camera},")),
         "{}",
@@ -223,14 +194,7 @@ fn camera_run(lockstep: bool) -> CameraRun {
         .line_starting("untether: camera: ")
         .expect("the camera's summary");
     // The HIL's recording closes when it is stopped as Ctrl-C would.
-    let stopped = std::process::Command::new("kill")
-        .args(["-TERM", &hil.child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(stopped.success());
-    let mut hil = hil;
-    hil.wait_for_exit(Duration::from_secs(20))
-        .expect("the HIL stops");
+    hil.terminate();
 
     let run = CameraRun {
         recorded: Recording::read(&record),

@@ -21,20 +21,12 @@ fn status(to: std::net::SocketAddr, id: u32) -> Status {
 fn forty_steps_unrecorded_end_with_a_status_pose_on_the_truth() {
     let truth = temp("estimate.csv");
     let scenario = scenario("flat.toml");
-    let mut hil = Process::start(
-        "untether-hil",
+    let mut hil = Process::hil(
+        &scenario,
         &[
-            "--scenario",
-            &scenario,
             "--lockstep",
             "--seed",
             "2",
-            "--robot-port",
-            "0",
-            "--mocap-port",
-            "0",
-            "--camera-port",
-            "0",
             "--no-record",
             "--truth",
             truth.to_str().unwrap(),

@@ -37,37 +37,12 @@ fn a_line_follow_walks_the_line_to_its_end_then_stops_and_says_so() {
     let truth_file = temp("line-follow-hil.mcap");
     let record = temp("line-follow.mcap");
     let log = temp("line-follow.log");
-    let hil = Process::start(
-        "untether-hil",
-        &[
-            "--scenario",
-            scenario.to_str().unwrap(),
-            "--lockstep",
-            "--robot-port",
-            "0",
-            "--mocap-port",
-            "0",
-            "--camera-port",
-            "0",
-            "--record",
-            truth_file.to_str().unwrap(),
-        ],
+    let hil = Process::hil(
+        scenario.to_str().unwrap(),
+        &["--lockstep", "--record", truth_file.to_str().unwrap()],
     );
-    let camera = format!("tcp:{}", hil.address_of(untether_core::banner::CAMERA));
     let mut command = std::process::Command::new(untether_tests::binary("untether"));
-    command.args([
-        "run",
-        "--robot",
-        &hil.address_of(untether_core::banner::ROBOT_LINK)
-            .to_string(),
-        "--mocap",
-        &hil.address_of(untether_core::banner::MOCAP).to_string(),
-        "--pace",
-        "robot",
-        "--operator-port",
-        "0",
-        "--camera",
-        &camera,
+    command.args(hil.run_against("robot")).args([
         "--config",
         files.config.to_str().unwrap(),
         "--record",
@@ -85,14 +60,8 @@ fn a_line_follow_walks_the_line_to_its_end_then_stops_and_says_so() {
         .expect("the run ends");
     let said = std::fs::read_to_string(&log).unwrap();
     assert!(status.success(), "{said}");
-    let stopped = std::process::Command::new("kill")
-        .args(["-TERM", &hil.child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(stopped.success());
-    let mut hil = hil;
-    hil.wait_for_exit(Duration::from_secs(20))
-        .expect("the HIL stops");
+    // The HIL's recording closes when it is stopped as Ctrl-C would.
+    hil.terminate();
     let truth = Recording::read(&truth_file);
     let recorded = Recording::read(&record);
     for file in [&scenario, &truth_file, &record, &log] {

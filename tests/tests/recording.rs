@@ -140,20 +140,9 @@ fn the_schemas_refuse_what_their_types_do_not_allow() {
 /// Starts `untether-hil` on a shipped scenario on free ports, recording to `path`.
 fn recording_hil(scenario: &str, path: &std::path::Path, more: &[&str]) -> untether_tests::Process {
     let scenario = untether_tests::trial::scenario(scenario);
-    let mut args = vec![
-        "--scenario",
-        &scenario,
-        "--robot-port",
-        "0",
-        "--mocap-port",
-        "0",
-        "--camera-port",
-        "0",
-        "--record",
-        path.to_str().unwrap(),
-    ];
+    let mut args = vec!["--record", path.to_str().unwrap()];
     args.extend_from_slice(more);
-    untether_tests::Process::start("untether-hil", &args)
+    untether_tests::Process::hil(&scenario, &args)
 }
 
 /// A HIL run's recording: every channel holds messages that fit its schema, one

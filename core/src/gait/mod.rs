@@ -3,11 +3,9 @@
 //! A gait is a pure function of time once started: [`Gait::sample`] gives, for any
 //! instant, every foot's target in the body frame, which feet are in stance, and the
 //! phase. Joint targets follow by the core's inverse kinematics
-//! ([`Gait::joint_targets`]). New parameters take effect at the next cycle boundary;
-//! a foot planted then stays where it is and moves on under the new parameters (the
-//! difference is carried until it lifts, and its swing takes it out), and the body
-//! shift moves on from where the old cycle left it, so a change never makes a foot
-//! or the body jump.
+//! ([`Gait::joint_targets`]). New parameters take effect at the next cycle boundary:
+//! a foot planted then is carried from where it was until its swing, and the body
+//! shift goes on from where it was, so a change never makes a foot or the body jump.
 //!
 //! **Stance.** Each foot is planted for part of the cycle. While planted it moves
 //! in the body frame as the ground does under a body that advances `step_length` and
@@ -239,13 +237,13 @@ pub struct Gait {
     home_angles: [Option<[Real; 3]>; 4],
     cycle_start: Instant,
     cycle: u64,
-    /// After a change of parameters, in the first cycle under the new ones: that
-    /// cycle, the parameters before it, and how far each foot planted at the
-    /// change is from where the new parameters put it (until it lifts).
+    /// The last change of parameters (it matters in the first cycle after it).
     switch: Option<Switch>,
 }
 
-/// A change of parameters at a cycle boundary: see [`Gait::switch`].
+/// A change of parameters at a cycle boundary: the first cycle under the new ones,
+/// the ones before, and how far each foot planted at the change is from where the
+/// new ones put it (carried until it lifts).
 #[derive(Clone, Copy, Debug)]
 struct Switch {
     cycle: u64,
@@ -441,6 +439,14 @@ impl Gait {
         }
     }
 
+    /// The gait with no foot carried: as a cycle ends, or as the next begins.
+    fn uncarried(&self) -> Gait {
+        Gait {
+            switch: None,
+            ..*self
+        }
+    }
+
     /// The gait as it was before the change of parameters this cycle began with.
     fn before_switch(&self) -> Option<Gait> {
         self.switch
@@ -470,11 +476,7 @@ impl Gait {
         let k = (q as usize).min(3);
         let late = k == 3 && phase >= 0.5;
         let to = if late {
-            Gait {
-                switch: None,
-                ..*self
-            }
-            .shift_target(0)
+            self.uncarried().shift_target(0)
         } else {
             self.shift_target((k + 1) % 4)
         };
@@ -542,25 +544,19 @@ impl Gait {
         let at = self.cycle_at(now);
         let switched = at.params != self.params;
         // The old cycle as it ended: every foot has swung in it, none is carried.
-        let before = Gait {
-            switch: None,
-            ..*self
-        };
+        let before = self.uncarried();
         self.cycle_start = at.start;
         self.cycle += at.ended;
         self.params = at.params;
         self.pending = at.pending;
         if switched {
             self.home_angles = self.solve_homes();
-            // Each foot planted at the boundary stays where the old cycle left it.
-            let mut carry = [Vector3::zeros(); 4];
             self.switch = None;
-            for leg in Leg::ALL {
-                let (was, planted) = before.nominal(leg, 0.0);
-                if planted {
-                    carry[leg.index()] = was - self.nominal(leg, 0.0).0;
-                }
-            }
+            // Each foot planted at the boundary stays where the old cycle left it.
+            let carry = Leg::ALL.map(|leg| match before.nominal(leg, 0.0) {
+                (was, true) => was - self.nominal(leg, 0.0).0,
+                _ => Vector3::zeros(),
+            });
             self.switch = Some(Switch {
                 cycle: self.cycle,
                 before: before.params,

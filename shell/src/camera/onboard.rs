@@ -24,7 +24,6 @@ use super::{
 };
 use crate::estimate::PoseHistory;
 use crate::record::{CameraEntry, Entry, Sink};
-use crate::vision::Grey;
 use crate::vision::follow::{LinePath, on_ground};
 use crate::vision::line::{LineDetector, LineParams};
 use untether_core::Isometry3;
@@ -69,15 +68,13 @@ struct LineSight {
 
 impl LineSight {
     fn see(&mut self, paired: &PairedFrame) {
-        let Ok(grey) = Grey::of_frame(&paired.frame) else {
-            return;
-        };
-        let band = self.detector.band(grey.height);
-        if let Some(line) = self.detector.detect(&grey).line
+        let frame = &paired.frame;
+        if let Ok(sighting) = self.detector.detect_frame(frame)
+            && let Some(line) = sighting.line
             && let Some(segment) = on_ground(
                 &line,
-                band,
-                grey.width,
+                self.detector.band(frame.height as usize),
+                frame.width as usize,
                 &self.lens,
                 &(paired.body * self.optical),
                 0.0,

@@ -19,7 +19,10 @@
 //! nearest to where the line was last seen is followed (the nearest to the centre
 //! if none was).
 
-use super::Grey;
+use untether_core::camera::PixelFormat;
+
+use super::{Grey, ImageError};
+use crate::camera::Frame;
 
 /// The detector's settings.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -215,6 +218,26 @@ impl LineDetector {
         let centre = (self.params.band_centre * height as f64).round() as usize;
         let top = centre.saturating_sub(rows / 2).min(height - rows);
         top..top + rows
+    }
+
+    /// The line in a camera frame, only its band converted to grey (as the board
+    /// does: a third of the work of the whole frame's).
+    pub fn detect_frame(&mut self, frame: &Frame) -> Result<Sighting, ImageError> {
+        let (width, height) = (frame.width as usize, frame.height as usize);
+        let per_pixel = match frame.format {
+            PixelFormat::Rgb8 => 3,
+            PixelFormat::Grey8 => 1,
+        };
+        super::check(frame.pixels.len(), width, height, per_pixel)?;
+        let rows = self.band(height);
+        let bytes = &frame.pixels[rows.start * width * per_pixel..rows.end * width * per_pixel];
+        let band = match frame.format {
+            PixelFormat::Rgb8 => Grey::from_rgb(width, rows.len(), bytes)?,
+            PixelFormat::Grey8 => Grey::from_grey(width, rows.len(), bytes.to_vec())?,
+        };
+        Ok(self
+            .detect_band(&band.pixels, width, height, rows.start)
+            .expect("the band is cut from the frame"))
     }
 
     /// The line in `image`, reading only its band.
@@ -450,6 +473,36 @@ fn join(tracks: &mut Vec<Track>, crossing: Crossing, max_gap: usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A camera frame's band converted alone is seen as the whole grey image is;
+    /// a frame whose pixels do not fill it is an error, not a panic.
+    #[test]
+    fn a_frame_is_read_by_its_band_alone() {
+        let grey = frame(&[(-40.0, 0.3, 10.0)], 110.0, 1.0, 7);
+        let rgb: Vec<u8> = grey.pixels.iter().flat_map(|&v| [v, v, v]).collect();
+        let mut camera = Frame {
+            sequence: 1,
+            width: grey.width as u32,
+            height: grey.height as u32,
+            format: PixelFormat::Rgb8,
+            pixels: rgb,
+            arrival_us: 0,
+            device_stamp_us: None,
+            file: None,
+        };
+        let whole = LineDetector::new(LineParams::default()).detect(&grey);
+        let banded = LineDetector::new(LineParams::default())
+            .detect_frame(&camera)
+            .unwrap();
+        assert_eq!(banded, whole);
+        assert!(whole.line.is_some());
+        camera.pixels.truncate(100);
+        assert!(
+            LineDetector::new(LineParams::default())
+                .detect_frame(&camera)
+                .is_err()
+        );
+    }
 
     /// A frame of textured ground (`ground` ± noise) with white lines (centre
     /// column at the band's middle row, slant, width), lit by `light`.
