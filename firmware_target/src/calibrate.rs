@@ -311,7 +311,8 @@ fn calibrate_intrinsics(args: &IntrinsicsArgs) -> Result<ExitCode> {
 fn calibrate_extrinsics(args: &ExtrinsicsArgs) -> Result<ExitCode> {
     use untether_shell::calibrate::capture::Capture;
     use untether_shell::calibrate::extrinsics::{self, Collector, MIN_FRAMES};
-    use untether_shell::calibrate::intrinsics::{Board, read_lens};
+    use untether_shell::calibrate::intrinsics::Board;
+    use untether_shell::camera::read_lens;
     use untether_shell::plan::MAX_SECONDS;
     let board = Board::parse(&args.board, args.square)?;
     let lens = read_lens(&args.intrinsics)?;
@@ -404,9 +405,9 @@ fn calibrate_latency(args: &LatencyArgs) -> Result<ExitCode> {
 
 fn compensation(args: &CompensationArgs) -> Result<ExitCode> {
     use untether_shell::calibrate::compensation::{self, Setup};
-    use untether_shell::calibrate::extrinsics::read_mount;
-    use untether_shell::calibrate::intrinsics::{Board, read_lens};
-    use untether_shell::calibrate::latency;
+    use untether_shell::calibrate::intrinsics::Board;
+    use untether_shell::camera::read_lens;
+    use untether_shell::camera::{read_mount, read_stamp_lag};
     let board = Board::parse(&args.board, args.square)?;
     if !(1..=100).contains(&args.steps) {
         bail!("--steps {}: 1 to 100 crawl steps", args.steps);
@@ -429,7 +430,7 @@ fn compensation(args: &CompensationArgs) -> Result<ExitCode> {
         limit_s: 3.0 + 2.5 * f64::from(args.steps) + 2.0,
         lens: read_lens(&args.intrinsics)?,
         mount: read_mount(&args.extrinsics)?,
-        lag: latency::read_yaml(&args.latency)?,
+        lag: read_stamp_lag(&args.latency)?,
         board,
         ground_z: args.ground_z,
     })?;

@@ -253,49 +253,28 @@ pub fn open_camera(
 
 type Calibrations = (Option<Lens>, Option<Mount>, Option<StampLag>);
 
-/// The camera's calibration files, read with OpenCV's FileStorage.
-#[cfg(feature = "opencv")]
+/// The camera's calibration files (OpenCV FileStorage YAML), read in plain Rust:
+/// a build without OpenCV (the board's) reads them too.
 fn calibrations(config: &crate::config::Camera) -> Result<Calibrations, SessionError> {
-    use crate::calibrate::latency;
-    let fail = |e: crate::calibrate::intrinsics::CalibrationError| {
-        SessionError::Camera(format!("camera: {e}"))
-    };
+    let fail = |e: crate::camera::BadCalibration| SessionError::Camera(format!("camera: {e}"));
     Ok((
         config
             .intrinsics
             .as_deref()
-            .map(crate::calibrate::intrinsics::read_lens)
+            .map(crate::camera::read_lens)
             .transpose()
             .map_err(fail)?,
         config
             .extrinsics
             .as_deref()
-            .map(crate::calibrate::extrinsics::read_mount)
+            .map(crate::camera::read_mount)
             .transpose()
             .map_err(fail)?,
         config
             .latency
             .as_deref()
-            .map(latency::read_yaml)
+            .map(crate::camera::read_stamp_lag)
             .transpose()
             .map_err(fail)?,
     ))
-}
-
-/// Without OpenCV, no calibration file can be read: one that is named is refused.
-#[cfg(not(feature = "opencv"))]
-fn calibrations(config: &crate::config::Camera) -> Result<Calibrations, SessionError> {
-    for (key, file) in [
-        ("camera.intrinsics", &config.intrinsics),
-        ("camera.extrinsics", &config.extrinsics),
-        ("camera.latency", &config.latency),
-    ] {
-        if let Some(file) = file {
-            return Err(SessionError::Camera(format!(
-                "{key} {}: this build reads calibration files with OpenCV, which it has not (the `opencv` feature of a host build)",
-                file.display()
-            )));
-        }
-    }
-    Ok((None, None, None))
 }

@@ -90,18 +90,6 @@ pub const MIN_FRAMES: usize = 10;
 
 pub use crate::camera::Mount;
 
-/// Reads the mount an extrinsic calibration wrote (`untether calibrate extrinsics
-/// -o`): its `camera_in_body_position_m` and `camera_in_body_rpy_rad`.
-pub fn read_mount(path: &std::path::Path) -> Result<Mount, CalibrationError> {
-    let file = super::stored::Stored::open(path, "extrinsics")?;
-    let p = file.numbers("camera_in_body_position_m", 3)?;
-    let r = file.numbers("camera_in_body_rpy_rad", 3)?;
-    Ok(Mount {
-        position_m: [p[0], p[1], p[2]],
-        rpy_rad: [r[0], r[1], r[2]],
-    })
-}
-
 /// A mount as JSON: `{"position_m": [x, y, z], "rpy_rad": [r, p, y]}`.
 pub fn mount_json(mount: &Mount) -> serde_json::Value {
     serde_json::json!({ "position_m": mount.position_m, "rpy_rad": mount.rpy_rad })
@@ -554,7 +542,7 @@ fn hand_eye(samples: &[&Sample]) -> Result<na::Isometry3<f64>, ExtrinsicsError> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::calibrate::intrinsics::read_lens;
+    use crate::camera::read_lens;
 
     /// The default HIL camera's mount: 14 cm up the boom, 0.45 rad down.
     const MOUNT: Mount = Mount {

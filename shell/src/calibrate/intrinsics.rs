@@ -16,7 +16,6 @@ use opencv::prelude::*;
 
 pub use super::board::{Board, find_board, grey};
 use super::capture::{self, Capture, CaptureError, FRAME_WAIT, Progress};
-use super::stored::Stored;
 use crate::camera::{CameraError, Frame, FrameSource, FreezeWatch};
 
 /// How to fit.
@@ -48,7 +47,7 @@ pub enum CalibrationError {
     /// A calibration's file that cannot be used.
     #[error("{what} {path}: {why}")]
     BadFile {
-        /// The calibration it holds: `"intrinsics"`, `"extrinsics"`, `"latency"`.
+        /// The calibration or file it holds: `"intrinsics"`, `"extrinsics"`, `"latency"`.
         what: &'static str,
         /// The file.
         path: PathBuf,
@@ -141,27 +140,6 @@ pub struct Intrinsics {
 
 pub use crate::camera::Lens;
 
-/// Reads an intrinsic calibration (OpenCV FileStorage: `camera_matrix`,
-/// `distortion_coefficients`, `image_width`, `image_height`).
-pub fn read_lens(path: &Path) -> Result<Lens, CalibrationError> {
-    let file = Stored::open(path, "intrinsics")?;
-    let k = file.numbers("camera_matrix", 9)?;
-    let d = file.numbers("distortion_coefficients", 5)?;
-    let lens = Lens {
-        width: file.positive("image_width")?,
-        height: file.positive("image_height")?,
-        fx: k[0],
-        fy: k[4],
-        cx: k[2],
-        cy: k[5],
-        distortion: [d[0], d[1], d[2], d[3], d[4]],
-    };
-    if !(lens.fx > 0.0 && lens.fy > 0.0) {
-        return Err(file.bad(format!("focal lengths {} and {}", lens.fx, lens.fy)));
-    }
-    Ok(lens)
-}
-
 /// A lens's camera matrix and distortion, as OpenCV takes them.
 pub fn lens_mats(lens: &Lens) -> Result<(Mat, Mat), opencv::Error> {
     let camera = Mat::from_slice_2d(&[
@@ -251,6 +229,16 @@ fn mean_distance(a: &Vector<Point2f>, b: &Vector<Point2f>) -> f64 {
         .map(|(p, q)| f64::from(((p.x - q.x).powi(2) + (p.y - q.y).powi(2)).sqrt()))
         .sum::<f64>()
         / n
+}
+
+impl From<crate::camera::BadCalibration> for CalibrationError {
+    fn from(e: crate::camera::BadCalibration) -> CalibrationError {
+        CalibrationError::BadFile {
+            what: e.what,
+            path: e.path,
+            why: e.why,
+        }
+    }
 }
 
 impl Views {

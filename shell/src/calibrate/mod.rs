@@ -12,4 +12,3 @@ pub mod compensation;
 pub mod extrinsics;
 pub mod intrinsics;
 pub mod latency;
-mod stored;

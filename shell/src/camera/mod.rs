@@ -19,6 +19,7 @@ use untether_core::camera::{HeaderError, PixelFormat};
 
 mod onboard;
 mod pairing;
+mod stored;
 mod stream;
 
 #[cfg(feature = "opencv")]
@@ -31,6 +32,7 @@ pub use pairing::{
     Paired, PairedFrame, Pairing, PairingCounts, RECENT_FRAMES, StaleWatch, Staleness, StampKind,
     StampLag,
 };
+pub use stored::{BadCalibration, read_lens, read_mount, read_stamp_lag};
 pub use stream::StreamCamera;
 pub use untether_core::camera::{Lens, Mount};
 

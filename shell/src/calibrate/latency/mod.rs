@@ -21,7 +21,7 @@ use untether_core::protocol::State;
 
 use super::capture::{Capture, Captured, Progress};
 use super::intrinsics::{CalibrationError, grey};
-use crate::camera::{Frame, StampKind, StampLag};
+use crate::camera::{Frame, StampKind};
 
 /// Lags searched, either way, ms.
 pub const SEARCH_MS: f64 = 400.0;
@@ -492,20 +492,6 @@ pub fn write_yaml(
     fs.write_str("stamp", stamp.name())?;
     fs.release()?;
     Ok(())
-}
-
-/// Reads the lag a latency calibration wrote (`untether calibrate latency -o`): its
-/// `stamp_lag_ms` and `stamp`.
-pub fn read_yaml(path: &Path) -> Result<StampLag, CalibrationError> {
-    let file = super::stored::Stored::open(path, "latency")?;
-    let lag_ms = file.number("stamp_lag_ms")?;
-    if lag_ms.abs() > 1000.0 {
-        return Err(file.bad(format!("stamp_lag_ms {lag_ms}: more than a second")));
-    }
-    let name = file.text("stamp")?;
-    let stamp = StampKind::parse(&name)
-        .ok_or_else(|| file.bad(format!("stamp {name:?}: \"arrival\" or \"device\"")))?;
-    Ok(StampLag { lag_ms, stamp })
 }
 
 #[cfg(feature = "plot")]
