@@ -263,7 +263,7 @@ impl CameraFeed {
                     0.0
                 };
                 let level = f32::from(*value) * gain * channel[c] as f32 + noise;
-                *value = level.round().clamp(0.0, 255.0) as u8;
+                *value = crate::render::to_level(level);
             }
         }
         image

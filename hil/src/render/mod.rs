@@ -88,6 +88,9 @@ struct Segment {
     b: [f32; 2],
     half_width: f32,
     color: [f32; 3],
+    /// The box the painted stroke lies in, `[x low, y low, x high, y high]`: most
+    /// of the ground is outside it, told by four comparisons.
+    bounds: [f32; 4],
 }
 
 struct Block {
@@ -139,7 +142,12 @@ impl Grain {
 
     /// Smoothly interpolated lattice values at `(u, v)`, lattice units.
     fn noise(u: f32, v: f32) -> f32 {
-        let (i, j) = (u.floor(), v.floor());
+        // floor without a libm call (the baseline x86-64 has no rounding instruction).
+        let floor = |x: f32| {
+            let t = x as i32 as f32;
+            if t > x { t - 1.0 } else { t }
+        };
+        let (i, j) = (floor(u), floor(v));
         let (fu, fv) = (u - i, v - j);
         let (su, sv) = (fu * fu * (3.0 - 2.0 * fu), fv * fv * (3.0 - 2.0 * fv));
         let (i, j) = (i as i32, j as i32);
@@ -196,11 +204,21 @@ impl Scene {
             .line
             .iter()
             .flat_map(|l| {
-                l.points.windows(2).map(move |w| Segment {
-                    a: w[0].map(|v| v as f32),
-                    b: w[1].map(|v| v as f32),
-                    half_width: 0.5 * l.width as f32,
-                    color: colour(l.color),
+                l.points.windows(2).map(move |w| {
+                    let (a, b) = (w[0].map(|v| v as f32), w[1].map(|v| v as f32));
+                    let half_width = 0.5 * l.width as f32;
+                    Segment {
+                        a,
+                        b,
+                        half_width,
+                        color: colour(l.color),
+                        bounds: [
+                            a[0].min(b[0]) - half_width,
+                            a[1].min(b[1]) - half_width,
+                            a[0].max(b[0]) + half_width,
+                            a[1].max(b[1]) + half_width,
+                        ],
+                    }
                 })
             })
             .collect();
@@ -272,6 +290,10 @@ impl Scene {
     /// What is painted at `(x, y)`, or the pavement, in even light.
     fn painted_at(&self, x: f32, y: f32) -> [f32; 3] {
         for s in &self.lines {
+            let [x0, y0, x1, y1] = s.bounds;
+            if x < x0 || x > x1 || y < y0 || y > y1 {
+                continue;
+            }
             let (dx, dy) = (s.b[0] - s.a[0], s.b[1] - s.a[1]);
             let (px, py) = (x - s.a[0], y - s.a[1]);
             let length2 = dx * dx + dy * dy;
@@ -476,7 +498,7 @@ impl Renderer {
                             && nv >= 0
                             && (nu as usize) < w
                             && (nv as usize) < h
-                            && centre[nv as usize * w + nu as usize] != c
+                            && differs(&centre[nv as usize * w + nu as usize], &c)
                     });
                 let value = if edge {
                     let mut sum = [0.0f32; 3];
@@ -491,7 +513,7 @@ impl Renderer {
                     c
                 };
                 for k in 0..3 {
-                    row[3 * u + k] = value[k].round().clamp(0.0, 255.0) as u8;
+                    row[3 * u + k] = to_level(value[k]);
                 }
             }
         });
@@ -501,6 +523,22 @@ impl Renderer {
             rgb,
         }
     }
+}
+
+/// The brightness step between neighbouring pixel centres, in levels, that makes
+/// a pixel an edge to supersample: a boundary between things (paint and pavement,
+/// a box's face, a shadow's sharp edge), not the pavement's smooth grain, which
+/// supersampling would only average to what the centre already shows.
+const EDGE_STEP: f32 = 6.0;
+
+/// A brightness as the nearest level in 0–255 (without libm's `roundf`: the
+/// baseline x86-64 has no rounding instruction; the cast saturates).
+pub(crate) fn to_level(value: f32) -> u8 {
+    (value + 0.5) as u8
+}
+
+fn differs(a: &[f32; 3], b: &[f32; 3]) -> bool {
+    (0..3).any(|k| (a[k] - b[k]).abs() > EDGE_STEP)
 }
 
 /// What the scenario's camera sees with the robot as the scenario sets it down
