@@ -9,10 +9,10 @@ use std::io::{self, Seek, Write};
 
 use untether_core::protocol::Command;
 use untether_recording::channels::{
-    COMMAND, HIL, MOCAP, MOCAP_TRANSFORM, STATE, TRUTH, TRUTH_CAMERA, TRUTH_POSE,
+    COMMAND, HIL, MOCAP, MOCAP_TRANSFORM, STATE, TRUTH, TRUTH_CAMERA, TRUTH_COURSE, TRUTH_POSE,
 };
 use untether_recording::foxglove::{FrameTransform, Pose, PoseInFrame};
-use untether_recording::messages::{CameraTruth, FootTruth, Truth};
+use untether_recording::messages::{CameraTruth, Course, FootTruth, Truth};
 use untether_recording::{McapWriter, now_ns};
 
 use crate::sim::Tick;
@@ -54,6 +54,11 @@ impl<W: Write + Seek> McapLog<W> {
     pub fn on_robot_clock(mut self) -> Self {
         self.robot_us = Some(0);
         self
+    }
+
+    /// Records the course painted on the ground (before the first tick).
+    pub fn course(&mut self, course: &Course) -> io::Result<()> {
+        self.file.write(&TRUTH_COURSE, self.now_ns(), course)
     }
 
     fn now_ns(&self) -> u64 {

@@ -5,7 +5,7 @@ use untether_core::odometry::ESTIMATORS;
 use untether_core::protocol::{Command, MocapFrame, State};
 
 use crate::foxglove::{CameraCalibration, CompressedImage, FrameTransform, Log, PoseInFrame};
-use crate::messages::{CameraFrame, CameraTruth, ControllerTick, OperatorExchange, Truth};
+use crate::messages::{CameraFrame, CameraTruth, ControllerTick, Course, OperatorExchange, Truth};
 use crate::{AnyChannel, Channel};
 
 /// Robot states: as they arrived (`untether`), as the robot sent them (the HIL).
@@ -64,6 +64,9 @@ pub const TRUTH: Channel<Truth> = Channel::new("/truth", "untether_hil.Truth");
 /// The HIL's truth of each camera exposure.
 pub const TRUTH_CAMERA: Channel<CameraTruth> =
     Channel::new("/truth/camera", "untether_hil.CameraTruth");
+/// The course painted on the HIL's ground, once at the start (a scenario with
+/// lines or gates).
+pub const TRUTH_COURSE: Channel<Course> = Channel::new("/truth/course", "untether_hil.Course");
 
 /// Every channel `untether run` records, in the order they are registered.
 pub const ONBOARD: [AnyChannel; 16] = [
@@ -86,7 +89,7 @@ pub const ONBOARD: [AnyChannel; 16] = [
 ];
 
 /// Every channel an `untether-hil` recording holds.
-pub const HIL: [AnyChannel; 7] = [
+pub const HIL: [AnyChannel; 8] = [
     STATE.any(),
     COMMAND.any(),
     MOCAP.any(),
@@ -94,6 +97,7 @@ pub const HIL: [AnyChannel; 7] = [
     TRUTH_POSE.any(),
     TRUTH.any(),
     TRUTH_CAMERA.any(),
+    TRUTH_COURSE.any(),
 ];
 
 /// The odometry channel of the estimator called `name` ([`ESTIMATORS`]).

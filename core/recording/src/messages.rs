@@ -99,6 +99,34 @@ pub struct CameraTruth {
     pub replaced_by: Option<u32>,
 }
 
+/// A course painted on the HIL's ground (its scenario's `[[line]]`s and
+/// `[[gate]]`s), recorded once at the start: what a run on it is judged against.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Course {
+    /// The painted lines.
+    pub lines: Vec<PaintedLine>,
+    /// The gates, in the order the body must cross them.
+    pub gates: Vec<Gate>,
+}
+
+/// A polyline painted on the ground.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct PaintedLine {
+    /// Its vertices on the ground (world x, y), m.
+    pub points: Vec<[f64; 2]>,
+    /// Its width, m.
+    pub width: f64,
+}
+
+/// A segment on the ground the body's centre must cross.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Gate {
+    /// One end (world x, y), m.
+    pub a: [f64; 2],
+    /// The other end, m.
+    pub b: [f64; 2],
+}
+
 /// The HIL's ground truth at the end of a 10 ms tick: what the robot link never
 /// carries. World frame: x ahead at start, z up.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]

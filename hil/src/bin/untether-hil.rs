@@ -152,11 +152,15 @@ fn run(cli: &Cli) -> Result<(), HilError> {
         .map(|path| {
             create(path, |file| {
                 let log = McapLog::new(file)?;
-                Ok(if cli.lockstep {
+                let mut log = if cli.lockstep {
                     log.on_robot_clock()
                 } else {
                     log
-                })
+                };
+                if let Some(course) = scenario.course() {
+                    log.course(&course)?;
+                }
+                Ok(log)
             })
         })
         .transpose()?;

@@ -1,4 +1,4 @@
-// Kept whole (730 lines): one serde type per scenario table with its defaults, the file format's reference beside docs/scenarios.md.
+// Kept whole (750 lines): one serde type per scenario table with its defaults, the file format's reference beside docs/scenarios.md.
 //! Scenario files: the world, the robot's start, the sensors' error models, the
 //! links and their faults, in TOML. docs/scenarios.md documents every key, its unit
 //! and its default; a key this code does not know, or a value outside its range, is
@@ -705,6 +705,23 @@ impl Default for Mocap {
 }
 
 impl Scenario {
+    /// The course painted on the ground (its lines and gates), if it has one: what
+    /// the HIL records for a run on it to be judged against.
+    pub fn course(&self) -> Option<untether_recording::messages::Course> {
+        use untether_recording::messages::{Course, Gate, PaintedLine};
+        (!(self.line.is_empty() && self.gate.is_empty())).then(|| Course {
+            lines: self
+                .line
+                .iter()
+                .map(|l| PaintedLine {
+                    points: l.points.clone(),
+                    width: l.width,
+                })
+                .collect(),
+            gates: self.gate.iter().map(|g| Gate { a: g.a, b: g.b }).collect(),
+        })
+    }
+
     /// Reads and checks a scenario file.
     pub fn load(path: &Path) -> Result<Scenario, ScenarioError> {
         let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
