@@ -77,6 +77,11 @@ enum Command {
         #[command(subcommand)]
         action: OdometryAction,
     },
+    /// The line: the Mobot race on the HIL, judged by its truth.
+    Line {
+        #[command(subcommand)]
+        action: LineAction,
+    },
     /// Calibrate the camera (host builds, with OpenCV).
     #[cfg(feature = "opencv")]
     Calibrate {
@@ -175,6 +180,53 @@ struct EvalArgs {
     backlash_deg: Option<f64>,
 }
 
+#[derive(Subcommand)]
+enum LineAction {
+    /// Start `untether-hil --lockstep` on a course, stand 2 s, follow the line
+    /// through the calibrated camera until it ends (or the limit), and judge the
+    /// body's true track: gates passed, distance from the line, time, falls.
+    Eval(LineEvalArgs),
+}
+
+/// What `untether line eval` was asked.
+#[derive(clap::Args)]
+struct LineEvalArgs {
+    /// The course: a scenario with a `[camera]`, `[[line]]`s and `[[gate]]`s.
+    #[arg(long, value_name = "FILE")]
+    scenario: PathBuf,
+    /// The HIL's seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// The gait.
+    #[arg(long, value_enum, default_value_t = GaitArg::Crawl)]
+    gait: GaitArg,
+    /// The forward speed, m/s (default: the gait's).
+    #[arg(long)]
+    speed: Option<f64>,
+    /// The configuration (TOML): its `[camera]` names the calibrations to see
+    /// through (hil/calibrations/default.toml: the HIL's default camera's).
+    #[arg(long, value_name = "FILE")]
+    config: PathBuf,
+    /// The longest the follow may take, s.
+    #[arg(long, default_value_t = 400.0)]
+    limit: f64,
+    /// The onboard recording (default `runs/line-<start time>.mcap`); the HIL's,
+    /// with its truth, beside it as `…-hil.mcap`.
+    #[arg(long, value_name = "PATH")]
+    record: Option<PathBuf>,
+    /// Draw the course and the body's track on it to this PNG (default: the
+    /// recording's path with `.png`).
+    #[arg(long, value_name = "PATH")]
+    plot: Option<PathBuf>,
+    /// Print exactly one JSON object.
+    #[arg(long)]
+    json: bool,
+    /// The HIL program (default: `untether-hil` beside this program, else on
+    /// `PATH`).
+    #[arg(long, value_name = "PATH")]
+    hil: Option<PathBuf>,
+}
+
 #[derive(Clone, Copy, ValueEnum)]
 enum Action {
     Stand,
@@ -255,6 +307,9 @@ fn main() -> ExitCode {
             action: OdometryAction::Excerpt(args),
         } => odometry_excerpt(&args),
         #[cfg(feature = "opencv")]
+        Command::Line {
+            action: LineAction::Eval(args),
+        } => line_eval(&args),
         Command::Calibrate { action } => calibrate::run(&action),
         Command::Ctl {
             to,
@@ -430,6 +485,97 @@ fn odometry_eval(args: &EvalArgs) -> Result<ExitCode> {
         print!("{}", evaluation.report(&log, plot.as_deref()));
     }
     Ok(ExitCode::SUCCESS)
+}
+
+fn line_eval(args: &LineEvalArgs) -> Result<ExitCode> {
+    use untether_shell::race;
+    let config = Config::load(&args.config)?;
+    let limit = match args.limit {
+        s if s.is_finite() && s > 0.0 && s <= plan::MAX_SECONDS => Duration::from_secs_f64(s),
+        s => bail!(
+            "--limit {s}: seconds, more than 0 and at most {}",
+            plan::MAX_SECONDS
+        ),
+    };
+    let gait = match args.gait {
+        GaitArg::Crawl => "crawl",
+        GaitArg::Trot => "trot",
+    };
+    let follow = match args.speed {
+        Some(speed) => format!("line-follow,gait={gait},speed={speed}"),
+        None => format!("line-follow,gait={gait}"),
+    };
+    let record = args
+        .record
+        .clone()
+        .unwrap_or_else(|| record::default_path("line-"));
+    let truth = record.with_file_name(format!(
+        "{}-hil.mcap",
+        record.file_stem().unwrap_or_default().to_string_lossy()
+    ));
+    let hil = args
+        .hil
+        .clone()
+        .unwrap_or_else(untether_shell::lockstep::hil_beside_this_program);
+    let raced = race::run(&race::Race {
+        hil: &hil,
+        scenario: &args.scenario,
+        seed: args.seed,
+        config: &config,
+        follow: &follow,
+        record: &record,
+        truth: &truth,
+        limit,
+    })?;
+    let plot = match &args.plot {
+        Some(path) => Some(path.clone()),
+        None => race::PLOTTING.then(|| record.with_extension("png")),
+    };
+    let j = &raced.judged;
+    if let Some(plot) = &plot {
+        let title = format!(
+            "{}, seed {}, {gait}: {} of {} gates, lateral RMS {:.1} cm",
+            args.scenario
+                .file_stem()
+                .unwrap_or_default()
+                .to_string_lossy(),
+            args.seed,
+            j.passed,
+            j.gates,
+            100.0 * j.lateral_rms_m
+        );
+        race::plot(&raced, plot, &title)?;
+    }
+    if args.json {
+        println!("{}", j.to_json());
+    } else {
+        println!(
+            "line eval {} (seed {}, {follow}): {} of {} gates{}; from the line {:.1} cm RMS, {:.1} cm at most; {:.1} s, {:.2} m",
+            args.scenario.display(),
+            args.seed,
+            j.passed,
+            j.gates,
+            if j.fell { ", fell" } else { "" },
+            100.0 * j.lateral_rms_m,
+            100.0 * j.lateral_max_m,
+            j.time_s,
+            j.distance_m,
+        );
+        println!(
+            "recorded: {} (onboard), {} (the HIL's truth){}",
+            record.display(),
+            truth.display(),
+            plot.map_or(String::new(), |p| format!(
+                "; track drawn to {}",
+                p.display()
+            ))
+        );
+    }
+    Ok(if j.finished() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
 }
 
 fn odometry_excerpt(args: &ExcerptArgs) -> Result<ExitCode> {

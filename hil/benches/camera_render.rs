@@ -21,7 +21,7 @@ fn main() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
     let renderer = Renderer::new(CameraModel::new(&CameraSpec::default()));
     println!("HIL with its camera (640 × 480, the default mount), {SECONDS} s simulated per run");
-    for name in ["flat", "patches", "boxes"] {
+    for name in ["flat", "patches", "boxes", "mobot"] {
         let scenario = Scenario::load(&dir.join(format!("{name}.toml"))).expect("shipped scenario");
         let scene = Scene::new(&scenario);
         let board = scenario.chessboard.as_ref().map(|c| {

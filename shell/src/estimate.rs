@@ -51,6 +51,23 @@ pub struct Estimated {
 }
 
 impl Estimated {
+    /// The ground's height in the estimate's world: where the planted feet's
+    /// soles are (their centres by forward kinematics from the pose, less the foot
+    /// radius), averaged; `None` with no foot planted. What the camera casts the
+    /// ground it sees onto: the estimate's own height drifts where the feet do
+    /// not (a trot's, by centimetres).
+    pub fn ground_z(&self, geometry: &RobotGeometry) -> Option<Real> {
+        let feet = odometry::feet_in_body(geometry, &self.state);
+        let planted: Vec<Real> = feet
+            .iter()
+            .zip(self.stance)
+            .filter(|(_, planted)| *planted)
+            .map(|(foot, _)| (self.pose.rotation * foot + self.pose.translation.vector).z)
+            .collect();
+        (!planted.is_empty())
+            .then(|| planted.iter().sum::<Real>() / planted.len() as Real - geometry.foot_radius)
+    }
+
     /// The estimate as the operator's status reply carries it.
     pub fn body_pose(&self) -> BodyPose {
         let p = self.pose.translation.vector;

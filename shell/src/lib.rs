@@ -17,6 +17,8 @@
 //! - [`config`], [`plan`]: the TOML configuration and behaviour sequences;
 //! - [`odometry`], [`lockstep`]: recorded runs replayed through the core's
 //!   estimators and judged by their motion capture, and lock-step walks to judge;
+//! - [`race`]: the Mobot race (line following) run lock-step on the HIL and
+//!   judged by its truth;
 //! - [`bench`](mod@bench): a fixed workload of ticks for instruction counts;
 //! - [`vision`]: the board's own image processing, plain Rust (no OpenCV).
 //!
@@ -38,6 +40,7 @@ pub mod lockstep;
 pub mod odometry;
 pub mod operator;
 pub mod plan;
+pub mod race;
 pub mod record;
 pub mod runner;
 pub mod session;

@@ -157,16 +157,7 @@ pub fn run(options: RunOptions) -> Result<Finished, SessionError> {
         .map(|path| Recorder::create(path, library, OffLoop::configured(&config.odometry)))
         .transpose()
         .map_err(SessionError::Record)?;
-    // A second run in one process (a test) keeps the first's log.
-    let _ = tracing_subscriber::registry()
-        .with(
-            tracing_subscriber::fmt::layer()
-                .with_writer(std::io::stderr)
-                .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-                .with_target(false),
-        )
-        .with(recorder.as_ref().map(|r| LogLayer::new(r.sink())))
-        .try_init();
+    log_to_stderr_and(recorder.as_ref());
     let port = operator_port.unwrap_or(config.operator.port);
     let address = config.operator.address;
     let mut server =
@@ -224,6 +215,20 @@ pub fn run(options: RunOptions) -> Result<Finished, SessionError> {
     })
 }
 
+/// Logs the program's events to standard error, and to `recorder`'s `/log` if
+/// given. A second run in one process (a test) keeps the first's log.
+pub fn log_to_stderr_and(recorder: Option<&Recorder>) {
+    let _ = tracing_subscriber::registry()
+        .with(
+            tracing_subscriber::fmt::layer()
+                .with_writer(std::io::stderr)
+                .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+                .with_target(false),
+        )
+        .with(recorder.map(|r| LogLayer::new(r.sink())))
+        .try_init();
+}
+
 /// The configured camera (`[camera]`, its source overridden by `source`), opened,
 /// its calibrations read; `None` without a source.
 pub fn open_camera(
@@ -247,6 +252,8 @@ pub fn open_camera(
         jpeg_quality: config.jpeg_quality as u8,
         wait_when_busy: false,
         line: None,
+        line_band: config.line_band,
+        ground_z: Arc::default(),
         seen_through: Arc::default(),
     }))
 }

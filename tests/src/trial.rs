@@ -212,3 +212,103 @@ pub fn assert_forty_steps(rows: &[TruthRow]) -> (f64, f64, f64) {
     assert!(heading.abs() < 10.0, "turned {heading:.1}°");
     (ahead, aside, heading)
 }
+
+/// `untether line eval --json` by `onboard` on the Mobot course
+/// (`hil/scenarios/mobot.toml`), seeing through the HIL's default camera as
+/// `untether calibrate` measured it (`hil/calibrations/default.toml`), lock-step,
+/// the follow limited to `limit_s`: the one JSON object it printed (checked to be
+/// the only one, with exactly the verdict's seven keys), and what it logged.
+pub fn line_eval(
+    onboard: &Onboard,
+    seed: u64,
+    gait: &str,
+    limit_s: u32,
+) -> (serde_json::Value, String) {
+    let repo = |path: &str| format!("{}/../{path}", env!("CARGO_MANIFEST_DIR"));
+    let record = temp(&format!("line-eval-{seed}-{gait}.mcap"));
+    let hil = crate::binary("untether-hil");
+    let (seed, limit) = (seed.to_string(), limit_s.to_string());
+    let args = [
+        "line",
+        "eval",
+        "--scenario",
+        &repo("hil/scenarios/mobot.toml"),
+        "--config",
+        &repo("hil/calibrations/default.toml"),
+        "--seed",
+        &seed,
+        "--gait",
+        gait,
+        "--json",
+        "--limit",
+        &limit,
+        "--record",
+        record.to_str().unwrap(),
+        "--hil",
+        hil.to_str().unwrap(),
+    ];
+    let mut command = match onboard {
+        Onboard::Host => std::process::Command::new(crate::binary("untether")),
+        Onboard::Board(binary) => {
+            let runner = std::env::var("UNTETHER_BOARD_RUNNER")
+                .expect("UNTETHER_BOARD_RUNNER names the board's emulator and its arguments");
+            let mut words = runner.split_whitespace();
+            let mut command = std::process::Command::new(words.next().expect("an emulator"));
+            command.args(words).arg(binary);
+            command
+        }
+    };
+    let output = command
+        .args(args)
+        .output()
+        .expect("untether line eval runs");
+    let truth = record.with_file_name(format!(
+        "{}-hil.mcap",
+        record.file_stem().unwrap().to_string_lossy()
+    ));
+    for file in [&record, &truth, &record.with_extension("png")] {
+        let _ = std::fs::remove_file(file);
+    }
+    let said = format!(
+        "{}{}",
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let objects: Vec<&str> = std::str::from_utf8(&output.stdout)
+        .expect("UTF-8")
+        .lines()
+        .collect();
+    assert_eq!(
+        objects.len(),
+        1,
+        "exactly one line, the JSON object: {said}"
+    );
+    let verdict: serde_json::Value =
+        serde_json::from_str(objects[0]).unwrap_or_else(|e| panic!("{e}: {said}"));
+    let mut keys: Vec<&str> = verdict
+        .as_object()
+        .expect("an object")
+        .keys()
+        .map(String::as_str)
+        .collect();
+    keys.sort_unstable();
+    assert_eq!(
+        keys,
+        [
+            "distance_m",
+            "fell",
+            "gates",
+            "lateral_max_m",
+            "lateral_rms_m",
+            "passed",
+            "time_s"
+        ],
+        "{said}"
+    );
+    assert_eq!(
+        output.status.success(),
+        verdict["passed"] == verdict["gates"] && verdict["fell"] == false,
+        "exit status 0 exactly for every gate and no fall: {said}"
+    );
+    (verdict, said)
+}

@@ -48,7 +48,7 @@ fn a_line_follow_walks_the_line_to_its_end_then_stops_and_says_so() {
         "--record",
         record.to_str().unwrap(),
         "--duration",
-        "50",
+        "100",
         "--behaviour",
         "stand,for=2",
         "--behaviour",
@@ -79,9 +79,10 @@ fn a_line_follow_walks_the_line_to_its_end_then_stops_and_says_so() {
         .collect();
     assert!(events.contains(&"LineLost"), "{events:?}");
 
-    // By the truth: onto the line and along it to near its end. A walk that did
-    // not steer by it would stay 6 cm to its right; the crawl sways the body 2.5 cm
-    // to either side of its way.
+    // By the truth: onto the line and along it to near its end, then the search's
+    // arc, no wider than the crawl's tightest turn (0.32 m). A walk that did not
+    // steer by the line would stay 6 cm to its right; the crawl sways the body
+    // 2.5 cm to either side of its way.
     let track: Vec<(f64, f64)> = truth
         .on("/truth")
         .map(|t| {
@@ -91,7 +92,7 @@ fn a_line_follow_walks_the_line_to_its_end_then_stops_and_says_so() {
         .collect();
     let furthest = track.iter().map(|p| p.0).fold(f64::MIN, f64::max);
     assert!(
-        (0.55..1.1).contains(&furthest),
+        (0.55..1.25).contains(&furthest),
         "walked to {furthest:.3} m of a line ending at 0.9 m"
     );
     let aside: Vec<f64> = track

@@ -86,10 +86,10 @@ fn judged_on(seed: u64) {
         Grey::from_rgb(image.width as usize, image.height as usize, &image.rgb).unwrap()
     };
     // Walking the first straight, off the line and turned, into and out of the
-    // shadow, up to where the band meets the first corner.
+    // shadow, up to where the band meets the first turn.
     let mut worst: f64 = 0.0;
     let mut judged = 0;
-    for k in 0..17 {
+    for k in 0..12 {
         let x = 0.1 * k as f64 - 0.2;
         let (y, yaw) = (0.06 * (k as f64 * 0.7).sin(), 0.2 * (k as f64 * 0.45).cos());
         let pose = body(x, y, yaw);

@@ -52,6 +52,13 @@ pub struct OnboardCamera {
     /// The path the painted line is cast onto, if the camera watches for one (its
     /// lens and mount known): each frame paired with its pose extends it.
     pub line: Option<Arc<Mutex<LinePath>>>,
+    /// The band the line is read in: its middle row, a fraction of the image's
+    /// height from the top (`camera.line_band`).
+    pub line_band: f64,
+    /// The ground's height in the estimate's world under the planted feet
+    /// ([`crate::estimate::Estimated::ground_z`]), as `f64` bits, kept by the loop:
+    /// the plane the line is cast onto.
+    pub ground_z: Arc<AtomicU64>,
     /// The onboard clock up to which every frame the source gave has been paired
     /// and looked at, by the source's sync marks (a lock-step HIL's); 0 without.
     pub seen_through: Arc<AtomicU64>,
@@ -64,6 +71,7 @@ struct LineSight {
     lens: Lens,
     optical: Isometry3,
     path: Arc<Mutex<LinePath>>,
+    ground_z: Arc<AtomicU64>,
 }
 
 impl LineSight {
@@ -77,7 +85,7 @@ impl LineSight {
                 frame.width as usize,
                 &self.lens,
                 &(paired.body * self.optical),
-                0.0,
+                f64::from_bits(self.ground_z.load(Ordering::Relaxed)),
             )
             && let Ok(mut path) = self.path.lock()
         {
@@ -189,6 +197,8 @@ fn read(
         jpeg_quality,
         wait_when_busy,
         line,
+        line_band,
+        ground_z,
         seen_through,
     } = camera;
     let name = source.describe();
@@ -236,7 +246,12 @@ fn read(
             &name,
             Pairing::new(lag, poses),
             (lens, mount, record_hz, jpeg_quality),
-            (line, seen_through),
+            LineWatch {
+                path: line,
+                band: line_band,
+                ground_z,
+                seen_through,
+            },
             sink,
             stop,
         );
@@ -253,22 +268,44 @@ enum Read {
     Synced(u64),
 }
 
+/// What the pairing watches the line with, and how far it has looked.
+struct LineWatch {
+    /// The path to cast the line onto, if the camera looks for one.
+    path: Option<Arc<Mutex<LinePath>>>,
+    /// The band's middle row, a fraction of the height.
+    band: f64,
+    /// The ground's height, `f64` bits.
+    ground_z: Arc<AtomicU64>,
+    /// The onboard clock up to which every frame was looked at.
+    seen_through: Arc<AtomicU64>,
+}
+
 fn pair_and_record(
     frames: std::sync::mpsc::Receiver<Result<Read, super::CameraError>>,
     name: &str,
     mut pairing: Pairing,
     (lens, mount, record_hz, jpeg_quality): (Option<Lens>, Option<Mount>, f64, u8),
-    (line, seen_through): (Option<Arc<Mutex<LinePath>>>, Arc<AtomicU64>),
+    watch: LineWatch,
     sink: Option<Sink>,
     stop: &AtomicBool,
 ) -> CameraSummary {
     let mut freeze = FreezeWatch::default();
+    let LineWatch {
+        path: line,
+        band: line_band,
+        ground_z,
+        seen_through,
+    } = watch;
     let mut sight = match (line, lens, mount) {
         (Some(path), Some(lens), Some(mount)) => Some(LineSight {
-            detector: LineDetector::new(LineParams::default()),
+            detector: LineDetector::new(LineParams {
+                band_centre: line_band,
+                ..LineParams::default()
+            }),
             lens,
             optical: mount.optical_in_body(),
             path,
+            ground_z,
         }),
         _ => None,
     };

@@ -82,6 +82,7 @@ impl Config {
         )?;
         range("camera.record_hz", self.camera.record_hz, 0.0, 60.0)?;
         range("camera.jpeg_quality", self.camera.jpeg_quality, 1.0, 100.0)?;
+        range("camera.line_band", self.camera.line_band, 0.1, 0.9)?;
         if self.camera.jpeg_quality.fract() != 0.0 {
             return Err(ConfigError::OutOfRange {
                 origin: origin.into(),

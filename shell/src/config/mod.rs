@@ -137,7 +137,23 @@ impl Config {
             path: path.display().to_string(),
             source,
         })?;
-        Config::parse(&text, &path.display().to_string())
+        let mut config = Config::parse(&text, &path.display().to_string())?;
+        // The calibration files a configuration names are found beside it.
+        let folder = path.parent().unwrap_or(Path::new(""));
+        let camera = &mut config.camera;
+        for file in [
+            &mut camera.intrinsics,
+            &mut camera.extrinsics,
+            &mut camera.latency,
+        ]
+        .into_iter()
+        .flatten()
+        {
+            if file.is_relative() {
+                *file = folder.join(&*file);
+            }
+        }
+        Ok(config)
     }
 
     /// Parses and checks configuration text.

@@ -236,7 +236,9 @@ pub struct Camera {
     /// The frame source (`tcp:HOST:PORT`, `v4l2:N`, `/dev/videoN`, a folder, a
     /// video file; `--camera` overrides); none: no camera.
     pub source: Option<String>,
-    /// The intrinsic calibration (`untether calibrate intrinsics`).
+    /// The intrinsic calibration (`untether calibrate intrinsics`). A relative path
+    /// of a configuration file is relative to the file's folder, as are the two
+    /// below.
     pub intrinsics: Option<std::path::PathBuf>,
     /// The extrinsic calibration (`untether calibrate extrinsics`).
     pub extrinsics: Option<std::path::PathBuf>,
@@ -248,6 +250,10 @@ pub struct Camera {
     pub record_hz: f64,
     /// The recorded images' JPEG quality, 1–100.
     pub jpeg_quality: f64,
+    /// The band a line-follow reads the line in: its middle row, a fraction of the
+    /// image's height from the top. Low in the image, the ground nearest the
+    /// body: a curve tighter than the view's reach stays in sight.
+    pub line_band: f64,
 }
 
 impl Default for Camera {
@@ -259,6 +265,7 @@ impl Default for Camera {
             latency: None,
             record_hz: 1.0,
             jpeg_quality: 80.0,
+            line_band: 0.8,
         }
     }
 }

@@ -95,3 +95,26 @@ fn the_recorded_estimators_are_named_and_checked() {
         "{e}"
     );
 }
+
+#[test]
+fn a_configurations_calibration_files_are_found_beside_it() {
+    let folder = std::env::temp_dir().join(format!("untether-config-{}", std::process::id()));
+    std::fs::create_dir_all(&folder).unwrap();
+    let path = folder.join("robot.toml");
+    std::fs::write(
+        &path,
+        "[camera]\nintrinsics = \"cal/camera.yml\"\nlatency = \"/etc/untether/latency.yml\"\n",
+    )
+    .unwrap();
+    let config = Config::load(&path).unwrap();
+    let _ = std::fs::remove_dir_all(&folder);
+    assert_eq!(
+        config.camera.intrinsics.as_deref(),
+        Some(folder.join("cal/camera.yml").as_path())
+    );
+    assert_eq!(
+        config.camera.latency.as_deref(),
+        Some(std::path::Path::new("/etc/untether/latency.yml"))
+    );
+    assert_eq!(config.camera.extrinsics, None);
+}

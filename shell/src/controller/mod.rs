@@ -1,4 +1,4 @@
-// Kept whole (850 lines; tests in tests.rs): one state machine, whose behaviours, blends and per-tick checks share its state.
+// Kept whole (860 lines; tests in tests.rs): one state machine, whose behaviours, blends and per-tick checks share its state.
 //! The behaviours and the decision of what to command each tick.
 //!
 //! [`Controller`] is the onboard computer's logic without its sockets or clock: the
@@ -759,11 +759,18 @@ impl Controller {
                     gait,
                     request,
                     heading,
+                    follow,
                     ..
                 },
                 Some(state),
             ) = (&mut active.running, fresh)
             {
+                if *follow {
+                    // A line-follow's pursuit closes the loop on the body's pose:
+                    // a heading integrated beside it would only wind up in a turn
+                    // the gait takes late, and overshoot.
+                    *heading = Some(yaw_of(state));
+                }
                 hold_heading(gait, request, heading, state, dt.unwrap_or(0.0));
             }
             let posture = self.posture(&mut active, now, false);

@@ -68,6 +68,10 @@ pub struct Io<'a> {
     pub robot_wait: Duration,
     /// The onboard camera, read on a thread of its own, if there is one.
     pub camera: Option<OnboardCamera>,
+    /// Whether the run ends when the controller stops the robot by itself (a lost
+    /// line, a fall, a refused command): a judged run's end. Otherwise the robot
+    /// stands and waits for its operator.
+    pub end_when_stopped: bool,
 }
 
 impl<'a> Io<'a> {
@@ -83,6 +87,7 @@ impl<'a> Io<'a> {
             poses: PoseHistory::default(),
             robot_wait: ROBOT_WAIT,
             camera: None,
+            end_when_stopped: false,
         }
     }
 }
@@ -97,8 +102,8 @@ struct Asked {
     forward: Option<Message>,
 }
 
-/// Runs the loop until `stop` is set, `duration` passes, or the plan's last timed
-/// item ends.
+/// Runs the loop until `stop` is set, `duration` passes, the plan's last timed
+/// item ends, or (`end_when_stopped`) the controller stops the robot by itself.
 pub fn run(
     config: &Config,
     io: Io<'_>,
@@ -116,6 +121,7 @@ pub fn run(
         poses,
         robot_wait,
         camera,
+        end_when_stopped,
     } = io;
     let camera_poses = poses.clone();
     let estimation =
@@ -138,6 +144,8 @@ pub fn run(
     let newest_robot_us = Arc::new(AtomicU64::new(0));
     // Paced by the robot, how far the camera thread has seen the frames.
     let mut seen_through = None;
+    // The ground under the planted feet, for the camera to cast the line onto.
+    let mut ground_z = None;
     let camera = match camera {
         Some(mut camera) => {
             camera.wait_when_busy = pace != Pace::Wall;
@@ -146,6 +154,7 @@ pub fn run(
             if camera.lens.is_some() && camera.mount.is_some() {
                 let path = Arc::new(Mutex::new(LinePath::new()));
                 camera.line = Some(Arc::clone(&path));
+                ground_z = Some(Arc::clone(&camera.ground_z));
                 tick.guide(path, FollowParams::default());
                 if pace != Pace::Wall {
                     seen_through = Some(Arc::clone(&camera.seen_through));
@@ -240,6 +249,14 @@ pub fn run(
         marks.control = wake.woke.elapsed();
         let planned = tick.controller_state().planned_stance(record.time);
         tick.estimate(&mut record, &states, planned);
+        if let (Some(ground), Some(z)) = (
+            &ground_z,
+            tick.estimation()
+                .newest()
+                .and_then(|e| e.ground_z(&LITTLEDOG)),
+        ) {
+            ground.store(z.to_bits(), Ordering::Relaxed);
+        }
         if let (Some(seen), Some(state)) = (&seen_through, states.last())
             && !saw_in_time(seen, state.state.robot_time)
         {
@@ -249,6 +266,7 @@ pub fn run(
             );
             seen_through = None;
         }
+        let mut stopped = false;
         if let Some(control) = tick.control(&mut record, planned) {
             if let Some(command) = control.report.command {
                 link.send(&Message::Command(command))?;
@@ -263,6 +281,7 @@ pub fn run(
                 report_event(event, control.report.behaviour);
                 if event.stops() {
                     sequence.abandon();
+                    stopped = end_when_stopped;
                 }
             }
             if let Some(sample) = control.report.gait {
@@ -283,6 +302,9 @@ pub fn run(
         marks.status = wake.woke.elapsed();
         stats.counted(&wake, &schedule, &tick, link.counters());
         stats.timed(&wake, work.elapsed(), &marks);
+        if stopped {
+            break;
+        }
     }
     let mut summary = stats.summary();
     summary.camera = camera.map(CameraThread::finish);

@@ -7,8 +7,8 @@
 //! world ([`LinePath`]), and the body steers along that path by pure pursuit
 //! ([`Follower`]): toward the first point of it a look-ahead distance away, on the
 //! arc that reaches it. A line out of sight is walked to its last point seen; then
-//! the walk slows and turns toward the side the line went, searching; then it stops
-//! and says so.
+//! the walk slows and turns toward the side the line went, searching, a quarter
+//! turn at most; then it stops and says so.
 
 use std::collections::VecDeque;
 use std::ops::Range;
@@ -61,6 +61,9 @@ const PATH_POINTS: usize = 1000;
 pub struct LinePath {
     points: VecDeque<Ground>,
     seen: Option<Instant>,
+    /// The direction the newest sighting ran in (near to far, unit): where the line
+    /// went as it left the view.
+    heading: Option<Ground>,
     /// Sightings refused for landing far from the path's end (another line, a
     /// misreading).
     refused: u64,
@@ -92,6 +95,9 @@ impl LinePath {
         }
         self.seen = Some(self.seen.map_or(at, |s| s.max(at)));
         let length = (far - near).norm();
+        if length > 0.0 {
+            self.heading = Some((far - near) / length);
+        }
         let steps = (length / Self::SPACING).ceil().max(1.0) as usize;
         for k in 0..=steps {
             let p = near + (far - near) * (k as f64 / steps as f64);
@@ -112,6 +118,11 @@ impl LinePath {
     /// The exposure of the newest sighting taken.
     pub fn seen(&self) -> Option<Instant> {
         self.seen
+    }
+
+    /// The direction the line ran in at its newest sighting (unit, on the ground).
+    pub fn heading(&self) -> Option<Ground> {
+        self.heading
     }
 
     /// Sightings refused.
@@ -138,6 +149,11 @@ impl LinePath {
     }
 }
 
+/// The body's place on the ground.
+fn body_xy(body: &Isometry3) -> Ground {
+    Ground::new(body.translation.x, body.translation.y)
+}
+
 /// A ground point in the body's horizontal frame (x ahead, y left), m.
 fn in_body(body: &Isometry3, p: &Ground) -> Ground {
     let t = body.translation.vector;
@@ -154,7 +170,10 @@ pub struct FollowParams {
     pub reach: f64,
     /// The walk's speed while it searches, a fraction of the asked one.
     pub search_speed: f64,
-    /// How long it searches once the path has run out, s.
+    /// How far the body turns searching once the path has run out, rad: as far
+    /// whatever the gait's speed.
+    pub search_turn: f64,
+    /// The longest a search takes, s (a body that cannot turn gives up too).
     pub search_s: f64,
 }
 
@@ -163,7 +182,8 @@ impl Default for FollowParams {
         FollowParams {
             reach: 0.15,
             search_speed: 0.5,
-            search_s: 6.0,
+            search_turn: 2.0 * std::f64::consts::FRAC_PI_3,
+            search_s: 60.0,
         }
     }
 }
@@ -187,13 +207,26 @@ pub enum Steer {
     Lost,
 }
 
+/// A line last seen running this far from the body's heading left the view turning
+/// (rad, 15°): the search turns toward it.
+const SEARCH_TURNED: f64 = 0.26;
+
+/// The weight of each tick's curvature in the smoothed bend (100 Hz: 0.2 s).
+const BEND_SMOOTHING: f64 = 0.05;
+
+/// A search goes on along the last curvature if it was at least this fraction of
+/// the tightest: a curve, not a straight line's wobble.
+const SEARCH_ARC: f64 = 0.25;
+
 /// Pure pursuit along a [`LinePath`], and the search when it runs out.
 #[derive(Clone, Debug)]
 pub struct Follower {
     params: FollowParams,
-    /// When the path ran out, while it stays out.
-    out_since: Option<Instant>,
-    /// The curvature last followed, whose side a search turns to.
+    /// When the path ran out, the body's heading then and the search's
+    /// curvature, while it stays out.
+    out_since: Option<(Instant, f64, f64)>,
+    /// The curvature followed, smoothed over the last fifth of a second or so (the
+    /// crawl's sway wobbles each tick's): the bend a search goes on along.
     last: f64,
 }
 
@@ -212,6 +245,24 @@ impl Follower {
         &self.params
     }
 
+    /// The curvature a search starts on, the path having run out with the body
+    /// at `body`: toward where the line went as it left the view, as tightly as
+    /// the gait turns (a curve tighter than the view's reach, a corner); for a
+    /// line that left it straight ahead, on along the bend last followed, or to
+    /// the side it last bent to.
+    fn search_curvature(&self, body: &Isometry3, path: &LinePath, tightest: f64) -> f64 {
+        let went = path.heading().map(|d| {
+            let ahead = in_body(body, &(body_xy(body) + d));
+            ahead.y.atan2(ahead.x)
+        });
+        match went {
+            Some(angle) if angle.abs() >= SEARCH_TURNED => tightest.copysign(angle),
+            _ if self.last.abs() >= SEARCH_ARC * tightest => self.last,
+            _ if self.last < 0.0 => -tightest,
+            _ => tightest,
+        }
+    }
+
     /// The steering at `now` for the body at `body` (the estimate, in the world the
     /// path was cast in); `tightest` is the curvature the gait can turn at most.
     pub fn steer(
@@ -227,18 +278,19 @@ impl Follower {
             // The arc through the body, tangent to its heading, that reaches the
             // target.
             let curvature = (2.0 * local.y / local.norm_squared()).clamp(-tightest, tightest);
-            self.last = curvature;
+            self.last += BEND_SMOOTHING * (curvature - self.last);
             return Steer::Follow { curvature };
         }
-        let since = *self.out_since.get_or_insert(now);
-        if (now - since).secs() >= self.params.search_s {
+        let heading = untether_core::odometry::heading(&body.rotation) as f64;
+        let curvature = self.search_curvature(body, path, tightest);
+        let (since, from, curvature) = *self.out_since.get_or_insert((now, heading, curvature));
+        let turned = (heading - from).rem_euclid(std::f64::consts::TAU);
+        let turned = turned.min(std::f64::consts::TAU - turned);
+        if turned >= self.params.search_turn || (now - since).secs() >= self.params.search_s {
             return Steer::Lost;
         }
-        // The way the line last bent, tightest: a line that leaves the view at a
-        // corner goes on to that side. Straight on, a search turns left.
-        let side = if self.last < 0.0 { -1.0 } else { 1.0 };
         Steer::Search {
-            curvature: side * tightest,
+            curvature,
             speed: self.params.search_speed,
         }
     }
@@ -352,31 +404,51 @@ mod tests {
             other => panic!("{other:?}"),
         }
         // Past the end: a search to the left, the way it last turned, at the
-        // tightest curvature; after the search time, lost.
+        // tightest curvature; once turned a third, lost.
         let beyond = body(0.6, 0.0, 0.0);
+        let search = Steer::Search {
+            curvature: 3.0,
+            speed: 0.5,
+        };
+        assert_eq!(follower.steer(at(1.0), &beyond, &mut path, 3.0), search);
+        let turning = body(0.7, 0.1, 2.05);
+        assert_eq!(follower.steer(at(20.0), &turning, &mut path, 3.0), search);
+        let turned = body(0.7, 0.15, 2.1);
         assert_eq!(
-            follower.steer(at(1.0), &beyond, &mut path, 3.0),
-            Steer::Search {
-                curvature: 3.0,
-                speed: 0.5
-            }
-        );
-        assert_eq!(
-            follower.steer(at(6.9), &beyond, &mut path, 3.0),
-            Steer::Search {
-                curvature: 3.0,
-                speed: 0.5
-            }
-        );
-        assert_eq!(
-            follower.steer(at(7.0), &beyond, &mut path, 3.0),
+            follower.steer(at(21.0), &turned, &mut path, 3.0),
             Steer::Lost
         );
+        // A body that does not turn gives up after the longest search.
+        let mut stuck = Follower::new(FollowParams::default());
+        let mut empty = LinePath::new();
+        assert_eq!(stuck.steer(at(0.0), &beyond, &mut empty, 3.0), search);
+        assert_eq!(stuck.steer(at(59.9), &beyond, &mut empty, 3.0), search);
+        assert_eq!(stuck.steer(at(60.0), &beyond, &mut empty, 3.0), Steer::Lost);
         // Seen again, followed again.
-        path.extend(at(7.1), [p(0.7, 0.0), p(1.0, 0.0)]);
+        path.extend(at(21.1), [p(0.7, 0.0), p(1.0, 0.0)]);
         assert!(matches!(
-            follower.steer(at(7.1), &beyond, &mut path, 3.0),
+            follower.steer(at(21.1), &beyond, &mut path, 3.0),
             Steer::Follow { .. }
         ));
+    }
+
+    /// A line last seen running off to one side (a hairpin out of the view): the
+    /// search turns that way as tightly as it can, whatever the bend before.
+    #[test]
+    fn a_search_turns_toward_where_the_line_went() {
+        for (side, expected) in [(1.0, 3.0), (-1.0, -3.0)] {
+            let mut follower = Follower::new(FollowParams::default());
+            let mut path = LinePath::new();
+            let p = |x: f64, y: f64| Ground::new(x, y);
+            path.extend(at(0.0), [p(0.2, 0.0), p(0.3, 0.3 * side)]);
+            let past = body(0.5, 0.0, 0.0);
+            assert_eq!(
+                follower.steer(at(1.0), &past, &mut path, 3.0),
+                Steer::Search {
+                    curvature: expected,
+                    speed: 0.5
+                }
+            );
+        }
     }
 }
