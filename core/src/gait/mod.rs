@@ -10,7 +10,8 @@
 //! **Stance.** Each foot is planted for part of the cycle. While planted it moves
 //! in the body frame as the ground does under a body that advances `step_length` and
 //! turns `steering × max_turn` per cycle, through its home position at mid-stance:
-//! every planted foot follows the same rigid motion.
+//! every planted foot follows the same rigid motion. A new steering is reached by at
+//! most [`MAX_STEERING_CHANGE`] a cycle.
 //!
 //! **Swing.** A foot lifts, moves to where its next stance begins, and lands,
 //! following a smooth profile `step_height` high.
@@ -61,6 +62,13 @@ pub const CRAWL_SHIFT_ACROSS: Real = 1.0;
 /// centroid at mid-swing: less than across, since the fore-aft shift reverses every
 /// quarter.
 pub const CRAWL_SHIFT_FORE_AFT: Real = 0.4;
+
+/// The most the steering changes at one cycle boundary. A turn reversed at once
+/// carries the feet planted then out of their legs' reach (the crawl's front legs
+/// from full left to full right at a full step) or drives a joint past the safety
+/// check's speed; half the range a cycle keeps every change of step length and
+/// steering reachable and within it (`gait::tests`).
+pub const MAX_STEERING_CHANGE: Real = 0.5;
 
 /// Parameters of a gait, SI units.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -346,7 +354,9 @@ impl Gait {
         self.pending.unwrap_or(self.params)
     }
 
-    /// New parameters, in force from the next cycle boundary.
+    /// New parameters, in force from the next cycle boundary; a steering more than
+    /// [`MAX_STEERING_CHANGE`] from the one in force is reached by that much a
+    /// cycle.
     pub fn set_params(&mut self, params: GaitParams) -> Result<(), GaitError> {
         params.validate()?;
         self.pending = Some(params);
@@ -527,7 +537,17 @@ impl Gait {
             at.start = Instant::from_micros(at.start.micros() + period_us);
             at.ended += 1;
             if let Some(p) = at.pending.take() {
-                at.params = p;
+                let change = p.steering - at.params.steering;
+                if change.abs() <= MAX_STEERING_CHANGE {
+                    at.params = p;
+                } else {
+                    // On toward the steering asked, a step a cycle.
+                    at.params = GaitParams {
+                        steering: at.params.steering + MAX_STEERING_CHANGE.copysign(change),
+                        ..p
+                    };
+                    at.pending = Some(p);
+                }
             }
         }
     }

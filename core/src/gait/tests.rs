@@ -297,3 +297,56 @@ fn a_change_of_parameters_moves_no_planted_foot_and_no_body_at_once() {
         }
     }
 }
+
+/// Every walk a line-follow asks for (any steering, a full or a half step, its
+/// search) followed by any other: each foot stays in reach and no joint target
+/// moves faster than the safety check allows, tick by tick; the steering asked is
+/// reached, half its range a cycle.
+#[test]
+fn any_change_of_steered_walk_stays_in_reach_and_within_the_safety_speed() {
+    let limit = crate::safety::SafetyLimits::default().max_joint_velocity;
+    for (kind, base) in [
+        (GaitKind::Crawl, GaitParams::CRAWL),
+        (GaitKind::Trot, GaitParams::TROT),
+    ] {
+        let walks: Vec<GaitParams> = [1.0, 0.5]
+            .into_iter()
+            .flat_map(|scale| {
+                [-1.0, -0.5, 0.0, 0.5, 1.0].map(|steering| GaitParams {
+                    step_length: base.step_length * scale,
+                    steering,
+                    ..base
+                })
+            })
+            .collect();
+        let ticks = (base.period * 100.0).round() as u64;
+        for a in &walks {
+            for b in &walks {
+                let mut gait = Gait::new(kind, *a, LITTLEDOG, Instant::ZERO).unwrap();
+                let (mut last, mut t, mut fastest) = (None::<[Real; 12]>, 0, 0.0 as Real);
+                for cycle in 0..7 {
+                    if cycle == 2 {
+                        gait.set_params(*b).unwrap();
+                    }
+                    for _ in 0..ticks {
+                        t += 1;
+                        let (q, _) = gait
+                            .joint_targets(Instant::from_millis(10 * t))
+                            .unwrap_or_else(|e| panic!("{kind:?} {a:?} then {b:?}: {e:?}"));
+                        if let Some(before) = last {
+                            for (now, was) in q.iter().zip(&before) {
+                                fastest = fastest.max((now - was).abs() / 0.01);
+                            }
+                        }
+                        last = Some(q);
+                    }
+                }
+                assert!(
+                    fastest <= limit,
+                    "{kind:?} {a:?} then {b:?}: a joint at {fastest} rad/s"
+                );
+                assert_eq!(gait.params(), *b, "{kind:?}: reached");
+            }
+        }
+    }
+}
