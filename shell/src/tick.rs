@@ -188,12 +188,13 @@ impl Tick {
         ) else {
             return;
         };
-        if started {
-            *follower = Follower::new(*follower.params());
-        }
         let Ok(mut path) = path.lock() else {
             return;
         };
+        if started {
+            *follower = Follower::new(*follower.params());
+            path.clear();
+        }
         let steer = follower.steer(now, &body, &mut path, tightest);
         drop(path);
         self.controller.steer(now, steer);

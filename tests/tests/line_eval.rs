@@ -5,15 +5,16 @@
 
 use untether_tests::trial::{Onboard, line_eval};
 
-/// The trot through the shadow, the light's changes and both right-angle turns:
-/// the first three gates, on its feet. (The hairpin, tighter than the trot's band
-/// keeps in view at its speed, is not yet trotted: `docs/vision.md`.)
+/// The trot through the shadow, the light's changes, both right-angle turns and the
+/// hairpin: every gate, on its feet, within the 5 cm RMS of the line.
 #[test]
-fn the_trot_follows_the_mobot_course_through_its_turns() {
+fn the_trot_follows_the_mobot_course_through_every_gate() {
     // The course to its last gate takes the trot about a minute.
     let (verdict, said) = line_eval(&Onboard::Host, 2, "trot", 100);
     eprintln!("trot, seed 2: {verdict}");
     assert_eq!(verdict["gates"], 5, "{said}");
-    assert!(verdict["passed"].as_u64().unwrap() >= 3, "{said}");
+    assert_eq!(verdict["passed"], 5, "{said}");
     assert_eq!(verdict["fell"], false, "{said}");
+    let rms = verdict["lateral_rms_m"].as_f64().unwrap();
+    assert!(rms <= 0.05, "{rms} m RMS from the line: {said}");
 }

@@ -67,6 +67,29 @@ pub struct CameraFrame {
     pub body: Option<crate::foxglove::Pose>,
     /// The camera's optical frame in the world then, if posed and the mount is known.
     pub camera: Option<crate::foxglove::Pose>,
+    /// What the line detector saw in it, if posed and a line is watched for.
+    pub line: Option<LineSeen>,
+}
+
+/// What the line detector saw in one frame's band.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct LineSeen {
+    /// How many lines the band held.
+    pub lines: usize,
+    /// The intensity a line's pixel reached, the band's rows' mean.
+    pub threshold: f64,
+    /// The line followed, if one is seen: where it crosses the band's middle row
+    /// from the image's centre column, pixels (positive: right).
+    pub offset_px: Option<f64>,
+    /// Its slant: pixels right per pixel down.
+    pub slant: Option<f64>,
+    /// The band's rows it crosses.
+    pub rows: Option<usize>,
+    /// Where it lies on the ground, `[near, far]` world `[x, y]`, m, if cast.
+    pub ground: Option<[[f64; 2]; 2]>,
+    /// Whether the path took it (null if not cast; false: refused, far from the
+    /// path's end).
+    pub taken: Option<bool>,
 }
 
 /// One foot's ground truth.

@@ -16,7 +16,7 @@ use untether_core::camera::PixelFormat;
 use untether_recording::foxglove::{
     CAMERA_FRAME, CameraCalibration, CompressedImage, FrameTransform, Pose, Time, WORLD_FRAME,
 };
-use untether_recording::messages::CameraFrame;
+use untether_recording::messages::{CameraFrame, LineSeen};
 
 use super::{
     Frame, FrameSource, FreezeWatch, Lens, Mount, Paired, PairedFrame, Pairing, PairingCounts,
@@ -75,22 +75,40 @@ struct LineSight {
 }
 
 impl LineSight {
-    fn see(&mut self, paired: &PairedFrame) {
+    /// Looks for the line in a posed frame; what it saw, cast onto the ground and
+    /// offered to the path.
+    fn see(&mut self, paired: &PairedFrame) -> Option<LineSeen> {
         let frame = &paired.frame;
-        if let Ok(sighting) = self.detector.detect_frame(frame)
-            && let Some(line) = sighting.line
-            && let Some(segment) = on_ground(
-                &line,
-                self.detector.band(frame.height as usize),
-                frame.width as usize,
-                &self.lens,
-                &(paired.body * self.optical),
-                f64::from_bits(self.ground_z.load(Ordering::Relaxed)),
-            )
-            && let Ok(mut path) = self.path.lock()
-        {
-            path.extend(paired.exposure, segment);
+        let sighting = self.detector.detect_frame(frame).ok()?;
+        let mut seen = LineSeen {
+            lines: sighting.lines,
+            threshold: sighting.threshold,
+            offset_px: None,
+            slant: None,
+            rows: None,
+            ground: None,
+            taken: None,
+        };
+        let Some(line) = sighting.line else {
+            return Some(seen);
+        };
+        (seen.offset_px, seen.slant, seen.rows) =
+            (Some(line.offset_px), Some(line.slant), Some(line.rows));
+        let segment = on_ground(
+            &line,
+            self.detector.band(frame.height as usize),
+            frame.width as usize,
+            &self.lens,
+            &(paired.body * self.optical),
+            f64::from_bits(self.ground_z.load(Ordering::Relaxed)),
+        );
+        if let Some([near, far]) = segment {
+            seen.ground = Some([[near.x, near.y], [far.x, far.y]]);
+            if let Ok(mut path) = self.path.lock() {
+                seen.taken = Some(path.extend(paired.exposure, [near, far]));
+            }
         }
+        Some(seen)
     }
 }
 
@@ -340,9 +358,10 @@ fn pair_and_record(
         }
         let exposure = pairing.exposure(&frame).micros();
         let paired = pairing.pair(frame, POSE_WAIT);
-        if let (Some(sight), Paired::Posed(p)) = (&mut sight, &paired) {
-            sight.see(p);
-        }
+        let line = match (&mut sight, &paired) {
+            (Some(sight), Paired::Posed(p)) => sight.see(p),
+            _ => None,
+        };
         let Some(sink) = &sink else {
             continue;
         };
@@ -361,6 +380,7 @@ fn pair_and_record(
             why,
             body: body.as_ref().map(pose),
             camera: camera_pose.as_ref().map(pose),
+            line,
         }))));
         if let Some(c) = &camera_pose {
             let p = pose(c);

@@ -4,6 +4,7 @@ use super::*;
 use untether_core::kinematics::LITTLEDOG;
 use untether_core::protocol::{BehaviourKind, MocapFrame, golden};
 use untether_core::time::Instant;
+use untether_recording::messages::LineSeen;
 
 use crate::controller::TickReport;
 use crate::estimate::Estimation;
@@ -103,6 +104,15 @@ fn a_recording_holds_every_channel_and_reads_back() {
             why: None,
             body: Some(pose),
             camera: Some(pose),
+            line: Some(LineSeen {
+                lines: 1,
+                threshold: 181.5,
+                offset_px: Some(-12.0),
+                slant: Some(0.1),
+                rows: Some(80),
+                ground: Some([[0.3, 0.0], [0.4, 0.01]]),
+                taken: Some(true),
+            }),
         }),
         CameraEntry::Transform(FrameTransform {
             timestamp: Time::from_micros(1),

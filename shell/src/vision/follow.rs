@@ -67,7 +67,12 @@ pub struct LinePath {
     /// Sightings refused for landing far from the path's end (another line, a
     /// misreading).
     refused: u64,
+    /// The last points taken, passed or not: the bend the line was on.
+    tail: VecDeque<Ground>,
 }
+
+/// Points the line's bend is measured over: its last 0.4 m.
+const BEND_POINTS: usize = 41;
 
 impl LinePath {
     /// The path points are kept apart by, m.
@@ -81,17 +86,26 @@ impl LinePath {
         LinePath::default()
     }
 
+    /// Forgets the line: the next sighting starts it again (a follow that begins).
+    pub fn clear(&mut self) {
+        *self = LinePath {
+            refused: self.refused,
+            ..LinePath::default()
+        };
+    }
+
     /// The line a frame exposed at `at` showed, `[near, far]` on the ground: the
     /// part beyond the path's end extends it (the first sighting starts it);
-    /// one whose near end lies more than [`LinePath::JUMP`] from the end is
-    /// refused.
-    pub fn extend(&mut self, at: Instant, [near, far]: [Ground; 2]) {
+    /// one whose ends both lie more than [`LinePath::JUMP`] from the end is
+    /// refused (another line, a misreading); once every point is passed, any is
+    /// taken (the line found again by a search). Whether it was taken.
+    pub fn extend(&mut self, at: Instant, [near, far]: [Ground; 2]) -> bool {
         if let Some(end) = self.points.back()
             && (near - end).norm() > Self::JUMP
             && (far - end).norm() > Self::JUMP
         {
             self.refused += 1;
-            return;
+            return false;
         }
         self.seen = Some(self.seen.map_or(at, |s| s.max(at)));
         let length = (far - near).norm();
@@ -111,8 +125,13 @@ impl LinePath {
                     self.points.pop_front();
                 }
                 self.points.push_back(p);
+                if self.tail.len() == BEND_POINTS {
+                    self.tail.pop_front();
+                }
+                self.tail.push_back(p);
             }
         }
+        true
     }
 
     /// The exposure of the newest sighting taken.
@@ -123,6 +142,32 @@ impl LinePath {
     /// The direction the line ran in at its newest sighting (unit, on the ground).
     pub fn heading(&self) -> Option<Ground> {
         self.heading
+    }
+
+    /// The curvature the line was on where it was last seen, 1/m (positive to
+    /// the left): a parabola fitted through its last 0.4 m taken (seen, passed or
+    /// not); none before half of that is seen.
+    pub fn bend(&self) -> Option<f64> {
+        let (first, last) = (*self.tail.front()?, *self.tail.back()?);
+        let chord = last - first;
+        let length = chord.norm();
+        if self.tail.len() < BEND_POINTS / 2 || length < 1e-9 {
+            return None;
+        }
+        // y = a + b x + c x² along the chord (x ahead, y to its left).
+        let (along, left) = (chord / length, Ground::new(-chord.y, chord.x) / length);
+        let mut normal = na::Matrix3::<f64>::zeros();
+        let mut moment = na::Vector3::<f64>::zeros();
+        for p in &self.tail {
+            let (x, y) = ((p - first).dot(&along), (p - first).dot(&left));
+            let row = na::Vector3::new(1.0, x, x * x);
+            normal += row * row.transpose();
+            moment += row * y;
+        }
+        let [_, b, c] = normal.lu().solve(&moment)?.into();
+        // Its curvature halfway along.
+        let slope = b + c * length;
+        Some(2.0 * c / (1.0 + slope * slope).powf(1.5))
     }
 
     /// Sightings refused.
@@ -211,11 +256,8 @@ pub enum Steer {
 /// (rad, 15°): the search turns toward it.
 const SEARCH_TURNED: f64 = 0.26;
 
-/// The weight of each tick's curvature in the smoothed bend (100 Hz: 0.2 s).
-const BEND_SMOOTHING: f64 = 0.05;
-
-/// A search goes on along the last curvature if it was at least this fraction of
-/// the tightest: a curve, not a straight line's wobble.
+/// A search goes on along the line's last bend if it was at least this fraction
+/// of the tightest: a curve, not a straight line's wobble.
 const SEARCH_ARC: f64 = 0.25;
 
 /// Pure pursuit along a [`LinePath`], and the search when it runs out.
@@ -225,9 +267,6 @@ pub struct Follower {
     /// When the path ran out, the body's heading then and the search's
     /// curvature, while it stays out.
     out_since: Option<(Instant, f64, f64)>,
-    /// The curvature followed, smoothed over the last fifth of a second or so (the
-    /// crawl's sway wobbles each tick's): the bend a search goes on along.
-    last: f64,
 }
 
 impl Follower {
@@ -236,7 +275,6 @@ impl Follower {
         Follower {
             params,
             out_since: None,
-            last: 0.0,
         }
     }
 
@@ -247,19 +285,36 @@ impl Follower {
 
     /// The curvature a search starts on, the path having run out with the body
     /// at `body`: toward where the line went as it left the view, as tightly as
-    /// the gait turns (a curve tighter than the view's reach, a corner); for a
-    /// line that left it straight ahead, on along the bend last followed, or to
-    /// the side it last bent to.
+    /// the gait turns at the search's shorter step (a curve tighter than the
+    /// view's reach, a corner); for a line that left it straight ahead, on along
+    /// the bend it was on but no wider than the gait's tightest turn at full
+    /// step, or as tightly as it can toward the side its end lies on (left if
+    /// dead ahead).
     fn search_curvature(&self, body: &Isometry3, path: &LinePath, tightest: f64) -> f64 {
+        // The gait turns as far per step at any step's length: a shorter one
+        // turns tighter.
+        let sharpest = tightest / self.params.search_speed;
         let went = path.heading().map(|d| {
             let ahead = in_body(body, &(body_xy(body) + d));
             ahead.y.atan2(ahead.x)
         });
         match went {
-            Some(angle) if angle.abs() >= SEARCH_TURNED => tightest.copysign(angle),
-            _ if self.last.abs() >= SEARCH_ARC * tightest => self.last,
-            _ if self.last < 0.0 => -tightest,
-            _ => tightest,
+            Some(angle) if angle.abs() >= SEARCH_TURNED => sharpest.copysign(angle),
+            _ => match path.bend() {
+                // A curve that left the view is tighter than the view reaches:
+                // at least as tight as the gait turns at full step.
+                Some(bend) if bend.abs() >= SEARCH_ARC * tightest => {
+                    bend.abs().clamp(tightest, sharpest).copysign(bend)
+                }
+                _ if path
+                    .tail
+                    .back()
+                    .is_some_and(|end| in_body(body, end).y < 0.0) =>
+                {
+                    -sharpest
+                }
+                _ => sharpest,
+            },
         }
     }
 
@@ -278,7 +333,6 @@ impl Follower {
             // The arc through the body, tangent to its heading, that reaches the
             // target.
             let curvature = (2.0 * local.y / local.norm_squared()).clamp(-tightest, tightest);
-            self.last += BEND_SMOOTHING * (curvature - self.last);
             return Steer::Follow { curvature };
         }
         let heading = untether_core::odometry::heading(&body.rotation) as f64;
@@ -404,10 +458,10 @@ mod tests {
             other => panic!("{other:?}"),
         }
         // Past the end: a search to the left, the way it last turned, at the
-        // tightest curvature; once turned a third, lost.
+        // tightest curvature of its half-length step; once turned a third, lost.
         let beyond = body(0.6, 0.0, 0.0);
         let search = Steer::Search {
-            curvature: 3.0,
+            curvature: 6.0,
             speed: 0.5,
         };
         assert_eq!(follower.steer(at(1.0), &beyond, &mut path, 3.0), search);
@@ -436,7 +490,7 @@ mod tests {
     /// search turns that way as tightly as it can, whatever the bend before.
     #[test]
     fn a_search_turns_toward_where_the_line_went() {
-        for (side, expected) in [(1.0, 3.0), (-1.0, -3.0)] {
+        for (side, expected) in [(1.0, 6.0), (-1.0, -6.0)] {
             let mut follower = Follower::new(FollowParams::default());
             let mut path = LinePath::new();
             let p = |x: f64, y: f64| Ground::new(x, y);
@@ -448,6 +502,65 @@ mod tests {
                     curvature: expected,
                     speed: 0.5
                 }
+            );
+        }
+    }
+
+    /// Once every point is passed, a sighting anywhere is taken: the line found
+    /// again after a corner's search.
+    #[test]
+    fn a_passed_path_takes_the_line_found_again() {
+        let mut path = LinePath::new();
+        let p = |x: f64, y: f64| Ground::new(x, y);
+        path.extend(at(0.0), [p(0.1, 0.0), p(0.3, 0.0)]);
+        assert!(!path.extend(at(0.1), [p(1.5, 0.4), p(1.7, 0.4)]));
+        assert_eq!(path.refused(), 1);
+        assert_eq!(path.pass(&body(0.5, 0.0, 0.0), 0.15), None);
+        assert!(path.extend(at(0.2), [p(0.6, 0.4), p(0.6, 0.6)]));
+        assert_eq!(path.points().len(), 21);
+        path.clear();
+        assert_eq!(
+            (path.points().len(), path.bend(), path.refused()),
+            (0, None, 1)
+        );
+    }
+
+    /// The bend is the curvature of the line's last 0.4 m, whichever way it runs:
+    /// an arc's, to either side; a straight line's none (within a tenth or so).
+    #[test]
+    fn the_bend_is_the_curvature_of_the_lines_last_stretch() {
+        for (radius, heading) in [
+            (0.5, 0.0_f64),
+            (-0.5, 2.0),
+            (0.8, -1.0),
+            (f64::INFINITY, 0.7),
+        ] {
+            let mut path = LinePath::new();
+            assert_eq!(path.bend(), None);
+            let at_s = |s: f64| {
+                let (c, d) = heading.sin_cos();
+                let (along, aside) = if radius.is_finite() {
+                    (
+                        radius * (s / radius).sin(),
+                        radius * (1.0 - (s / radius).cos()),
+                    )
+                } else {
+                    (s, 0.0)
+                };
+                Ground::new(1.0 + d * along - c * aside, 2.0 + c * along + d * aside)
+            };
+            // Sightings 0.2 m long, each 5 cm on from the last.
+            for k in 0..20 {
+                let s = 0.05 * k as f64;
+                path.extend(at(0.1 * k as f64), [at_s(s), at_s(s + 0.2)]);
+            }
+            let bend = path.bend().expect("a bend");
+            // A parabola through a fifth of a circle reads its curvature a tenth
+            // high.
+            let expected = 1.0 / radius;
+            assert!(
+                (bend - expected).abs() <= 0.15 * expected.abs() + 0.02,
+                "radius {radius}: {bend}"
             );
         }
     }
