@@ -88,7 +88,7 @@ pub struct LineSeen {
     /// Where it lies on the ground, `[near, far]` world `[x, y]`, m, if cast.
     pub ground: Option<[[f64; 2]; 2]>,
     /// Whether the path took it (null if not cast; false: refused, far from the
-    /// path's end).
+    /// path's end or on the line walked).
     pub taken: Option<bool>,
 }
 

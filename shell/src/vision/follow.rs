@@ -65,10 +65,12 @@ pub struct LinePath {
     /// went as it left the view.
     heading: Option<Ground>,
     /// Sightings refused for landing far from the path's end (another line, a
-    /// misreading).
+    /// misreading) or on the line walked.
     refused: u64,
     /// The last points taken, passed or not: the bend the line was on.
     tail: VecDeque<Ground>,
+    /// The points passed, the oldest forgotten after 10 m: the line walked.
+    walked: VecDeque<Ground>,
 }
 
 /// Points the line's bend is measured over: its last 0.4 m.
@@ -80,6 +82,9 @@ impl LinePath {
     /// The furthest a sighting's near end may lie from the path's end, m: as far as
     /// the band reaches along the ground, and the line's own width.
     pub const JUMP: f64 = 0.3;
+    /// How near both ends of a sighting lie to points passed for it to be the line
+    /// already walked, m: the line's width and the casting's error.
+    pub const WALKED: f64 = 0.08;
 
     /// A path with no point.
     pub fn new() -> Self {
@@ -98,12 +103,16 @@ impl LinePath {
     /// part beyond the path's end extends it (the first sighting starts it);
     /// one whose ends both lie more than [`LinePath::JUMP`] from the end is
     /// refused (another line, a misreading); once every point is passed, any is
-    /// taken (the line found again by a search). Whether it was taken.
+    /// taken (the line found again by a search) but the line already walked: one
+    /// whose ends both lie within [`LinePath::WALKED`] of points passed. Whether it
+    /// was taken.
     pub fn extend(&mut self, at: Instant, [near, far]: [Ground; 2]) -> bool {
-        if let Some(end) = self.points.back()
-            && (near - end).norm() > Self::JUMP
-            && (far - end).norm() > Self::JUMP
-        {
+        let walked = |p: Ground| self.walked.iter().any(|w| (w - p).norm() <= Self::WALKED);
+        let far_from_end = self
+            .points
+            .back()
+            .is_some_and(|end| (near - end).norm() > Self::JUMP && (far - end).norm() > Self::JUMP);
+        if far_from_end || (walked(near) && walked(far)) {
             self.refused += 1;
             return false;
         }
@@ -188,7 +197,10 @@ impl LinePath {
             if local.x > 0.0 && local.norm() >= reach {
                 return Some(*p);
             }
-            self.points.pop_front();
+            if self.walked.len() == PATH_POINTS {
+                self.walked.pop_front();
+            }
+            self.walked.extend(self.points.pop_front());
         }
         None
     }
@@ -506,8 +518,8 @@ mod tests {
         }
     }
 
-    /// Once every point is passed, a sighting anywhere is taken: the line found
-    /// again after a corner's search.
+    /// Once every point is passed, a sighting anywhere is taken (the line found
+    /// again after a corner's search) but along the line walked.
     #[test]
     fn a_passed_path_takes_the_line_found_again() {
         let mut path = LinePath::new();
@@ -516,13 +528,17 @@ mod tests {
         assert!(!path.extend(at(0.1), [p(1.5, 0.4), p(1.7, 0.4)]));
         assert_eq!(path.refused(), 1);
         assert_eq!(path.pass(&body(0.5, 0.0, 0.0), 0.15), None);
+        // The line walked, seen again turning back: refused.
+        assert!(!path.extend(at(0.15), [p(0.28, 0.03), p(0.12, -0.02)]));
+        assert_eq!(path.refused(), 2);
         assert!(path.extend(at(0.2), [p(0.6, 0.4), p(0.6, 0.6)]));
         assert_eq!(path.points().len(), 21);
         path.clear();
         assert_eq!(
             (path.points().len(), path.bend(), path.refused()),
-            (0, None, 1)
+            (0, None, 2)
         );
+        assert!(path.extend(at(0.3), [p(0.28, 0.03), p(0.12, -0.02)]));
     }
 
     /// The bend is the curvature of the line's last 0.4 m, whichever way it runs:
