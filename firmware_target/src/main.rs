@@ -306,10 +306,10 @@ fn main() -> ExitCode {
         Command::Odometry {
             action: OdometryAction::Excerpt(args),
         } => odometry_excerpt(&args),
-        #[cfg(feature = "opencv")]
         Command::Line {
             action: LineAction::Eval(args),
         } => line_eval(&args),
+        #[cfg(feature = "opencv")]
         Command::Calibrate { action } => calibrate::run(&action),
         Command::Ctl {
             to,

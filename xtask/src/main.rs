@@ -28,7 +28,8 @@ usage: cargo xtask <command>
           the host, the board (qemu-i386) and two Cortex-M (qemu-system-arm)
   trial   the thesis's trial alone
   board   build untether for the board, gate its instructions, run it under qemu-i386
-  board-trial  the board's build walks the thesis's trial under qemu-i386 in real time
+  board-trial  the board's build walks the thesis's trial under qemu-i386 in real time,
+               and trots the Mobot race lock-step
   mcu     build and run the Cortex-M self-test firmware under qemu-system-arm
   gate F  check binary F for instructions the board's CPU lacks
   bench-tick  instructions of one walking tick (estimate and control) of the board's build (callgrind)

@@ -118,7 +118,9 @@ pub(crate) fn trial(ctx: &Ctx) -> Result<String> {
 }
 
 /// The board's build walks the 40-step trial under qemu-i386 against the HIL in real
-/// time: the ignored end-to-end test tests/tests/board_e2e.rs, given the build.
+/// time, and races the Mobot course lock-step: the ignored end-to-end tests
+/// tests/tests/board_e2e.rs, given the build, one at a time (the race beside the
+/// trial would take the cores its real time needs).
 pub(crate) fn board_trial(ctx: &Ctx) -> Result<()> {
     let binary = build_board(ctx)?;
     // The HIL as it is meant to run: optimised (the test profile's build of its own
@@ -133,6 +135,8 @@ pub(crate) fn board_trial(ctx: &Ctx) -> Result<()> {
         "--",
         "--ignored",
         "--nocapture",
+        "--test-threads",
+        "1",
     ]);
     test.env("UNTETHER_BOARD_BIN", &binary)
         .env("UNTETHER_BOARD_RUNNER", QEMU_I386.join(" "))
