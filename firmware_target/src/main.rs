@@ -186,6 +186,22 @@ enum LineAction {
     /// through the calibrated camera until it ends (or the limit), and judge the
     /// body's true track: gates passed, distance from the line, time, falls.
     Eval(LineEvalArgs),
+    /// Look for the line in one picture (PNG or JPEG: a HIL snapshot, a camera's
+    /// still) and draw what was found: the band's edges in yellow, the line
+    /// followed in red (host builds).
+    #[cfg(feature = "plot")]
+    Show {
+        /// The picture.
+        #[arg(long, value_name = "FILE")]
+        image: PathBuf,
+        /// The band's middle row, a fraction of the image's height from the top
+        /// (`camera.line_band`).
+        #[arg(long, default_value_t = untether_shell::config::Camera::default().line_band)]
+        band: f64,
+        /// The drawing (PNG).
+        #[arg(short, long, value_name = "PNG")]
+        output: PathBuf,
+    },
 }
 
 /// What `untether line eval` was asked.
@@ -309,6 +325,15 @@ fn main() -> ExitCode {
         Command::Line {
             action: LineAction::Eval(args),
         } => line_eval(&args),
+        #[cfg(feature = "plot")]
+        Command::Line {
+            action:
+                LineAction::Show {
+                    image,
+                    band,
+                    output,
+                },
+        } => line_show(&image, band, &output),
         #[cfg(feature = "opencv")]
         Command::Calibrate { action } => calibrate::run(&action),
         Command::Ctl {
@@ -484,6 +509,21 @@ fn odometry_eval(args: &EvalArgs) -> Result<ExitCode> {
     } else {
         print!("{}", evaluation.report(&log, plot.as_deref()));
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `untether line show`: the detector's reading of one picture, said and drawn.
+#[cfg(feature = "plot")]
+fn line_show(image: &Path, band: f64, output: &Path) -> Result<ExitCode> {
+    let seen = untether_shell::vision::show::show(image, band, output)?;
+    match seen.line {
+        Some(line) => println!(
+            "a line {:+.1} px from the centre at the band's middle row, slant {:+.3} px a row, across {} rows; {} in the band",
+            line.offset_px, line.slant, line.rows, seen.lines
+        ),
+        None => println!("no line seen ({} in the band)", seen.lines),
+    }
+    println!("drawn to {}", output.display());
     Ok(ExitCode::SUCCESS)
 }
 

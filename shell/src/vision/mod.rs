@@ -10,12 +10,15 @@
 //!   statistics, in a band across the middle);
 //! - [`lk`]: a pyramidal Lucas-Kanade tracker for a few points, OpenCV's arithmetic;
 //! - [`follow`]: the line cast onto the ground as a path, and the pure pursuit
-//!   that walks it.
+//!   that walks it;
+//! - `show` (host builds): the line detector on one picture, drawn.
 
 pub mod follow;
 pub mod line;
 pub mod lk;
 pub mod pyramid;
+#[cfg(feature = "plot")]
+pub mod show;
 
 use untether_core::camera::PixelFormat;
 
