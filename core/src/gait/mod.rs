@@ -63,12 +63,14 @@ pub const CRAWL_SHIFT_ACROSS: Real = 1.0;
 /// quarter.
 pub const CRAWL_SHIFT_FORE_AFT: Real = 0.4;
 
-/// The most the steering changes at one cycle boundary. A turn reversed at once
-/// carries the feet planted then out of their legs' reach (the crawl's front legs
-/// from full left to full right at a full step) or drives a joint past the safety
-/// check's speed; half the range a cycle keeps every change of step length and
-/// steering reachable and within it (`gait::tests`).
-pub const MAX_STEERING_CHANGE: Real = 0.5;
+/// The most the steering changes at one cycle boundary, and the most it changes
+/// where the step lengthens there too. A turn reversed at once carries the feet
+/// planted then out of their legs' reach (the crawl's front legs, from full left to
+/// full right) or drives a joint past the safety check's speed; half the range a
+/// cycle, a quarter with a longer step (a search's half step walked on), keeps
+/// every change of step length and steering reachable and within it
+/// (`gait::tests`).
+pub const MAX_STEERING_CHANGE: [Real; 2] = [1.0, 0.5];
 
 /// Parameters of a gait, SI units.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -538,12 +540,13 @@ impl Gait {
             at.ended += 1;
             if let Some(p) = at.pending.take() {
                 let change = p.steering - at.params.steering;
-                if change.abs() <= MAX_STEERING_CHANGE {
+                let most = MAX_STEERING_CHANGE[usize::from(p.step_length > at.params.step_length)];
+                if change.abs() <= most {
                     at.params = p;
                 } else {
                     // On toward the steering asked, a step a cycle.
                     at.params = GaitParams {
-                        steering: at.params.steering + MAX_STEERING_CHANGE.copysign(change),
+                        steering: at.params.steering + most.copysign(change),
                         ..p
                     };
                     at.pending = Some(p);

@@ -301,7 +301,7 @@ fn a_change_of_parameters_moves_no_planted_foot_and_no_body_at_once() {
 /// Every walk a line-follow asks for (any steering, a full or a half step, its
 /// search) followed by any other: each foot stays in reach and no joint target
 /// moves faster than the safety check allows, tick by tick; the steering asked is
-/// reached, half its range a cycle.
+/// reached.
 #[test]
 fn any_change_of_steered_walk_stays_in_reach_and_within_the_safety_speed() {
     let limit = crate::safety::SafetyLimits::default().max_joint_velocity;
