@@ -66,6 +66,20 @@ pub(crate) fn ci(ctx: &Ctx) -> Result<()> {
                     "-D",
                     "warnings",
                 ]))?;
+                // The board's V4L2 capture, which no workspace build has (it cannot
+                // share one with OpenCV).
+                run(ctx.cargo(&[
+                    "clippy",
+                    "-p",
+                    "untether-shell",
+                    "--no-default-features",
+                    "--features",
+                    "v4l2",
+                    "--all-targets",
+                    "--",
+                    "-D",
+                    "warnings",
+                ]))?;
                 for (target, features, _, _) in MCUS {
                     let mut args = vec!["clippy", "--release", "--target", target];
                     args.extend_from_slice(features);
@@ -115,8 +129,21 @@ pub(crate) fn ci(ctx: &Ctx) -> Result<()> {
             }),
         ),
         (
-            "test-f32",
-            Box::new(|| run(ctx.cargo(&["test", "-p", "untether-core", "--features", "f32"]))),
+            "test-features",
+            Box::new(|| {
+                run(ctx.cargo(&["test", "-p", "untether-core", "--features", "f32"]))?;
+                // The board's V4L2 capture (see clippy).
+                run(ctx.cargo(&[
+                    "test",
+                    "-p",
+                    "untether-shell",
+                    "--no-default-features",
+                    "--features",
+                    "v4l2",
+                    "--lib",
+                    "camera::v4l2",
+                ]))
+            }),
         ),
         (
             "board",

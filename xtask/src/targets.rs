@@ -201,8 +201,11 @@ pub(crate) fn build_board(ctx: &Ctx) -> Result<PathBuf> {
         "--release",
         "-p",
         "untether-firmware",
-        // No plotting on the board (its font rasteriser's AVX2 paths fail the gate).
+        // No plotting on the board (its font rasteriser's AVX2 paths fail the gate)
+        // and no OpenCV; its V4L2 capture is its own.
         "--no-default-features",
+        "--features",
+        "v4l2",
         "--target",
         BOARD_TARGET,
     ]))?;

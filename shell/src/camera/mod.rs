@@ -1,7 +1,8 @@
 //! Camera frames on the onboard computer: the frame every source hands over
 //! ([`Frame`]) and the one interface every source has ([`FrameSource`]): the HIL's
-//! camera stream ([`StreamCamera`]: docs/camera.md, over TCP), and, with OpenCV (the
-//! `opencv` feature), a V4L2 camera, a video file and a folder of images. Each frame
+//! camera stream ([`StreamCamera`]: docs/camera.md, over TCP), a V4L2 camera (the
+//! board's without OpenCV, `V4l2Camera`, the `v4l2` feature; else OpenCV's), and,
+//! with OpenCV (the `opencv` feature), a video file and a folder of images. Each frame
 //! carries the onboard clock's reading when it arrived, and the camera's own stamp of
 //! its exposure where the source has one.
 //!
@@ -21,6 +22,7 @@ mod onboard;
 mod pairing;
 mod stored;
 mod stream;
+mod v4l2;
 
 #[cfg(feature = "opencv")]
 mod capture;
@@ -35,6 +37,9 @@ pub use pairing::{
 pub use stored::{BadCalibration, read_lens, read_mount, read_stamp_lag};
 pub use stream::StreamCamera;
 pub use untether_core::camera::{Lens, Mount};
+#[cfg(feature = "v4l2")]
+pub use v4l2::V4l2Camera;
+pub use v4l2::yuyv_to_rgb;
 
 /// One camera frame, as the camera gave it, stamped on arrival.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -240,7 +245,9 @@ impl SourceSpec {
                 *at,
                 Duration::from_secs(5),
             )?)),
-            #[cfg(feature = "opencv")]
+            #[cfg(feature = "v4l2")]
+            SourceSpec::V4l2(n) => Ok(Box::new(V4l2Camera::open(*n)?)),
+            #[cfg(all(feature = "opencv", not(feature = "v4l2")))]
             SourceSpec::V4l2(n) => Ok(Box::new(VideoCapture::v4l2(*n)?)),
             #[cfg(feature = "opencv")]
             SourceSpec::Video(path) => Ok(Box::new(VideoCapture::file(path)?)),
