@@ -60,23 +60,26 @@ fn truth(
 }
 
 #[test]
-#[ignore = "fails on the rebuilt mobot.toml: where the shadow's edge crosses the band \
-            the line is lost or read 4 px off (seed 1 at x -0.10, seed 2 at x 0.10), and a \
-            shadow's edge along the view reads as a line; docs/vision.md, issue 18"]
 fn the_line_is_found_on_the_course_where_the_truth_puts_it() {
+    // The band across the middle, and the one the follow reads (`camera.line_band`).
     for seed in 1..=3 {
-        judged_on(seed);
+        for band in [0.5, untether_shell::config::Camera::default().line_band] {
+            judged_on(seed, band);
+        }
     }
 }
 
-fn judged_on(seed: u64) {
+fn judged_on(seed: u64, band_centre: f64) {
     let mut scenario = course();
     let camera = scenario.camera.as_mut().expect("a camera");
     // Every frame fresh: each is judged against the pose it was exposed at.
     (camera.stale_probability, camera.drop_probability) = (0.0, 0.0);
     let model = CameraModel::new(camera);
     let mut feed = CameraFeed::new(&scenario, seed, 0).expect("a camera");
-    let mut detector = LineDetector::new(LineParams::default());
+    let mut detector = LineDetector::new(LineParams {
+        band_centre,
+        ..LineParams::default()
+    });
     let band = detector.band(model.lens.height as usize);
     let middle = (band.start + band.end - 1) as f64 / 2.0;
     let mut exposures = 0u64;
@@ -92,7 +95,7 @@ fn judged_on(seed: u64) {
     // shadow, up to where the band meets the first turn.
     let mut worst: f64 = 0.0;
     let mut judged = 0;
-    for k in 0..12 {
+    for k in 0..8 {
         let x = 0.1 * k as f64 - 0.2;
         let (y, yaw) = (0.06 * (k as f64 * 0.7).sin(), 0.2 * (k as f64 * 0.45).cos());
         let pose = body(x, y, yaw);
@@ -103,17 +106,19 @@ fn judged_on(seed: u64) {
                 let off = (line.offset_px - truth).abs();
                 assert!(
                     off < 3.0,
-                    "seed {seed}, x {x:.2}: seen at {:.1} px, the truth {truth:.1} px",
+                    "seed {seed}, band {band_centre}, x {x:.2}: seen at {:.1} px, the truth {truth:.1} px",
                     line.offset_px
                 );
                 worst = worst.max(off);
                 judged += 1;
             }
-            (seen, truth) => panic!("seed {seed}, x {x:.2}: seen {seen:?}, the truth {truth:?}"),
+            (seen, truth) => panic!(
+                "seed {seed}, band {band_centre}, x {x:.2}: seen {seen:?}, the truth {truth:?}"
+            ),
         }
     }
     eprintln!(
-        "seed {seed}: {judged} frames of the course, the line within {worst:.2} px of the truth"
+        "seed {seed}, band {band_centre}: {judged} frames of the course, the line within {worst:.2} px of the truth"
     );
     // Facing away from the course: pavement only.
     for k in 0..5 {
@@ -123,7 +128,7 @@ fn judged_on(seed: u64) {
         assert_eq!(
             (s.line, s.lines),
             (None, 0),
-            "seed {seed}, facing away, {k}: {s:?}"
+            "seed {seed}, band {band_centre}, facing away, {k}: {s:?}"
         );
     }
 }

@@ -1,8 +1,12 @@
 //! The thesis's line detector (3.3), for a white line on darker ground.
 //!
 //! A pixel is the line's when it is at least [`LineParams::sigmas`] standard
-//! deviations brighter than the mean intensity of the preceding frames (a running
-//! mean and variance over about [`LineParams::memory`] frames). Only a band of rows
+//! deviations brighter than the ground's intensity in the preceding frames (a
+//! running variance over about [`LineParams::memory`] frames). The deviation is
+//! the ground's own, robustly: 1.4826 times the median absolute deviation from each
+//! row's median, which the line, a bright tail of the row, does not move (a plain
+//! standard deviation counts the line in it, and a line wide in the band raises the
+//! threshold up to the line's own brightness). Only a band of rows
 //! across the image is read (where the line is a little ahead of the robot). So
 //! that light that changes between frames or across the view (a cloud, a shadow's
 //! edge crossing the band) neither hides the line nor turns the ground into line,
@@ -109,38 +113,47 @@ pub enum LineError {
     },
 }
 
-/// Intensity statistics relative to each row's median (the ground's brightness
-/// there): the mean and variance of `pixel / median`.
+/// The ground's spread relative to each row's median (its brightness there): the
+/// variance of `pixel / median`, robustly (from the median absolute deviation).
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Relative {
-    mean: f64,
     variance: f64,
 }
 
-/// A row's median and its relative mean and second moment, from its histogram;
-/// none for a black row.
-fn row_statistics(row: &[u8], histogram: &mut [u32; 256]) -> Option<(f64, f64, f64)> {
+/// The standard deviation of a normal distribution per unit of its median absolute
+/// deviation.
+const MAD_TO_SIGMA: f64 = 1.4826;
+
+/// A row's median and its spread relative to it (`MAD_TO_SIGMA` × its median
+/// absolute deviation / its median), from its histogram; none for a black row.
+fn row_statistics(row: &[u8], histogram: &mut [u32; 256]) -> Option<(f64, f64)> {
     histogram.fill(0);
     for &p in row {
         histogram[usize::from(p)] += 1;
     }
     let half = row.len().div_ceil(2) as u32;
     let (mut below, mut median) = (0u32, 0usize);
-    let (mut sum, mut squares) = (0u64, 0u64);
     for (level, &count) in histogram.iter().enumerate() {
-        if below < half {
-            below += count;
-            median = level;
+        below += count;
+        median = level;
+        if below >= half {
+            break;
         }
-        let (l, c) = (level as u64, u64::from(count));
-        sum += l * c;
-        squares += l * l * c;
     }
     if median == 0 {
         return None;
     }
-    let (n, m) = (row.len() as f64, median as f64);
-    Some((m, sum as f64 / n / m, squares as f64 / n / (m * m)))
+    // The median deviation: levels within `d` of the median hold half the row.
+    let (mut within, mut mad) = (histogram[median], 0usize);
+    while within < half {
+        mad += 1;
+        within += histogram.get(median + mad).copied().unwrap_or(0);
+        if mad <= median {
+            within += histogram[median - mad];
+        }
+    }
+    let m = median as f64;
+    Some((m, MAD_TO_SIGMA * mad as f64 / m))
 }
 
 /// A run of bright pixels in one row: its centre column and its row.
@@ -267,23 +280,17 @@ impl LineDetector {
         }
         // Each row's median, and this frame's statistics relative to them.
         let mut histogram = [0u32; 256];
-        let rows_seen: Vec<Option<(f64, f64, f64)>> = band
+        let rows_seen: Vec<Option<(f64, f64)>> = band
             .chunks_exact(width)
             .map(|row| row_statistics(row, &mut histogram))
             .collect();
-        let lit: Vec<(f64, f64, f64)> = rows_seen.iter().flatten().copied().collect();
-        let now = (!lit.is_empty()).then(|| {
-            let n = lit.len() as f64;
-            let mean = lit.iter().map(|r| r.1).sum::<f64>() / n;
-            let second = lit.iter().map(|r| r.2).sum::<f64>() / n;
-            Relative {
-                mean,
-                variance: (second - mean * mean).max(0.0),
-            }
+        let lit: Vec<(f64, f64)> = rows_seen.iter().flatten().copied().collect();
+        let now = (!lit.is_empty()).then(|| Relative {
+            variance: lit.iter().map(|r| r.1 * r.1).sum::<f64>() / lit.len() as f64,
         });
         let before = self.running.or(now);
         let relative = before.map_or(f64::INFINITY, |b| {
-            (b.mean + self.params.sigmas * b.variance.sqrt()).max(self.params.min_contrast)
+            (1.0 + self.params.sigmas * b.variance.sqrt()).max(self.params.min_contrast)
         });
         let max_width = (self.params.max_width * width as f64) as usize;
         let mut tracks: Vec<Track> = Vec::new();
@@ -291,7 +298,7 @@ impl LineDetector {
         let max_gap = (rows / 8).max(3);
         let mut threshold = 0.0;
         for (r, (row, seen)) in band.chunks_exact(width).zip(&rows_seen).enumerate() {
-            let Some((median, _, _)) = *seen else {
+            let Some((median, _)) = *seen else {
                 continue;
             };
             // A pixel is bright when above this row's threshold, an integer level.
@@ -338,7 +345,6 @@ impl LineDetector {
                 Some(r) => {
                     let a = 1.0 / self.params.memory.max(1.0);
                     Relative {
-                        mean: r.mean + a * (now.mean - r.mean),
                         variance: r.variance + a * (now.variance - r.variance),
                     }
                 }
