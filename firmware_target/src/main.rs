@@ -2,6 +2,8 @@
 //!
 //! The command line only: each subcommand maps its arguments onto `untether-shell`
 //! (a run is `untether_shell::session`), which does the work with `untether-core`.
+//! One file past 600 lines: it is the clap definitions of every subcommand and their
+//! thin mapping, kept together so the command line reads as one.
 #![forbid(unsafe_code)]
 
 #[cfg(feature = "opencv")]

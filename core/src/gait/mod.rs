@@ -1,4 +1,6 @@
 //! Gaits: a statically stable crawl and a trot, with steering (thesis 3.3).
+//! (One file past 600 lines: the stance, swing, shift and parameter changes share
+//! one cycle's arithmetic; its tests stand apart in `tests.rs`.)
 //!
 //! A gait is a pure function of time once started: [`Gait::sample`] gives, for any
 //! instant, every foot's target in the body frame, which feet are in stance, and the
