@@ -92,8 +92,8 @@ pub struct Tick {
     newest: Option<State>,
     /// The line the camera casts on the ground, and its follower (`line-follow`).
     guide: Option<(Arc<Mutex<LinePath>>, Follower)>,
-    /// Whether a line-follow walked at the last tick.
-    following: bool,
+    /// The line-follows begun as of the last tick ([`Controller::follows`]).
+    follows: u64,
 }
 
 impl Tick {
@@ -105,7 +105,7 @@ impl Tick {
             in_force: [true; 4],
             newest: None,
             guide: None,
-            following: false,
+            follows: 0,
         }
     }
 
@@ -178,12 +178,20 @@ impl Tick {
     /// A line-follow's steering at `now`: its follower on the path, from the newest
     /// estimate of the body.
     fn pilot(&mut self, now: Instant) {
-        let tightest = self.controller.following();
-        let started = tightest.is_some() && !self.following;
-        self.following = tightest.is_some();
+        // A new follow starts the path again; one resumed after a hold (a gap in
+        // the robot's states) goes on with it and the line it has walked.
+        if self.controller.follows() != self.follows {
+            self.follows = self.controller.follows();
+            if let Some((path, follower)) = &mut self.guide {
+                *follower = Follower::new(*follower.params());
+                if let Ok(mut path) = path.lock() {
+                    path.clear();
+                }
+            }
+        }
         let (Some((path, follower)), Some(tightest), Some(body)) = (
             &mut self.guide,
-            tightest,
+            self.controller.following(),
             self.estimation.newest().map(|e| e.pose),
         ) else {
             return;
@@ -191,10 +199,6 @@ impl Tick {
         let Ok(mut path) = path.lock() else {
             return;
         };
-        if started {
-            *follower = Follower::new(*follower.params());
-            path.clear();
-        }
         let steer = follower.steer(now, &body, &mut path, tightest);
         drop(path);
         self.controller.steer(now, steer);

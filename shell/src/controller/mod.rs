@@ -196,6 +196,9 @@ pub struct Controller {
     guided: bool,
     /// What the line's steering decided by itself, for the next tick's report.
     line_event: Option<Event>,
+    /// The line-follows begun: a follow resumed after a hold (a gap in the
+    /// robot's states) goes on, a new one starts its path again.
+    follows: u64,
 }
 
 fn smooth(s: Real) -> Real {
@@ -278,6 +281,7 @@ impl Controller {
             crouch_after_cycle: None,
             guided: false,
             line_event: None,
+            follows: 0,
         }
     }
 
@@ -473,8 +477,7 @@ impl Controller {
         };
         match self.prepare(behaviour, now, from) {
             Ok(Some(active)) => {
-                self.active = Some(active);
-                self.holding = false;
+                self.begin(active);
                 Outcome::Accepted
             }
             Ok(None) => Outcome::Accepted,
@@ -534,6 +537,10 @@ impl Controller {
                 {
                     return match gait.set_params(params) {
                         Ok(()) => {
+                            // A walk that turns into a follow begins one.
+                            if follows && !*follow {
+                                self.follows += 1;
+                            }
                             *request = w;
                             *follow = follows;
                             *running_kind = behaviour.kind();
@@ -585,11 +592,25 @@ impl Controller {
     fn switch(&mut self, behaviour: Behaviour, now: Instant, event: Event) -> Option<Event> {
         let from = self.targets.or(self.measured).unwrap_or(CROUCH);
         if let Ok(Some(active)) = self.prepare(&behaviour, now, from) {
-            self.active = Some(active);
-            self.holding = false;
+            self.begin(active);
             self.crouch_after_cycle = None;
         }
         Some(event)
+    }
+
+    /// Starts `active` (asked for, or switched to by itself).
+    fn begin(&mut self, active: Active) {
+        if active.kind == BehaviourKind::LineFollow {
+            self.follows += 1;
+        }
+        self.active = Some(active);
+        self.holding = false;
+    }
+
+    /// How many line-follows have begun: the one running is new when this
+    /// changed (not when it resumes after a hold).
+    pub fn follows(&self) -> u64 {
+        self.follows
     }
 
     /// The behaviour's posture at `now` (past the blend), or its first posture; a

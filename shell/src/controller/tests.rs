@@ -432,3 +432,34 @@ fn a_line_follow_steers_by_the_line_slows_to_search_and_stops_when_lost() {
     assert_eq!(c.behaviour(), BehaviourKind::Stop);
     assert_eq!(c.following(), None);
 }
+
+/// A follow resumed after a gap in the robot's states goes on (its path and the
+/// line it walked with it); one asked for again begins anew.
+#[test]
+fn a_line_follow_resumed_after_a_hold_is_the_same_follow() {
+    let mut c = Controller::new(Config::default());
+    c.set_guided(true);
+    let s = state();
+    c.tick(at(0), Some(&s));
+    assert_eq!(c.follows(), 0);
+    assert_eq!(c.request(&line_follow(0.033), at(10)), Outcome::Accepted);
+    run(&mut c, &s, 20, 1000);
+    assert_eq!(c.follows(), 1);
+    // 100 ms without a state: held, no steering; then states again.
+    for t in (1020..1120).step_by(10) {
+        c.tick(at(t), None);
+    }
+    assert_eq!(c.following(), None, "held");
+    let report = run(&mut c, &s, 1120, 100);
+    assert_eq!(c.behaviour(), BehaviourKind::LineFollow);
+    assert!(c.following().is_some(), "{report:?}");
+    assert_eq!(c.follows(), 1, "resumed, not begun");
+    // A new speed for the follow is the same follow; a walk that follows again
+    // begins another.
+    assert_eq!(c.request(&line_follow(0.02), at(1230)), Outcome::Accepted);
+    assert_eq!(c.follows(), 1);
+    assert_eq!(c.request(&walk(0.0, 0.033), at(1240)), Outcome::Accepted);
+    assert_eq!(c.following(), None);
+    assert_eq!(c.request(&line_follow(0.033), at(1250)), Outcome::Accepted);
+    assert_eq!(c.follows(), 2);
+}
