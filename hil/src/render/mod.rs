@@ -2,11 +2,14 @@
 //! on it, boxes, the chessboard) ray-cast through the exact camera model
 //! ([`crate::camera::CameraModel`]) from the camera's true pose.
 //!
-//! Each pixel is first sampled at its centre; where it differs from a neighbour (an
-//! edge), it is sampled again on a rotated 2 × 2 grid and the four averaged, which
-//! is what 2 × 2 supersampling gives everywhere (inside a flat region the four
-//! samples are the centre's colour), at a fraction of its cost. The rays are the model's own,
-//! distortion included, computed once; the image rows are shared out between threads.
+//! Each pixel is first sampled at its centre; where it sees another surface than a
+//! neighbour does (paint against pavement, a box's face, a chessboard's square) or
+//! another light (a shadow's sharp edge), it is sampled again on a rotated 2 × 2
+//! grid and the four averaged, which is what 2 × 2 supersampling gives at edges, at
+//! a fraction of its cost. The pavement's grain is smooth at a pixel's footprint,
+//! so it is not an edge. The rays are the model's own, distortion included,
+//! computed once; the painted strokes are found through a grid over the ground; the
+//! image rows are shared out between threads.
 
 use nalgebra as na;
 
@@ -88,9 +91,155 @@ struct Segment {
     b: [f32; 2],
     half_width: f32,
     color: [f32; 3],
+    /// The scenario's `[[line]]` it is a stroke of.
+    line: u32,
     /// The box the painted stroke lies in, `[x low, y low, x high, y high]`: most
     /// of the ground is outside it, told by four comparisons.
     bounds: [f32; 4],
+}
+
+/// The painted strokes by where they lie: a grid over their bounds, each cell
+/// listing (in the scenario's order, so the first painted wins as before) the
+/// strokes whose bounds overlap it. A ground point looks at its cell's few
+/// strokes instead of all of a course's.
+struct Strokes {
+    segments: Vec<Segment>,
+    /// The grid's low corner, m.
+    origin: [f32; 2],
+    /// Its cells' side, m.
+    cell: f32,
+    columns: usize,
+    rows: usize,
+    /// Cell `k`'s strokes: `listed[starts[k]..starts[k + 1]]`, row-major.
+    starts: Vec<u32>,
+    listed: Vec<u32>,
+}
+
+impl Strokes {
+    /// The finest cell, m: a stroke is a few centimetres wide.
+    const CELL: f32 = 0.1;
+    /// At most this many cells along a side, however far the strokes reach.
+    const MOST: usize = 256;
+
+    fn new(segments: Vec<Segment>) -> Strokes {
+        let mut low = [f32::INFINITY; 2];
+        let mut high = [f32::NEG_INFINITY; 2];
+        for s in &segments {
+            for k in 0..2 {
+                low[k] = low[k].min(s.bounds[k]);
+                high[k] = high[k].max(s.bounds[k + 2]);
+            }
+        }
+        let (columns, rows, cell) = if segments.is_empty() {
+            (0, 0, Self::CELL)
+        } else {
+            let extent = (high[0] - low[0]).max(high[1] - low[1]);
+            let cell = Self::CELL.max(extent / Self::MOST as f32);
+            let count = |k: usize| (((high[k] - low[k]) / cell) as usize + 1).min(Self::MOST);
+            (count(0), count(1), cell)
+        };
+        let mut strokes = Strokes {
+            segments: Vec::new(),
+            origin: low,
+            cell,
+            columns,
+            rows,
+            starts: Vec::new(),
+            listed: Vec::new(),
+        };
+        let mut cells = vec![Vec::new(); columns * rows];
+        for (i, s) in segments.iter().enumerate() {
+            let (c0, r0) = strokes.cell_of(s.bounds[0], s.bounds[1]);
+            let (c1, r1) = strokes.cell_of(s.bounds[2], s.bounds[3]);
+            for r in r0..=r1 {
+                for c in c0..=c1 {
+                    cells[r * columns + c].push(i as u32);
+                }
+            }
+        }
+        strokes.starts.push(0);
+        for listed in cells {
+            strokes.listed.extend(listed);
+            strokes.starts.push(strokes.listed.len() as u32);
+        }
+        strokes.segments = segments;
+        strokes
+    }
+
+    /// The cell `(x, y)` falls in, clamped to the grid.
+    fn cell_of(&self, x: f32, y: f32) -> (usize, usize) {
+        let at = |v: f32, k: usize, n: usize| {
+            (((v - self.origin[k]) / self.cell).max(0.0) as usize).min(n.saturating_sub(1))
+        };
+        (at(x, 0, self.columns), at(y, 1, self.rows))
+    }
+
+    /// The first stroke painted over `(x, y)`, if any.
+    fn at(&self, x: f32, y: f32) -> Option<&Segment> {
+        if self.segments.is_empty()
+            || x < self.origin[0]
+            || y < self.origin[1]
+            || x > self.origin[0] + self.cell * self.columns as f32
+            || y > self.origin[1] + self.cell * self.rows as f32
+        {
+            return None;
+        }
+        let (c, r) = self.cell_of(x, y);
+        let k = r * self.columns + c;
+        let listed = &self.listed[self.starts[k] as usize..self.starts[k + 1] as usize];
+        listed
+            .iter()
+            .map(|&i| &self.segments[i as usize])
+            .find(|s| s.covers(x, y))
+    }
+}
+
+impl Segment {
+    /// Whether its stroke covers `(x, y)`.
+    fn covers(&self, x: f32, y: f32) -> bool {
+        let [x0, y0, x1, y1] = self.bounds;
+        if x < x0 || x > x1 || y < y0 || y > y1 {
+            return false;
+        }
+        let (dx, dy) = (self.b[0] - self.a[0], self.b[1] - self.a[1]);
+        let (px, py) = (x - self.a[0], y - self.a[1]);
+        let length2 = dx * dx + dy * dy;
+        let t = if length2 > 0.0 {
+            ((px * dx + py * dy) / length2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let (ex, ey) = (px - t * dx, py - t * dy);
+        ex * ex + ey * ey <= self.half_width * self.half_width
+    }
+}
+
+/// What one ray meets: its colour, the surface it lies on (whose change from a
+/// neighbour's makes an edge) and the light falling there.
+#[derive(Clone, Copy, Debug)]
+struct Sample {
+    colour: [f32; 3],
+    surface: u32,
+    light: f32,
+}
+
+/// The surfaces a sample can lie on, as [`Sample::surface`] numbers them: a kind
+/// in the top bits, which one below.
+mod surface {
+    pub const BEYOND: u32 = 0;
+    pub const PAVEMENT: u32 = 1;
+    pub const PATCH: u32 = 1 << 28;
+    pub const LINE: u32 = 2 << 28;
+    pub const BOX: u32 = 3 << 28;
+    pub const BOARD: u32 = 4 << 28;
+}
+
+impl Sample {
+    /// Whether `other` lies on another surface or in another light, so that a
+    /// pixel between them is an edge to supersample.
+    fn differs(&self, other: &Sample) -> bool {
+        self.surface != other.surface || (self.light - other.light).abs() > LIGHT_STEP
+    }
 }
 
 struct Block {
@@ -179,7 +328,7 @@ pub struct Scene {
     grain: Grain,
     lighting: Vec<Lit>,
     patches: Vec<Patch>,
-    lines: Vec<Segment>,
+    strokes: Strokes,
     blocks: Vec<Block>,
     board: Option<Board>,
 }
@@ -203,7 +352,8 @@ impl Scene {
         let lines = scenario
             .line
             .iter()
-            .flat_map(|l| {
+            .enumerate()
+            .flat_map(|(line, l)| {
                 l.points.windows(2).map(move |w| {
                     let (a, b) = (w[0].map(|v| v as f32), w[1].map(|v| v as f32));
                     let half_width = 0.5 * l.width as f32;
@@ -212,6 +362,7 @@ impl Scene {
                         b,
                         half_width,
                         color: colour(l.color),
+                        line: line as u32,
                         bounds: [
                             a[0].min(b[0]) - half_width,
                             a[1].min(b[1]) - half_width,
@@ -270,50 +421,40 @@ impl Scene {
             },
             lighting,
             patches,
-            lines,
+            strokes: Strokes::new(lines),
             blocks,
             board,
         }
     }
 
-    /// The ground's colour at `(x, y)`: a painted line over a patch over the
+    /// What the ground shows at `(x, y)`: a painted line over a patch over the
     /// pavement and its grain, all in the light that falls there.
-    fn ground_at(&self, x: f32, y: f32) -> [f32; 3] {
+    fn ground_at(&self, x: f32, y: f32) -> Sample {
         let light: f32 = self
             .lighting
             .iter()
             .map(|l| 1.0 + l.weight(x, y) * (l.gain - 1.0))
             .product();
-        self.painted_at(x, y).map(|c| c * light)
+        let (colour, surface) = self.painted_at(x, y);
+        Sample {
+            colour: colour.map(|c| c * light),
+            surface,
+            light,
+        }
     }
 
-    /// What is painted at `(x, y)`, or the pavement, in even light.
-    fn painted_at(&self, x: f32, y: f32) -> [f32; 3] {
-        for s in &self.lines {
-            let [x0, y0, x1, y1] = s.bounds;
-            if x < x0 || x > x1 || y < y0 || y > y1 {
-                continue;
-            }
-            let (dx, dy) = (s.b[0] - s.a[0], s.b[1] - s.a[1]);
-            let (px, py) = (x - s.a[0], y - s.a[1]);
-            let length2 = dx * dx + dy * dy;
-            let t = if length2 > 0.0 {
-                ((px * dx + py * dy) / length2).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            let (ex, ey) = (px - t * dx, py - t * dy);
-            if ex * ex + ey * ey <= s.half_width * s.half_width {
-                return s.color;
-            }
+    /// What is painted at `(x, y)`, or the pavement, in even light; and which.
+    fn painted_at(&self, x: f32, y: f32) -> ([f32; 3], u32) {
+        if let Some(s) = self.strokes.at(x, y) {
+            return (s.color, surface::LINE | s.line);
         }
-        for p in &self.patches {
+        for (i, p) in self.patches.iter().enumerate() {
             if p.area.outside(x, y) <= 0.0 {
-                return p.color;
+                return (p.color, surface::PATCH | i as u32);
             }
         }
         let grain = self.grain.at(x, y);
-        self.ground.map(|c| c * grain)
+        (self.ground.map(|c| c * grain), surface::PAVEMENT)
     }
 
     /// The camera's pose as each object sees it, for one frame: what every ray of
@@ -334,12 +475,16 @@ impl Scene {
         }
     }
 
-    /// The colour the ray along `ray` (optical frame) meets.
-    fn trace(&self, view: &View, ray: &na::Vector3<f32>) -> [f32; 3] {
+    /// What the ray along `ray` (optical frame) meets.
+    fn trace(&self, view: &View, ray: &na::Vector3<f32>) -> Sample {
         let origin = &view.origin;
         let dir = view.rotation * ray;
         let mut best = f32::INFINITY;
-        let mut seen = BACKGROUND;
+        let mut seen = Sample {
+            colour: BACKGROUND,
+            surface: surface::BEYOND,
+            light: 1.0,
+        };
         if dir.z < -1e-6 {
             let t = -origin.z / dir.z;
             if t > 0.0 {
@@ -348,7 +493,7 @@ impl Scene {
                 seen = self.ground_at(p.x, p.y);
             }
         }
-        for (b, (o, m)) in self.blocks.iter().zip(&view.blocks) {
+        for (index, (b, (o, m))) in self.blocks.iter().zip(&view.blocks).enumerate() {
             let d = m * ray;
             let (mut near, mut far, mut face) = (0.0f32, best, usize::MAX);
             let lows = [-b.half[0], -b.half[1], 0.0];
@@ -384,8 +529,12 @@ impl Scene {
             // Entered through the bottom (face 4) cannot be seen from above ground.
             if !missed && face != usize::MAX && face != 4 && near < best {
                 best = near;
-                let shade = b.shade[if face == 5 { 4 } else { face }];
-                seen = b.color.map(|c| c * shade);
+                let face = if face == 5 { 4 } else { face };
+                seen = Sample {
+                    colour: b.color.map(|c| c * b.shade[face]),
+                    surface: surface::BOX | (index as u32) << 3 | face as u32,
+                    light: 1.0,
+                };
             }
         }
         if let (Some(spec), Some((o, m))) = (&self.board, &view.board) {
@@ -401,7 +550,11 @@ impl Scene {
                     if i >= -m && i < nx + m && j >= -m && j < ny + m {
                         let inside = i >= 0.0 && i < nx && j >= 0.0 && j < ny;
                         let dark = inside && (i + j) as i64 % 2 == 0;
-                        seen = if dark { [25.0; 3] } else { [235.0; 3] };
+                        seen = Sample {
+                            colour: if dark { [25.0; 3] } else { [235.0; 3] },
+                            surface: surface::BOARD | u32::from(dark),
+                            light: 1.0,
+                        };
                     }
                 }
             }
@@ -479,7 +632,12 @@ impl Renderer {
         );
         let trace = |ray: &na::Vector3<f32>| scene.trace(&view, ray);
         // Pass 1: the centres.
-        let mut centre = vec![[0.0f32; 3]; w * h];
+        let beyond = Sample {
+            colour: BACKGROUND,
+            surface: surface::BEYOND,
+            light: 1.0,
+        };
+        let mut centre = vec![beyond; w * h];
         rows_in_parallel(&mut centre, w, |v, row| {
             for (u, px) in row.iter_mut().enumerate() {
                 *px = trace(&self.centres[v * w + u]);
@@ -498,19 +656,19 @@ impl Renderer {
                             && nv >= 0
                             && (nu as usize) < w
                             && (nv as usize) < h
-                            && differs(&centre[nv as usize * w + nu as usize], &c)
+                            && centre[nv as usize * w + nu as usize].differs(&c)
                     });
                 let value = if edge {
                     let mut sum = [0.0f32; 3];
                     for ray in &self.subs[v * w + u] {
-                        let s = trace(ray);
+                        let s = trace(ray).colour;
                         for k in 0..3 {
                             sum[k] += s[k];
                         }
                     }
                     sum.map(|s| s / 4.0)
                 } else {
-                    c
+                    c.colour
                 };
                 for k in 0..3 {
                     row[3 * u + k] = to_level(value[k]);
@@ -525,20 +683,15 @@ impl Renderer {
     }
 }
 
-/// The brightness step between neighbouring pixel centres, in levels, that makes
-/// a pixel an edge to supersample: a boundary between things (paint and pavement,
-/// a box's face, a shadow's sharp edge), not the pavement's smooth grain, which
-/// supersampling would only average to what the centre already shows.
-const EDGE_STEP: f32 = 6.0;
+/// The step in the light between neighbouring pixel centres that makes a pixel an
+/// edge to supersample (a shadow's sharp edge): a soft edge's fade changes it by
+/// far less from one pixel to the next.
+const LIGHT_STEP: f32 = 0.02;
 
 /// A brightness as the nearest level in 0–255 (without libm's `roundf`: the
 /// baseline x86-64 has no rounding instruction; the cast saturates).
 pub(crate) fn to_level(value: f32) -> u8 {
     (value + 0.5) as u8
-}
-
-fn differs(a: &[f32; 3], b: &[f32; 3]) -> bool {
-    (0..3).any(|k| (a[k] - b[k]).abs() > EDGE_STEP)
 }
 
 /// What the scenario's camera sees with the robot as the scenario sets it down
