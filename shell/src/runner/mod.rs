@@ -249,14 +249,6 @@ pub fn run(
         marks.control = wake.woke.elapsed();
         let planned = tick.controller_state().planned_stance(record.time);
         tick.estimate(&mut record, &states, planned);
-        if let (Some(ground), Some(z)) = (
-            &ground_z,
-            tick.estimation()
-                .newest()
-                .and_then(|e| e.ground_z(&LITTLEDOG)),
-        ) {
-            ground.store(z.to_bits(), Ordering::Relaxed);
-        }
         if let (Some(seen), Some(state)) = (&seen_through, states.last())
             && !saw_in_time(seen, state.state.robot_time)
         {
@@ -265,6 +257,17 @@ pub fn run(
                  the run goes on without waiting for it (and no longer repeats)"
             );
             seen_through = None;
+        }
+        // The ground the camera casts the line onto, once it has seen the frames up
+        // to this state (paced by the robot, each frame is cast onto the same
+        // ground every run).
+        if let (Some(ground), Some(z)) = (
+            &ground_z,
+            tick.estimation()
+                .newest()
+                .and_then(|e| e.ground_z(&LITTLEDOG)),
+        ) {
+            ground.store(z.to_bits(), Ordering::Relaxed);
         }
         let mut stopped = false;
         if let Some(control) = tick.control(&mut record, planned) {
