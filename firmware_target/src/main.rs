@@ -228,6 +228,11 @@ struct LineEvalArgs {
     /// The longest the follow may take, s.
     #[arg(long, default_value_t = 400.0)]
     limit: f64,
+    /// Race in real time: the HIL on the wall clock and the loop paced by it, the
+    /// camera's frames coming while the loop runs (dropped when vision is busy), as
+    /// on the robot; the loop's overruns are reported. Default: lock-step.
+    #[arg(long)]
+    realtime: bool,
     /// The onboard recording (default `runs/line-<start time>.mcap`); the HIL's,
     /// with its truth, beside it as `…-hil.mcap`.
     #[arg(long, value_name = "PATH")]
@@ -568,7 +573,21 @@ fn line_eval(args: &LineEvalArgs) -> Result<ExitCode> {
         record: &record,
         truth: &truth,
         limit,
+        pace: if args.realtime {
+            untether_shell::runner::Pace::Wall
+        } else {
+            untether_shell::runner::Pace::Robot
+        },
     })?;
+    // The loop's own figures (its overruns: vision kept off its thread?), beside
+    // the verdict: on standard error, so that `--json` prints just the object.
+    eprintln!(
+        "{}",
+        untether_shell::session::summary_line(&raced.summary, &raced.link)
+    );
+    if let Some(camera) = &raced.summary.camera {
+        eprintln!("untether: {}", camera.line());
+    }
     let plot = match &args.plot {
         Some(path) => Some(path.clone()),
         None => race::PLOTTING.then(|| record.with_extension("png")),

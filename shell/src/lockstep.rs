@@ -77,8 +77,9 @@ pub fn hil_beside_this_program() -> PathBuf {
         .unwrap_or_else(|| PathBuf::from("untether-hil"))
 }
 
-/// `untether-hil --lockstep` on a scenario, killed however the run ends.
-pub struct LockstepHil {
+/// `untether-hil` on a scenario (lock-step, or in real time), killed however the
+/// run ends.
+pub struct HilProcess {
     child: Child,
     /// Its robot link.
     pub robot: std::net::SocketAddr,
@@ -91,7 +92,7 @@ pub struct LockstepHil {
 /// How long a HIL asked to stop may take to close its recording.
 const FINISH_WAIT: Duration = Duration::from_secs(20);
 
-impl LockstepHil {
+impl HilProcess {
     /// Stops the HIL as Ctrl-C would (SIGTERM), so that it closes its recording,
     /// and waits for it to exit.
     pub fn finish(mut self) -> Result<(), WalkError> {
@@ -118,37 +119,52 @@ impl LockstepHil {
     }
 }
 
-impl Drop for LockstepHil {
+impl Drop for HilProcess {
     fn drop(&mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
 }
 
-impl LockstepHil {
+impl HilProcess {
     /// Starts `hil` on `scenario` with `seed`, on ports of the system's choosing,
     /// and reads where it listens from its start line.
-    pub fn start(hil: &Path, scenario: &Path, seed: u64) -> Result<LockstepHil, WalkError> {
-        LockstepHil::start_recording(hil, scenario, seed, None)
+    pub fn start(hil: &Path, scenario: &Path, seed: u64) -> Result<HilProcess, WalkError> {
+        HilProcess::start_recording(hil, scenario, seed, None)
     }
 
-    /// As [`LockstepHil::start`], the HIL recording to `record` if given (its truth
-    /// among it: [`LockstepHil::finish`] closes the file).
+    /// As [`HilProcess::start`], the HIL recording to `record` if given (its truth
+    /// among it: [`HilProcess::finish`] closes the file).
     pub fn start_recording(
         hil: &Path,
         scenario: &Path,
         seed: u64,
         record: Option<&Path>,
-    ) -> Result<LockstepHil, WalkError> {
+    ) -> Result<HilProcess, WalkError> {
+        HilProcess::start_paced(hil, scenario, seed, record, Pace::Robot)
+    }
+
+    /// As [`HilProcess::start_recording`], for a loop paced by `pace`: the HIL in
+    /// lock-step with a loop paced by the robot, in real time with one paced by
+    /// the wall clock.
+    pub fn start_paced(
+        hil: &Path,
+        scenario: &Path,
+        seed: u64,
+        record: Option<&Path>,
+        pace: Pace,
+    ) -> Result<HilProcess, WalkError> {
         let mut command = Command::new(hil);
         command.arg("--scenario").arg(scenario);
         match record {
             Some(path) => command.arg("--record").arg(path),
             None => command.arg("--no-record"),
         };
+        if pace != Pace::Wall {
+            command.arg("--lockstep");
+        }
         let mut child = command
             .args([
-                "--lockstep",
                 "--robot-port",
                 "0",
                 "--mocap-port",
@@ -176,7 +192,7 @@ impl LockstepHil {
             found(banner::CAMERA),
         );
         match (read, robot, mocap) {
-            (Ok(()), Some(robot), Some(mocap)) => Ok(LockstepHil {
+            (Ok(()), Some(robot), Some(mocap)) => Ok(HilProcess {
                 child,
                 robot,
                 mocap,
@@ -199,7 +215,7 @@ impl LockstepHil {
 
 /// Walks `walk` and records it to `walk.record`.
 pub fn walk(walk: &Walk<'_>) -> Result<(), WalkError> {
-    let hil = LockstepHil::start(walk.hil, walk.scenario, walk.seed)?;
+    let hil = HilProcess::start(walk.hil, walk.scenario, walk.seed)?;
     let (robot, mocap) = (hil.robot, hil.mocap);
 
     let config = Config::default();

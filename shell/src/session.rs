@@ -91,29 +91,7 @@ pub struct Finished {
 impl Finished {
     /// The closing line: ticks, loop figures (docs/timing.md), link, refusals.
     pub fn summary_line(&self) -> String {
-        let (s, l) = (&self.summary, &self.link);
-        let percent = |n: u64| 100.0 * n as f64 / s.ticks.max(1) as f64;
-        format!(
-            "untether: {} ticks, {} overruns ({:.2} %; own work per tick {} µs mean, {} µs worst), {} stalls ({:.2} %), {} slots skipped by late wake-ups, worst jitter {} µs; states {} ({} missing, {} stale), datagrams refused: {}, unexpected {}, robot restarts {}, commands {}, safety refusals {}; ended in {:?}",
-            s.ticks,
-            s.overruns,
-            percent(s.overruns),
-            s.total_work_us / s.ticks.max(1),
-            s.worst_work_us,
-            s.stalls,
-            percent(s.stalls),
-            s.skipped,
-            s.worst_jitter_us,
-            l.states,
-            l.missing,
-            l.stale,
-            l.refused,
-            l.unexpected,
-            l.restarts,
-            l.commands,
-            s.violations,
-            s.behaviour
-        )
+        summary_line(&self.summary, &self.link)
     }
 
     /// The recording's line, if the run was recorded.
@@ -127,6 +105,32 @@ impl Finished {
             )
         })
     }
+}
+
+/// A run's closing line: ticks, loop figures (docs/timing.md), link, refusals.
+pub fn summary_line(s: &RunSummary, l: &LinkCounters) -> String {
+    let percent = |n: u64| 100.0 * n as f64 / s.ticks.max(1) as f64;
+    format!(
+        "untether: {} ticks, {} overruns ({:.2} %; own work per tick {} µs mean, {} µs worst), {} stalls ({:.2} %), {} slots skipped by late wake-ups, worst jitter {} µs; states {} ({} missing, {} stale), datagrams refused: {}, unexpected {}, robot restarts {}, commands {}, safety refusals {}; ended in {:?}",
+        s.ticks,
+        s.overruns,
+        percent(s.overruns),
+        s.total_work_us / s.ticks.max(1),
+        s.worst_work_us,
+        s.stalls,
+        percent(s.stalls),
+        s.skipped,
+        s.worst_jitter_us,
+        l.states,
+        l.missing,
+        l.stale,
+        l.refused,
+        l.unexpected,
+        l.restarts,
+        l.commands,
+        s.violations,
+        s.behaviour
+    )
 }
 
 /// Runs `options` to their end: prints the start line (the addresses other

@@ -140,12 +140,25 @@ pub struct Walked {
 impl Walked {
     /// The overrun percentage `untether` reported.
     pub fn overrun_percent(&self) -> f64 {
-        let s = &self.summary;
-        s.find(" overruns (")
-            .and_then(|at| s[at + 11..].split_whitespace().next())
-            .and_then(|v| v.parse().ok())
-            .unwrap_or_else(|| panic!("no overrun figure in {s:?}"))
+        overrun_percent(&self.summary)
     }
+}
+
+/// The overrun percentage in what `untether` said (its closing summary line).
+pub fn overrun_percent(said: &str) -> f64 {
+    said.find(" overruns (")
+        .and_then(|at| said[at + 11..].split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no overrun figure in {said:?}"))
+}
+
+/// What paces a race: the HIL in lock-step, or both programs on the wall clock.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Clock {
+    /// `untether line eval` as it defaults: every run the same.
+    Lockstep,
+    /// `--realtime`: the frames come while the loop runs; one such trial at a time.
+    Realtime,
 }
 
 /// Runs a plan to its end (`untether run` with the `--behaviour` items `plan` and
@@ -215,17 +228,25 @@ pub fn assert_forty_steps(rows: &[TruthRow]) -> (f64, f64, f64) {
 
 /// `untether line eval --json` by `onboard` on the Mobot course
 /// (`hil/scenarios/mobot.toml`), seeing through the HIL's default camera as
-/// `untether calibrate` measured it (`hil/calibrations/default.toml`), lock-step,
-/// the follow limited to `limit_s`: the one JSON object it printed (checked to be
-/// the only one, with exactly the verdict's seven keys), and what it logged.
+/// `untether calibrate` measured it (`hil/calibrations/default.toml`), paced by
+/// `clock`, the follow limited to `limit_s`: the one JSON object it printed
+/// (checked to be the only one, with exactly the verdict's seven keys), and what
+/// it logged (its closing summary among it).
 pub fn line_eval(
     onboard: &Onboard,
     seed: u64,
     gait: &str,
     limit_s: u32,
+    clock: Clock,
 ) -> (serde_json::Value, String) {
+    // A real-time race takes its turn with the other real-time trials.
+    let _turn = (clock == Clock::Realtime).then(|| {
+        REAL_TIME
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    });
     let repo = |path: &str| format!("{}/../{path}", env!("CARGO_MANIFEST_DIR"));
-    let record = temp(&format!("line-eval-{seed}-{gait}.mcap"));
+    let record = temp(&format!("line-eval-{seed}-{gait}-{clock:?}.mcap"));
     let hil = crate::binary("untether-hil");
     let (seed, limit) = (seed.to_string(), limit_s.to_string());
     let args = [
@@ -258,10 +279,11 @@ pub fn line_eval(
             command
         }
     };
-    let output = command
-        .args(args)
-        .output()
-        .expect("untether line eval runs");
+    command.args(args);
+    if clock == Clock::Realtime {
+        command.arg("--realtime");
+    }
+    let output = command.output().expect("untether line eval runs");
     let truth = record.with_file_name(format!(
         "{}-hil.mcap",
         record.file_stem().unwrap().to_string_lossy()

@@ -29,7 +29,7 @@ usage: cargo xtask <command>
   trial   the thesis's trial alone
   board   build untether for the board, gate its instructions, run it under qemu-i386
   board-trial  the board's build walks the thesis's trial under qemu-i386 in real time,
-               and trots the Mobot race lock-step
+               and trots the Mobot race lock-step and in real time (its vision on)
   mcu     build and run the Cortex-M self-test firmware under qemu-system-arm
   gate F  check binary F for instructions the board's CPU lacks
   bench-tick  instructions of one walking tick (estimate and control) of the board's build (callgrind)

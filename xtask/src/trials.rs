@@ -118,9 +118,10 @@ pub(crate) fn trial(ctx: &Ctx) -> Result<String> {
 }
 
 /// The board's build walks the 40-step trial under qemu-i386 against the HIL in real
-/// time, and races the Mobot course lock-step: the ignored end-to-end tests
-/// tests/tests/board_e2e.rs, given the build, one at a time (the race beside the
-/// trial would take the cores its real time needs).
+/// time, and races the Mobot course lock-step and in real time (its vision beside
+/// the loop): the ignored end-to-end tests tests/tests/board_e2e.rs, given the
+/// build, one at a time (a race beside a real-time trial would take the cores its
+/// real time needs).
 pub(crate) fn board_trial(ctx: &Ctx) -> Result<()> {
     let binary = build_board(ctx)?;
     // The HIL as it is meant to run: optimised (the test profile's build of its own

@@ -19,7 +19,7 @@ use untether_core::protocol::{Message, MocapFrame, State};
 use untether_core::time::{ClockMap, Instant};
 
 use crate::link::{LinkCounters, MocapLink, RobotLink, Source, UdpRobotLink};
-use crate::lockstep::{LockstepHil, WalkError};
+use crate::lockstep::{HilProcess, WalkError};
 use crate::plan::parse_step;
 use crate::record::{OffLoop, Recorder};
 use crate::runner::{self, Io, Pace, ROBOT_WAIT};
@@ -259,7 +259,7 @@ pub fn run_with_states(
             scenario,
             seed,
         } => {
-            let hil = LockstepHil::start_recording(hil, scenario, seed, capture.hil_record)?;
+            let hil = HilProcess::start_recording(hil, scenario, seed, capture.hil_record)?;
             let at = hil
                 .camera
                 .ok_or_else(|| CaptureError::NoCamera(scenario.display().to_string()))?;

@@ -1,6 +1,7 @@
 //! The Mobot race on the HIL (thesis 3.3), judged by its truth: what `untether
-//! line eval` runs. It starts `untether-hil --lockstep` on a course, recording its
-//! truth; stands the robot 2 s, then follows the line the calibrated camera sees
+//! line eval` runs. It starts `untether-hil` on a course, recording its truth
+//! (lock-step, or in real time: the frames then come while the loop runs, and the
+//! camera thread drops what it cannot keep up with, as on the robot); stands the robot 2 s, then follows the line the calibrated camera sees
 //! (the HIL's camera stream) until the follow gives up where the line ends, or a
 //! time limit; and judges the body's true track against the course the HIL
 //! recorded ([`judge()`]).
@@ -22,8 +23,8 @@ use untether_recording::messages::Course;
 pub use judge::{Judged, TrackPoint, judge};
 
 use crate::config::Config;
-use crate::link::{LinkError, UdpRobotLink};
-use crate::lockstep::{LockstepHil, WalkError};
+use crate::link::{LinkCounters, LinkError, RobotLink, UdpRobotLink};
+use crate::lockstep::{HilProcess, WalkError};
 use crate::plan::{PlanStep, parse_step};
 use crate::record::{OffLoop, Recorder};
 use crate::runner::{self, Io, Pace, RunSummary};
@@ -47,6 +48,9 @@ pub struct Race<'a> {
     pub truth: &'a Path,
     /// The longest the follow may take.
     pub limit: Duration,
+    /// What paces the loop: the robot (the HIL in lock-step) or the wall clock
+    /// (the HIL in real time).
+    pub pace: Pace,
 }
 
 /// What a race left.
@@ -62,6 +66,8 @@ pub struct Raced {
     pub follow_from_s: f64,
     /// The loop's summary.
     pub summary: RunSummary,
+    /// The robot link's counters.
+    pub link: LinkCounters,
 }
 
 /// Why a race could not be run or judged.
@@ -120,7 +126,13 @@ pub fn run(race: &Race<'_>) -> Result<Raced, RaceError> {
     }
     let plan: Vec<PlanStep> = vec![parse_step("stand,for=2", race.config)?, follow];
 
-    let hil = LockstepHil::start_recording(race.hil, race.scenario, race.seed, Some(race.truth))?;
+    let hil = HilProcess::start_paced(
+        race.hil,
+        race.scenario,
+        race.seed,
+        Some(race.truth),
+        race.pace,
+    )?;
     let address = hil
         .camera
         .ok_or_else(|| RaceError::NoCamera(race.scenario.to_path_buf()))?;
@@ -139,7 +151,7 @@ pub fn run(race: &Race<'_>) -> Result<Raced, RaceError> {
     })?;
     crate::session::log_to_stderr_and(Some(&recorder));
     let io = Io {
-        pace: Pace::Robot,
+        pace: race.pace,
         recorder: Some(&mut recorder),
         camera,
         end_when_stopped: true,
@@ -155,6 +167,7 @@ pub fn run(race: &Race<'_>) -> Result<Raced, RaceError> {
         &Arc::new(AtomicBool::new(false)),
     );
     let finished = recorder.finish();
+    let counters = link.counters();
     let stopped = hil.finish();
     let summary = result.map_err(|source| RaceError::Io {
         what: "the control loop",
@@ -178,6 +191,7 @@ pub fn run(race: &Race<'_>) -> Result<Raced, RaceError> {
         track,
         follow_from_s,
         summary,
+        link: counters,
     })
 }
 
