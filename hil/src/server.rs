@@ -181,7 +181,7 @@ impl Server {
         let mut sim = Simulation::new(&config.scenario, config.seed);
         if config.pace == Pace::Realtime {
             // Each frame goes out at its own hand-over time, which may fall in the
-            // tick after the one that rendered it.
+            // tick after the one that handed it over.
             sim.hand_frames_ahead(TICK_MICROS);
         }
         Ok(Server {

@@ -9,9 +9,18 @@
 //!
 //! Each kind of randomness has its own stream of the run's seed (timing, faults,
 //! pixels, lighting), so a lock-step run repeats its frames bit for bit.
+//!
+//! The pixels are developed on the camera's own thread (the darkroom), in the
+//! order exposed, while the physics goes on: as on the robot, a frame exposing
+//! does not hold up the states. A frame is waited for only if it is due before
+//! its pixels are done (its latency is tens of milliseconds, a frame's render
+//! about ten).
 
 use std::collections::VecDeque;
-use std::sync::Arc;
+use std::sync::mpsc::{Receiver, Sender};
+use std::sync::{Arc, Condvar, Mutex};
+use std::thread::JoinHandle;
+use std::time::Duration;
 
 use nalgebra as na;
 
@@ -71,23 +80,62 @@ impl Wave {
 /// The camera device.
 pub struct CameraFeed {
     spec: CameraSpec,
-    renderer: Renderer,
-    scene: Scene,
+    model: CameraModel,
     robot_clock_offset_us: u64,
     timing: Rng,
     faults: Rng,
-    pixels: Rng,
-    brightness: [Wave; 3],
-    white_balance: [Wave; 3],
     exposures: u64,
     sequence: u32,
     /// Frames exposed in the last `stale_max_ms` (the duplicates' pool).
-    recent: VecDeque<(u64, Captured)>,
+    recent: VecDeque<(u64, Exposed)>,
     /// Frames to hand over, in order.
-    queue: VecDeque<Captured>,
+    queue: VecDeque<Exposed>,
     last_delivery_us: u64,
     truth: Vec<CameraTruth>,
+    /// Exposures for the darkroom to develop, in order; `None` once dropped.
+    develop: Option<Sender<Exposure>>,
+    darkroom: Option<JoinHandle<()>>,
 }
+
+/// A frame exposed, its pixels still on their way from the darkroom.
+#[derive(Clone)]
+struct Exposed {
+    sequence: u32,
+    device_stamp_us: Option<u64>,
+    pixels: Arc<Developed>,
+    deliver_us: u64,
+}
+
+/// Where the darkroom leaves a frame's pixels.
+#[derive(Default)]
+struct Developed {
+    image: Mutex<Option<Arc<Image>>>,
+    done: Condvar,
+}
+
+/// What the darkroom develops: the exact view from the camera's true pose at the
+/// exposure, then what the sensor adds.
+struct Exposure {
+    now_us: u64,
+    body: na::Isometry3<f64>,
+    board: Option<na::Isometry3<f64>>,
+    into: Arc<Developed>,
+}
+
+/// The camera's own thread: the render and the sensor's errors, its randomness
+/// drawn in the order the frames were exposed.
+struct Darkroom {
+    renderer: Renderer,
+    scene: Scene,
+    spec: CameraSpec,
+    pixels: Rng,
+    brightness: [Wave; 3],
+    white_balance: [Wave; 3],
+}
+
+/// How long a frame due for hand-over waits for its pixels before the darkroom is
+/// taken for dead: far past any frame's render.
+const DEVELOP_WAIT: Duration = Duration::from_secs(60);
 
 impl CameraFeed {
     /// The scenario's camera (`None` without one), its randomness drawn from
@@ -110,15 +158,26 @@ impl CameraFeed {
             w.kv = 0.0;
             w
         });
-        Some(CameraFeed {
-            renderer: Renderer::new(CameraModel::new(&spec)),
+        let model = CameraModel::new(&spec);
+        let darkroom = Darkroom {
+            renderer: Renderer::new(model.clone()),
             scene: Scene::new(scenario),
-            robot_clock_offset_us,
-            timing: Rng::stream(seed, "camera.timing"),
-            faults: Rng::stream(seed, "camera.faults"),
+            spec: spec.clone(),
             pixels: Rng::stream(seed, "camera.pixels"),
             brightness,
             white_balance,
+        };
+        let (develop, exposures) = std::sync::mpsc::channel();
+        // As std::thread::spawn: a process that cannot start a thread is done.
+        let darkroom = std::thread::Builder::new()
+            .name("camera darkroom".into())
+            .spawn(move || darkroom.run(&exposures))
+            .expect("the system starts the camera's thread");
+        Some(CameraFeed {
+            model,
+            robot_clock_offset_us,
+            timing: Rng::stream(seed, "camera.timing"),
+            faults: Rng::stream(seed, "camera.faults"),
             exposures: 0,
             sequence: 0,
             recent: VecDeque::new(),
@@ -126,12 +185,14 @@ impl CameraFeed {
             last_delivery_us: 0,
             truth: Vec::new(),
             spec,
+            develop: Some(develop),
+            darkroom: Some(darkroom),
         })
     }
 
     /// The camera's model.
     pub fn model(&self) -> &CameraModel {
-        self.renderer.model()
+        &self.model
     }
 
     /// When the next exposure is due, simulated µs (on the physics' 1 ms grid).
@@ -154,8 +215,16 @@ impl CameraFeed {
         self.exposures += 1;
         self.sequence = self.sequence.wrapping_add(1);
         let sequence = self.sequence;
-        let exact = self.renderer.render(&self.scene, body, board);
-        let image = Arc::new(self.degrade(exact, now_us));
+        let pixels = Arc::new(Developed::default());
+        if let Some(develop) = &self.develop {
+            // A darkroom gone (it panicked) is reported when its frame is due.
+            let _ = develop.send(Exposure {
+                now_us,
+                body: *body,
+                board: board.copied(),
+                into: Arc::clone(&pixels),
+            });
+        }
         let latency = self.spec.latency_ms * 1e3 + self.timing.gaussian(self.spec.jitter_ms * 1e3);
         // Handed over in order, never before the exposure.
         let deliver_us = (now_us + latency.max(0.0) as u64).max(self.last_delivery_us);
@@ -164,10 +233,10 @@ impl CameraFeed {
                 (self.robot_clock_offset_us + now_us) as f64 + self.spec.device_offset_ms * 1e3;
             stamp.max(0.0) as u64
         });
-        let fresh = Captured {
+        let fresh = Exposed {
             sequence,
             device_stamp_us,
-            image,
+            pixels,
             deliver_us,
         };
         let max_age = (self.spec.stale_max_ms * 1e3) as u64;
@@ -193,7 +262,7 @@ impl CameraFeed {
             let (_, old) = &self.recent[pick.min(self.recent.len() - 1)];
             truth.replaced_by = Some(old.sequence);
             truth.delivered_us = Some(deliver_us);
-            self.queue.push_back(Captured {
+            self.queue.push_back(Exposed {
                 deliver_us,
                 ..old.clone()
             });
@@ -208,11 +277,20 @@ impl CameraFeed {
         self.truth.push(truth);
     }
 
-    /// The frames handed over by `now_us`, in order.
+    /// The frames handed over by `now_us`, in order (waiting for the darkroom if
+    /// one is not developed yet).
     pub fn due(&mut self, now_us: u64) -> Vec<Captured> {
         let mut out = Vec::new();
         while self.queue.front().is_some_and(|f| f.deliver_us <= now_us) {
-            out.extend(self.queue.pop_front());
+            let Some(f) = self.queue.pop_front() else {
+                break;
+            };
+            out.push(Captured {
+                sequence: f.sequence,
+                device_stamp_us: f.device_stamp_us,
+                image: f.pixels.wait(),
+                deliver_us: f.deliver_us,
+            });
         }
         out
     }
@@ -220,6 +298,58 @@ impl CameraFeed {
     /// The truth of every exposure since the last call.
     pub fn take_truth(&mut self) -> Vec<CameraTruth> {
         std::mem::take(&mut self.truth)
+    }
+}
+
+impl Drop for CameraFeed {
+    /// Closes the darkroom: it develops what it was given and ends.
+    fn drop(&mut self) {
+        self.develop = None;
+        if let Some(darkroom) = self.darkroom.take() {
+            let _ = darkroom.join();
+        }
+    }
+}
+
+impl Developed {
+    /// The pixels, once developed.
+    fn wait(&self) -> Arc<Image> {
+        // A poisoned lock is the darkroom's panic, reported below.
+        let mut image = self
+            .image
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        loop {
+            if let Some(done) = image.as_ref() {
+                return Arc::clone(done);
+            }
+            let (next, waited) = self
+                .done
+                .wait_timeout(image, DEVELOP_WAIT)
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
+            assert!(
+                !waited.timed_out() || next.is_some(),
+                "the camera's darkroom thread did not develop a frame in {DEVELOP_WAIT:?}: it has died"
+            );
+            image = next;
+        }
+    }
+}
+
+impl Darkroom {
+    /// Develops each exposure as it comes, until the feed closes.
+    fn run(mut self, exposures: &Receiver<Exposure>) {
+        while let Ok(e) = exposures.recv() {
+            let exact = self.renderer.render(&self.scene, &e.body, e.board.as_ref());
+            let image = Arc::new(self.degrade(exact, e.now_us));
+            let mut slot = e
+                .into
+                .image
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
+            *slot = Some(image);
+            e.into.done.notify_all();
+        }
     }
 
     /// The exact image as the sensor delivers it: a slow gain field over the image
