@@ -20,7 +20,8 @@
 //! - [`race`]: the Mobot race (line following) run lock-step on the HIL and
 //!   judged by its truth;
 //! - [`bench`](mod@bench): a fixed workload of ticks for instruction counts;
-//! - [`vision`]: the board's own image processing, plain Rust (no OpenCV).
+//! - [`vision`]: the board's own image processing, plain Rust (no OpenCV);
+//! - [`mapping`]: the ground the camera saw, rectified onto an overhead grid.
 //!
 //! It must not contain the world: `untether-hil` is reached only over sockets, never
 //! imported, exactly as the real robot is. Algorithms that a microcontroller could
@@ -37,6 +38,7 @@ pub mod controller;
 pub mod estimate;
 pub mod link;
 pub mod lockstep;
+pub mod mapping;
 pub mod odometry;
 pub mod operator;
 pub mod plan;
