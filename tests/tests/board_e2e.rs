@@ -14,10 +14,8 @@ use untether_tests::trial::{
 #[test]
 #[ignore = "needs the board build: cargo xtask board-trial runs it"]
 fn the_board_build_walks_forty_steps_in_real_time_under_qemu() {
-    let binary = std::env::var_os("UNTETHER_BOARD_BIN")
-        .expect("UNTETHER_BOARD_BIN names the board's untether (cargo xtask board-trial sets it)");
     let walked = plan_run(
-        &Onboard::Board(binary.into()),
+        &board(),
         &scenario("flat.toml"),
         "board",
         &FORTY_STEPS,
@@ -38,23 +36,29 @@ fn the_board_build_walks_forty_steps_in_real_time_under_qemu() {
     );
 }
 
-#[test]
-#[ignore = "needs the board build: cargo xtask board-trial runs it"]
-fn the_board_build_trots_the_mobot_course_under_qemu() {
+/// The board's build of `untether`, as `cargo xtask board-trial` names it.
+fn board() -> Onboard {
     let binary = std::env::var_os("UNTETHER_BOARD_BIN")
         .expect("UNTETHER_BOARD_BIN names the board's untether (cargo xtask board-trial sets it)");
-    let (verdict, said) = line_eval(
-        &Onboard::Board(binary.into()),
-        2,
-        "trot",
-        100,
-        Clock::Lockstep,
-    );
-    eprintln!("board under qemu: the Mobot race, trot, seed 2: {verdict}");
+    Onboard::Board(binary.into())
+}
+
+/// The board trots the race, seed 2, paced by `clock`: every gate, on its feet,
+/// within 5 cm RMS of the line. The verdict and what it said.
+fn board_trots_the_race(clock: Clock) -> (serde_json::Value, String) {
+    let (verdict, said) = line_eval(&board(), 2, "trot", 100, clock);
     assert_eq!(verdict["passed"], 5, "{said}");
     assert_eq!(verdict["fell"], false, "{said}");
     let rms = verdict["lateral_rms_m"].as_f64().unwrap();
     assert!(rms <= 0.05, "{rms} m RMS from the line: {said}");
+    (verdict, said)
+}
+
+#[test]
+#[ignore = "needs the board build: cargo xtask board-trial runs it"]
+fn the_board_build_trots_the_mobot_course_under_qemu() {
+    let (verdict, _) = board_trots_the_race(Clock::Lockstep);
+    eprintln!("board under qemu: the Mobot race, trot, seed 2: {verdict}");
 }
 
 /// The race in real time: the HIL's camera streams 15 frames a second while the
@@ -64,15 +68,7 @@ fn the_board_build_trots_the_mobot_course_under_qemu() {
 #[test]
 #[ignore = "needs the board build: cargo xtask board-trial runs it"]
 fn the_board_build_trots_the_mobot_course_in_real_time_seeing_beside_its_loop() {
-    let binary = std::env::var_os("UNTETHER_BOARD_BIN")
-        .expect("UNTETHER_BOARD_BIN names the board's untether (cargo xtask board-trial sets it)");
-    let (verdict, said) = line_eval(
-        &Onboard::Board(binary.into()),
-        2,
-        "trot",
-        100,
-        Clock::Realtime,
-    );
+    let (verdict, said) = board_trots_the_race(Clock::Realtime);
     let summary = said
         .lines()
         .find(|l| l.contains(" overruns ("))
@@ -84,10 +80,6 @@ fn the_board_build_trots_the_mobot_course_in_real_time_seeing_beside_its_loop() 
     eprintln!(
         "board under qemu, real time: the Mobot race, trot, seed 2: {verdict}\n{summary}\n{camera}"
     );
-    assert_eq!(verdict["passed"], 5, "{said}");
-    assert_eq!(verdict["fell"], false, "{said}");
-    let rms = verdict["lateral_rms_m"].as_f64().unwrap();
-    assert!(rms <= 0.05, "{rms} m RMS from the line: {said}");
     // Vision kept up: the frames it dropped, busy with earlier ones, are few.
     let count = |after: &str| -> f64 {
         camera
