@@ -57,8 +57,9 @@ enum Command {
     /// Run the board's vision on N frames of a fixed 640 × 480 stream and print a
     /// checksum (the workload `cargo xtask bench-vision` counts instructions of).
     BenchVision {
-        /// `line` (the line detector), `track` (pyramid and ten points) or `grey`
-        /// (a frame's conversion).
+        /// `line` (the line detector), `track` (pyramid and ten points), `grey`
+        /// (a frame's conversion) or `ground` (a frame rectified onto the map's
+        /// grid).
         #[arg(long)]
         work: String,
         /// Frames to run.

@@ -137,6 +137,8 @@ pub(crate) struct VisionCost {
     pub track: f64,
     /// An RGB frame's conversion to grey.
     pub grey: f64,
+    /// A frame's ground rectified onto the map's grid.
+    pub ground: f64,
     /// The report, a line each.
     pub report: String,
 }
@@ -149,8 +151,8 @@ impl VisionCost {
             "instructions a 640 × 480 frame on the board's build",
         )?;
         ensure!(
-            row.len() >= 3,
-            "README: line, track and grey counts expected, got {row:?}"
+            row.len() >= 4,
+            "README: line, track, grey and ground counts expected, got {row:?}"
         );
         within(
             "instructions of the line detector",
@@ -168,6 +170,12 @@ impl VisionCost {
             "instructions of a frame to grey",
             self.grey / 1e6,
             row[2],
+            0.05,
+        )?;
+        within(
+            "instructions of the ground's rectification",
+            self.ground / 1e6,
+            row[3],
             0.05,
         )?;
         Ok(())
@@ -193,7 +201,12 @@ pub(crate) fn bench_vision(ctx: &Ctx) -> Result<VisionCost> {
         );
         Ok((some - none) as f64 / FRAMES as f64)
     };
-    let (line, track, grey) = (per_frame("line")?, per_frame("track")?, per_frame("grey")?);
+    let (line, track, grey, ground) = (
+        per_frame("line")?,
+        per_frame("track")?,
+        per_frame("grey")?,
+        per_frame("ground")?,
+    );
     run(ctx.cargo(&["build", "--release", "-p", "untether-firmware"]))?;
     let host = ctx.target_dir.join("release/untether");
     let time = |work: &str, opencv: bool| -> Result<f64> {
@@ -223,6 +236,12 @@ pub(crate) fn bench_vision(ctx: &Ctx) -> Result<VisionCost> {
             Some(TRACK_BUDGET),
         ),
         ("grey", "an RGB frame to grey", grey, None),
+        (
+            "ground",
+            "the ground rectified onto the map's grid (2 cm cells, 3 m out)",
+            ground,
+            None,
+        ),
     ] {
         let (ours, theirs) = (time(work, false)?, time(work, true)?);
         lines.push(format!(
@@ -241,6 +260,7 @@ pub(crate) fn bench_vision(ctx: &Ctx) -> Result<VisionCost> {
         line,
         track,
         grey,
+        ground,
         report: lines.join("\n"),
     })
 }

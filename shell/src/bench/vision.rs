@@ -5,9 +5,12 @@
 //! The frames are two views of textured pavement with a white line, the second
 //! the first moved by a few pixels, played alternately as a stream: the line
 //! detector reads each frame's band; the tracker builds each grey frame's pyramid
-//! and tracks ten points into it from the frame before; and a whole frame's
-//! conversion to grey is counted on its own.
+//! and tracks ten points into it from the frame before; a whole frame's
+//! conversion to grey is counted on its own; and the ground rectification casts
+//! each frame onto an overhead map's grid (2 cm cells, 3 m ahead and 3 m across)
+//! from a camera on the boom.
 
+use crate::mapping::{Grid, rectify};
 use crate::vision::Grey;
 use crate::vision::line::{LineDetector, LineParams};
 use crate::vision::lk::LucasKanade;
@@ -28,6 +31,8 @@ pub enum Work {
     Track,
     /// A whole RGB frame to grey.
     Grey,
+    /// A frame rectified onto the ground's grid ([`crate::mapping::rectify()`]).
+    Ground,
 }
 
 impl Work {
@@ -37,12 +42,13 @@ impl Work {
             Work::Line => "line",
             Work::Track => "track",
             Work::Grey => "grey",
+            Work::Ground => "ground",
         }
     }
 
     /// The work named `name`.
     pub fn named(name: &str) -> Option<Work> {
-        [Work::Line, Work::Track, Work::Grey]
+        [Work::Line, Work::Track, Work::Grey, Work::Ground]
             .into_iter()
             .find(|w| w.name() == name)
     }
@@ -87,7 +93,7 @@ pub fn pavement(shift: [f64; 2]) -> Vec<u8> {
 #[derive(Debug, thiserror::Error)]
 pub enum VisionBenchError {
     /// A work name that is not one of [`Work`]'s.
-    #[error("no work {name:?}: line, track or grey")]
+    #[error("no work {name:?}: line, track, grey or ground")]
     UnknownWork {
         /// The name given.
         name: String,
@@ -138,6 +144,43 @@ pub fn views() -> [Vec<u8>; 2] {
     [pavement([0.0, 0.0]), pavement([3.4, -2.2])]
 }
 
+/// The camera the ground is rectified from: 640 × 480, f 550 px, a little barrel
+/// distortion (the HIL's default camera's as calibrated, rounded).
+pub fn ground_lens() -> untether_core::camera::Lens {
+    untether_core::camera::Lens {
+        width: WIDTH as u32,
+        height: HEIGHT as u32,
+        fx: 550.0,
+        fy: 550.0,
+        cx: 319.5,
+        cy: 239.5,
+        distortion: [-0.05, 0.02, 0.0, 0.0, 0.0],
+    }
+}
+
+/// Where the camera is for frame `k`: its optical frame 30 cm up, looking ahead
+/// along world x pitched 0.45 rad down, swaying a centimetre from frame to frame.
+pub fn ground_camera(k: u64) -> untether_core::Isometry3 {
+    use untether_core::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+    // Optical z ahead (world x), x right (−y), y down (−z).
+    let optical = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
+        Matrix3::new(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0),
+    ));
+    let sway = if k.is_multiple_of(2) { 0.0 } else { 0.01 };
+    let pitched = UnitQuaternion::from_euler_angles(sway, 0.45, sway);
+    untether_core::Isometry3::from_parts(Vector3::new(sway, sway, 0.3).into(), pitched * optical)
+}
+
+/// The overhead grid the ground is rectified onto: 2 cm cells, 3 m ahead of the
+/// camera and 1.5 m to each side.
+pub fn ground_grid() -> Grid {
+    // 150 × 150 cells of 2 cm: within Grid::MOST.
+    Grid::new([0.0, -1.5], 0.02, 150, 150).unwrap_or_else(|e| unreachable!("{e}"))
+}
+
+/// How far out the ground is rectified, m.
+pub const GROUND_RANGE: f64 = 3.0;
+
 /// Runs `work` on `frames` frames of the stream of `views`; a checksum of what it
 /// found, so that nothing is optimised away.
 pub fn frames(work: Work, views: &[Vec<u8>; 2], frames: u64) -> f64 {
@@ -180,6 +223,24 @@ pub fn frames(work: Work, views: &[Vec<u8>; 2], frames: u64) -> f64 {
             for k in 0..frames {
                 match Grey::from_rgb(WIDTH, HEIGHT, &views[(k % 2) as usize]) {
                     Ok(g) => checksum += f64::from(g.pixels[(k as usize * 7919) % g.pixels.len()]),
+                    Err(_) => return f64::NAN,
+                }
+            }
+        }
+        Work::Ground => {
+            let (lens, grid) = (ground_lens(), ground_grid());
+            for k in 0..frames {
+                let camera = ground_camera(k);
+                let view = &views[(k % 2) as usize];
+                match rectify(view, &lens, &camera, 0.0, &grid, GROUND_RANGE) {
+                    Ok(o) => {
+                        checksum += o
+                            .cells
+                            .iter()
+                            .flatten()
+                            .map(|s| f64::from(s.rgb[1]))
+                            .sum::<f64>()
+                    }
                     Err(_) => return f64::NAN,
                 }
             }
@@ -277,6 +338,87 @@ pub fn opencv_frames(work: Work, views: &[Vec<u8>; 2], frames: u64) -> opencv::R
                 checksum += f64::from(*grey.at_2d::<u8>(240, (k % 640) as i32)?);
             }
         }
+        Work::Ground => checksum = opencv_ground(&views, frames)?,
+    }
+    Ok(checksum)
+}
+
+/// The ground's rectification by OpenCV: the grid's cell centres projected
+/// through the camera (`projectPoints`, its distortion), the cells outside the
+/// image or behind the camera marked, then `remap` (bilinear) onto the grid.
+#[cfg(feature = "opencv")]
+fn opencv_ground(views: &[opencv::core::Mat], frames: u64) -> opencv::Result<f64> {
+    use opencv::core::{Mat, Point2f, Point3f, Scalar, Vector};
+    use opencv::prelude::*;
+    use opencv::{calib3d, imgproc};
+    let (lens, grid) = (ground_lens(), ground_grid());
+    let (columns, rows) = (grid.columns(), grid.rows());
+    let centres: Vector<Point3f> = (0..rows)
+        .flat_map(|r| (0..columns).map(move |c| (c, r)))
+        .map(|(c, r)| {
+            let [x, y] = grid.centre(c, r);
+            Point3f::new(x as f32, y as f32, 0.0)
+        })
+        .collect();
+    let k = Mat::from_slice_2d(&[
+        [lens.fx, 0.0, lens.cx],
+        [0.0, lens.fy, lens.cy],
+        [0.0, 0.0, 1.0],
+    ])?;
+    let distortion = Mat::from_slice(&lens.distortion)?;
+    let mut checksum = 0.0;
+    for f in 0..frames {
+        let to_optical = ground_camera(f).inverse();
+        let r = to_optical.rotation.to_rotation_matrix();
+        let m = r.matrix();
+        let rotation = Mat::from_slice_2d(&[
+            [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
+            [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
+            [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
+        ])?;
+        let mut rvec = Mat::default();
+        calib3d::rodrigues_def(&rotation, &mut rvec)?;
+        let t = to_optical.translation.vector;
+        let t = [t.x, t.y, t.z];
+        let tvec = Mat::from_slice(&t)?;
+        let mut pixels = Vector::<Point2f>::new();
+        calib3d::project_points_def(&centres, &rvec, &tvec, &k, &distortion, &mut pixels)?;
+        let (mut map_x, mut map_y) = (
+            Mat::new_rows_cols_with_default(
+                rows as i32,
+                columns as i32,
+                opencv::core::CV_32F,
+                Scalar::all(-1.0),
+            )?,
+            Mat::new_rows_cols_with_default(
+                rows as i32,
+                columns as i32,
+                opencv::core::CV_32F,
+                Scalar::all(-1.0),
+            )?,
+        );
+        for (i, p) in pixels.iter().enumerate() {
+            let [x, y] = grid.centre(i % columns, i / columns);
+            // In front of the camera and within its reach (projectPoints maps
+            // the ground behind it into the image too).
+            let q = to_optical * nalgebra::Point3::new(x, y, 0.0);
+            let ahead = q.z > 0.0 && (x * x + y * y + 0.09).sqrt() <= GROUND_RANGE;
+            if ahead {
+                *map_x.at_2d_mut::<f32>((i / columns) as i32, (i % columns) as i32)? = p.x;
+                *map_y.at_2d_mut::<f32>((i / columns) as i32, (i % columns) as i32)? = p.y;
+            }
+        }
+        let mut overhead = Mat::default();
+        imgproc::remap(
+            &views[(f % 2) as usize],
+            &mut overhead,
+            &map_x,
+            &map_y,
+            imgproc::INTER_LINEAR,
+            opencv::core::BORDER_CONSTANT,
+            Scalar::all(0.0),
+        )?;
+        checksum += opencv::core::sum_elems(&overhead)?[1];
     }
     Ok(checksum)
 }
@@ -309,6 +451,18 @@ mod tests {
         assert_eq!(Work::named("track"), Some(Work::Track));
         assert_eq!(Work::named("edges"), None);
         let e = run("edges", 1, false).unwrap_err().to_string();
-        assert_eq!(e, "no work \"edges\": line, track or grey");
+        assert_eq!(e, "no work \"edges\": line, track, grey or ground");
+        // The rectified ground: most of the grid ahead is in view.
+        let o = rectify(
+            &views[0],
+            &ground_lens(),
+            &ground_camera(0),
+            0.0,
+            &ground_grid(),
+            GROUND_RANGE,
+        )
+        .unwrap();
+        assert!(o.seen() > 5000, "{} cells seen", o.seen());
+        assert!(frames(Work::Ground, &views, 2).is_finite());
     }
 }
