@@ -383,26 +383,24 @@ fn opencv_ground(views: &[opencv::core::Mat], frames: u64) -> opencv::Result<f64
         let tvec = Mat::from_slice(&t)?;
         let mut pixels = Vector::<Point2f>::new();
         calib3d::project_points_def(&centres, &rvec, &tvec, &k, &distortion, &mut pixels)?;
-        let (mut map_x, mut map_y) = (
+        // Cells left at −1 map outside the image: remap's border, black.
+        let unmapped = || {
             Mat::new_rows_cols_with_default(
                 rows as i32,
                 columns as i32,
                 opencv::core::CV_32F,
                 Scalar::all(-1.0),
-            )?,
-            Mat::new_rows_cols_with_default(
-                rows as i32,
-                columns as i32,
-                opencv::core::CV_32F,
-                Scalar::all(-1.0),
-            )?,
-        );
+            )
+        };
+        let (mut map_x, mut map_y) = (unmapped()?, unmapped()?);
+        let at = ground_camera(f).translation.vector;
         for (i, p) in pixels.iter().enumerate() {
             let [x, y] = grid.centre(i % columns, i / columns);
             // In front of the camera and within its reach (projectPoints maps
             // the ground behind it into the image too).
             let q = to_optical * nalgebra::Point3::new(x, y, 0.0);
-            let ahead = q.z > 0.0 && (x * x + y * y + 0.09).sqrt() <= GROUND_RANGE;
+            let (dx, dy) = (x - at.x, y - at.y);
+            let ahead = q.z > 0.0 && (dx * dx + dy * dy + at.z * at.z).sqrt() <= GROUND_RANGE;
             if ahead {
                 *map_x.at_2d_mut::<f32>((i / columns) as i32, (i % columns) as i32)? = p.x;
                 *map_y.at_2d_mut::<f32>((i / columns) as i32, (i % columns) as i32)? = p.y;
