@@ -161,14 +161,13 @@ pub fn ground_lens() -> untether_core::camera::Lens {
 /// Where the camera is for frame `k`: its optical frame 30 cm up, looking ahead
 /// along world x pitched 0.45 rad down, swaying a centimetre from frame to frame.
 pub fn ground_camera(k: u64) -> untether_core::Isometry3 {
-    use untether_core::{Matrix3, Rotation3, UnitQuaternion, Vector3};
-    // Optical z ahead (world x), x right (−y), y down (−z).
-    let optical = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
-        Matrix3::new(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0),
-    ));
+    use untether_core::{UnitQuaternion, Vector3, camera::optical_in_link};
     let sway = if k.is_multiple_of(2) { 0.0 } else { 0.01 };
     let pitched = UnitQuaternion::from_euler_angles(sway, 0.45, sway);
-    untether_core::Isometry3::from_parts(Vector3::new(sway, sway, 0.3).into(), pitched * optical)
+    untether_core::Isometry3::from_parts(
+        Vector3::new(sway, sway, 0.3).into(),
+        pitched * optical_in_link(),
+    )
 }
 
 /// The overhead grid the ground is rectified onto: 2 cm cells, 3 m ahead of the

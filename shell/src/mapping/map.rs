@@ -91,7 +91,7 @@ impl GroundMap {
 
     /// The confidence `weight` of a cell last seen at `seen_us` keeps at `now_us`.
     fn faded(&self, weight: f32, seen_us: u64) -> f32 {
-        let age = now_minus(self.now_us, seen_us) as f64 * 1e-6;
+        let age = self.now_us.saturating_sub(seen_us) as f64 * 1e-6;
         weight * (-age / self.params.fade_s).exp() as f32
     }
 
@@ -184,11 +184,6 @@ impl GroundMap {
             d2.sqrt() > self.params.chroma
         }))
     }
-}
-
-/// `now − then`, µs, 0 if `then` is later.
-fn now_minus(now: u64, then: u64) -> u64 {
-    now.saturating_sub(then)
 }
 
 /// Each channel's share of a colour's brightness; `None` for one too dark to

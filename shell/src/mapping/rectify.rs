@@ -292,13 +292,11 @@ mod tests {
     /// The optical frame 0.3 m above the origin, looking along world x, pitched
     /// `pitch` rad down (optical z forward, x right, y down).
     fn camera(pitch: f64) -> Isometry3 {
-        // Optical axes in the body: z ahead (x), x right (−y), y down (−z).
-        let optical =
-            UnitQuaternion::from_rotation_matrix(&untether_core::Rotation3::from_matrix_unchecked(
-                untether_core::Matrix3::new(0.0, 0.0, 1.0, -1.0, 0.0, 0.0, 0.0, -1.0, 0.0),
-            ));
         let pitched = UnitQuaternion::from_euler_angles(0.0, pitch, 0.0);
-        Isometry3::from_parts(Vector3::new(0.0, 0.0, 0.3).into(), pitched * optical)
+        Isometry3::from_parts(
+            Vector3::new(0.0, 0.0, 0.3).into(),
+            pitched * untether_core::camera::optical_in_link(),
+        )
     }
 
     /// The ground's colour at `(x, y)`: linear in both, so bilinear sampling of
