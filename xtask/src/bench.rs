@@ -154,30 +154,22 @@ impl VisionCost {
             row.len() >= 4,
             "README: line, track, grey and ground counts expected, got {row:?}"
         );
-        within(
-            "instructions of the line detector",
-            self.line / 1e6,
-            row[0],
-            0.05,
-        )?;
-        within(
-            "instructions of the tracker",
-            self.track / 1e6,
-            row[1],
-            0.05,
-        )?;
-        within(
-            "instructions of a frame to grey",
-            self.grey / 1e6,
-            row[2],
-            0.05,
-        )?;
-        within(
-            "instructions of the ground's rectification",
-            self.ground / 1e6,
-            row[3],
-            0.05,
-        )?;
+        for ((what, count), figure) in [
+            ("the line detector", self.line),
+            ("the tracker", self.track),
+            ("a frame to grey", self.grey),
+            ("the ground's rectification", self.ground),
+        ]
+        .into_iter()
+        .zip(row)
+        {
+            within(
+                &format!("instructions of {what}"),
+                count / 1e6,
+                figure,
+                0.05,
+            )?;
+        }
         Ok(())
     }
 }

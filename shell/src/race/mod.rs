@@ -1,10 +1,10 @@
 //! The Mobot race on the HIL (thesis 3.3), judged by its truth: what `untether
 //! line eval` runs. It starts `untether-hil` on a course, recording its truth
 //! (lock-step, or in real time: the frames then come while the loop runs, and the
-//! camera thread drops what it cannot keep up with, as on the robot); stands the robot 2 s, then follows the line the calibrated camera sees
-//! (the HIL's camera stream) until the follow gives up where the line ends, or a
-//! time limit; and judges the body's true track against the course the HIL
-//! recorded ([`judge()`]).
+//! camera thread drops what it cannot keep up with, as on the robot); stands the
+//! robot 2 s, then follows the line the calibrated camera sees (the HIL's camera
+//! stream) until the follow gives up where the line ends, or a time limit; and
+//! judges the body's true track against the course the HIL recorded ([`judge()`]).
 
 pub mod judge;
 #[cfg(feature = "plot")]
