@@ -1,4 +1,4 @@
-// Kept whole (860 lines; tests in tests.rs): one state machine, whose behaviours, blends and per-tick checks share its state.
+// Kept whole (878 lines; tests in tests.rs): one state machine, whose behaviours, blends and per-tick checks share its state.
 //! The behaviours and the decision of what to command each tick.
 //!
 //! [`Controller`] is the onboard computer's logic without its sockets or clock: the
