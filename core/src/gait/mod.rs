@@ -37,6 +37,14 @@
 //! [`support_margin`] of the body centre stays above 1 cm for the defaults (tested).
 //!
 //! **Trot.** Diagonal pairs (FL+HR, FR+HL) swing in alternate halves of the cycle.
+//!
+//! **Footholds.** A footstep planner asks where each foot lands in the next cycle
+//! ([`Gait::set_footholds`], in the frame that cycle begins in; [`Gait::landings`]
+//! are the gait's own, [`cycle_motion`] how one cycle's frame follows the last).
+//! Each cycle keeps where its feet stood as it began and where each lands; a
+//! planted foot is carried by the one rigid motion of the ground from there, so a
+//! foothold holds through its stance and across a change of parameters, and the
+//! crawl's body shift follows the feet where they stand.
 
 use crate::kinematics::{IkError, Leg, RobotGeometry};
 use crate::math::{PI, cos, rem_euclid, sin};
@@ -73,6 +81,12 @@ pub const CRAWL_SHIFT_FORE_AFT: Real = 0.4;
 /// every change of step length and steering reachable and within it
 /// (`gait::tests`).
 pub const MAX_STEERING_CHANGE: [Real; 2] = [1.0, 0.5];
+
+/// How far a crawl's foothold ([`Gait::set_footholds`]) may lie from the gait's
+/// own landing, fore-aft and across in the gait frame, keeping the body more than
+/// 7 mm inside the support triangle (the steady crawl: 14 mm) and every joint within the safety check's
+/// speed (`gait::tests`). Further is reachable but not held to that.
+pub const FOOTHOLD_SHIFT: [Real; 2] = [0.01, 0.005];
 
 /// Parameters of a gait, SI units.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -249,18 +263,24 @@ pub struct Gait {
     home_angles: [Option<[Real; 3]>; 4],
     cycle_start: Instant,
     cycle: u64,
-    /// The last change of parameters (it matters in the first cycle after it).
-    switch: Option<Switch>,
+    /// This cycle's feet.
+    feet: CycleFeet,
+    /// The cycle before, its parameters and feet (the body shift leaves it
+    /// smoothly); `None` in the first.
+    prior: Option<(GaitParams, CycleFeet)>,
+    /// Where the feet land in the next cycle, if asked ([`Gait::set_footholds`]).
+    footholds: Option<[Option<[Real; 2]>; 4]>,
 }
 
-/// A change of parameters at a cycle boundary: the first cycle under the new ones,
-/// the ones before, and how far each foot planted at the change is from where the
-/// new ones put it (carried until it lifts).
-#[derive(Clone, Copy, Debug)]
-struct Switch {
-    cycle: u64,
-    before: GaitParams,
-    carry: [Vector3; 4],
+/// Where a cycle's feet stand, in the gait frame (the body frame before the body
+/// shift), each carried by the ground's motion.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct CycleFeet {
+    /// Where each foot stands as the cycle begins (every foot is planted then).
+    start: [Vector3; 4],
+    /// Where each foot lands this cycle, as the point it passes at mid-stance
+    /// under this cycle's motion: its home, or a foothold asked for.
+    landing: [Vector3; 4],
 }
 
 /// Where each leg's swing starts in the cycle, and how long it lasts (cycle units).
@@ -295,6 +315,37 @@ fn planted(kind: GaitKind, leg: Leg, swing_fraction: Real, phase: Real) -> bool 
     rem_euclid(phase - start, 1.0) >= length
 }
 
+/// Where the ground point at `p` (gait frame) is `tau` cycles later under a body
+/// that advances `step_length` and turns `θ = steering × max_turn` a cycle:
+/// `ṗ = −step_length x̂ − θ ẑ × p`, whose solution is
+/// `Rz(−θτ) p − step_length (sin θτ, cos θτ − 1) / θ`. Every planted foot follows
+/// this one rigid motion, whatever its phase; negative `tau` runs it back.
+fn carried(params: &GaitParams, p: Vector3, tau: Real) -> Vector3 {
+    let turn = params.steering * params.max_turn * tau;
+    let (s, c) = (sin(turn), cos(turn));
+    // sin(a)/a and (cos(a) − 1)/a, by their series near a = 0.
+    let (along, across) = if turn.abs() > 1e-4 {
+        (s / turn, (c - 1.0) / turn)
+    } else {
+        (1.0 - turn * turn / 6.0, -turn / 2.0)
+    };
+    let drift = params.step_length * tau;
+    Vector3::new(
+        c * p.x + s * p.y - drift * along,
+        -s * p.x + c * p.y - drift * across,
+        p.z,
+    )
+}
+
+/// How the gait frame moves over one cycle, in its own frame at the cycle's
+/// start: `[x, y, yaw]` (the arc of `step_length` turning `steering × max_turn`).
+pub fn cycle_motion(params: &GaitParams) -> [Real; 3] {
+    // The new frame's origin is the ground point the motion carries to zero:
+    // `step_length (sin θ / θ, (1 − cos θ) / θ)`.
+    let ahead = carried(params, Vector3::zeros(), 1.0);
+    [-ahead.x, ahead.y, params.steering * params.max_turn]
+}
+
 /// Where a gait is at a time: see [`Gait::cycle_at`].
 #[derive(Clone, Copy, Debug)]
 struct CycleAt {
@@ -327,9 +378,15 @@ impl Gait {
             home_angles: [None; 4],
             cycle_start: now,
             cycle: 0,
-            switch: None,
+            feet: CycleFeet {
+                start: [Vector3::zeros(); 4],
+                landing: [Vector3::zeros(); 4],
+            },
+            prior: None,
+            footholds: None,
         };
         gait.home_angles = gait.solve_homes();
+        gait.feet = gait.steady_feet();
         Ok(gait)
     }
 
@@ -364,6 +421,53 @@ impl Gait {
     pub fn set_params(&mut self, params: GaitParams) -> Result<(), GaitError> {
         params.validate()?;
         self.pending = Some(params);
+        Ok(())
+    }
+
+    /// Where each foot lands in the next cycle (the one that begins at the next
+    /// boundary), `[x, y]` in the gait frame as that cycle begins (the body frame
+    /// before the body shift); `None` lands a foot where the gait would
+    /// ([`Gait::landings`]). A foot keeps its foothold through its stance, carried
+    /// by the ground's motion like any planted foot, and the crawl's body shift
+    /// follows the feet where they stand. Asked again before the boundary, the
+    /// last ask holds; a foothold out of the leg's reach shows as
+    /// [`GaitError::Unreachable`] from [`Gait::joint_targets`]
+    /// ([`Gait::foothold_reachable`] tells beforehand).
+    pub fn set_footholds(&mut self, footholds: [Option<[Real; 2]>; 4]) {
+        self.footholds = Some(footholds);
+    }
+
+    /// Where each foot lands in a cycle of this gait's parameters if no foothold is
+    /// asked: `[x, y]` in the gait frame as the cycle begins, in [`Leg`] order.
+    pub fn landings(&self) -> [[Real; 2]; 4] {
+        Leg::ALL.map(|leg| {
+            let (land, half) = self.landing_phase(leg);
+            let at = carried(&self.params, self.home(leg), -half - land);
+            [at.x, at.y]
+        })
+    }
+
+    /// Whether `leg` can land at `foothold` (as [`Gait::set_footholds`] takes it,
+    /// under this gait's parameters) and walk its stance from there: the inverse
+    /// kinematics of the foot where it lands, at mid-stance and where it lifts,
+    /// less the steady walk's body shift then, with the feet rolled.
+    pub fn foothold_reachable(&self, leg: Leg, foothold: [Real; 2]) -> Result<(), GaitError> {
+        let (land, half) = self.landing_phase(leg);
+        let home = self.home(leg);
+        let at = carried(
+            &self.params,
+            Vector3::new(foothold[0], foothold[1], home.z),
+            land + half,
+        );
+        let steady = self.with_feet(self.steady_feet());
+        for tau in [-half, 0.0, half] {
+            let phase = rem_euclid(land + half + tau, 1.0);
+            let target = carried(&self.params, at, tau) - steady.body_shift(phase);
+            self.geometry
+                .leg(leg)
+                .inverse(self.rolled(leg, target))
+                .map_err(|why| GaitError::Unreachable { leg, why })?;
+        }
         Ok(())
     }
 
@@ -404,73 +508,81 @@ impl Gait {
         target
     }
 
-    /// Where a planted foot is, `tau` cycles after mid-stance (body frame, before
-    /// any body shift): its home carried by the ground's motion under a body that
-    /// advances `step_length` and turns `θ = steering × max_turn` a cycle,
-    /// `ṗ = −step_length x̂ − θ ẑ × p`, whose solution is
-    /// `Rz(−θτ) home − step_length (sin θτ, cos θτ − 1) / θ`. Every planted foot
-    /// follows the same rigid motion, whatever its phase.
-    fn stance_point(&self, leg: Leg, tau: Real) -> Vector3 {
-        let p = &self.params;
-        let turn = p.steering * p.max_turn * tau;
-        let home = self.home(leg);
-        let (s, c) = (sin(turn), cos(turn));
-        // sin(a)/a and (cos(a) − 1)/a, by their series near a = 0.
-        let (along, across) = if turn.abs() > 1e-4 {
-            (s / turn, (c - 1.0) / turn)
-        } else {
-            (1.0 - turn * turn / 6.0, -turn / 2.0)
-        };
-        let drift = p.step_length * tau;
-        Vector3::new(
-            c * home.x + s * home.y - drift * along,
-            -s * home.x + c * home.y - drift * across,
-            home.z,
-        )
-    }
-
-    /// The nominal foot target and stance flag of `leg` at `phase`, before the body shift.
-    fn nominal(&self, leg: Leg, phase: Real) -> (Vector3, bool) {
-        let (start, length) = swing_window(self.kind, leg, self.params.swing_fraction);
-        let stance_length = 1.0 - length;
-        let since_swing = rem_euclid(phase - start, 1.0);
-        // A foot planted at a change of parameters is carried until it lifts.
-        let carry = match self.switch {
-            Some(sw) if sw.cycle == self.cycle && phase < start + length => sw.carry[leg.index()],
-            _ => Vector3::zeros(),
-        };
-        if !planted(self.kind, leg, self.params.swing_fraction, phase) {
-            let s = since_swing / length;
-            let lift = self.stance_point(leg, stance_length / 2.0) + carry;
-            let land = self.stance_point(leg, -stance_length / 2.0);
-            let along = smooth(s);
-            let mut p = lift + (land - lift) * along;
-            p.z += self.params.step_height * sin(PI * s);
-            (p, false)
-        } else {
-            let tau = since_swing - length - stance_length / 2.0;
-            (self.stance_point(leg, tau) + carry, true)
+    /// The feet of a cycle in the steady walk: each planted at the start where the
+    /// last cycle's home landing has carried it, each landing at its home.
+    fn steady_feet(&self) -> CycleFeet {
+        CycleFeet {
+            start: Leg::ALL.map(|leg| {
+                let (start, length) = swing_window(self.kind, leg, self.params.swing_fraction);
+                // Mid-stance of its last landing was this long before the cycle began.
+                let tau = 1.0 - start - length / 2.0 - 0.5;
+                carried(&self.params, self.home(leg), tau)
+            }),
+            landing: Leg::ALL.map(|leg| self.home(leg)),
         }
     }
 
-    /// The gait with no foot carried: as a cycle ends, or as the next begins.
-    fn uncarried(&self) -> Gait {
+    /// The phase at which `leg` lands, and the cycles from its landing to its
+    /// stance's middle.
+    fn landing_phase(&self, leg: Leg) -> (Real, Real) {
+        let (start, length) = swing_window(self.kind, leg, self.params.swing_fraction);
+        (start + length, (1.0 - length) / 2.0)
+    }
+
+    /// The feet of the cycle after this one under `params`: each starts where this
+    /// cycle leaves it and lands at `footholds` (the next cycle's start frame) or
+    /// its home.
+    fn next_feet(
+        &self,
+        params: GaitParams,
+        footholds: Option<[Option<[Real; 2]>; 4]>,
+    ) -> CycleFeet {
+        let next = Gait { params, ..*self };
+        CycleFeet {
+            start: Leg::ALL.map(|leg| self.nominal(leg, 1.0).0),
+            landing: Leg::ALL.map(|leg| {
+                let home = next.home(leg);
+                match footholds.and_then(|f| f[leg.index()]) {
+                    Some([x, y]) => {
+                        let (land, half) = next.landing_phase(leg);
+                        carried(&params, Vector3::new(x, y, home.z), land + half)
+                    }
+                    None => home,
+                }
+            }),
+        }
+    }
+
+    /// The nominal foot target and stance flag of `leg` at `phase`, before the
+    /// body shift: planted where the cycle began until its swing, then swinging
+    /// to its landing, then planted there, each carried by the ground's motion.
+    fn nominal(&self, leg: Leg, phase: Real) -> (Vector3, bool) {
+        let p = &self.params;
+        let (start, length) = swing_window(self.kind, leg, p.swing_fraction);
+        let half = (1.0 - length) / 2.0;
+        let i = leg.index();
+        if phase < start {
+            (carried(p, self.feet.start[i], phase), true)
+        } else if phase < start + length {
+            let s = (phase - start) / length;
+            let lift = carried(p, self.feet.start[i], start);
+            let land = carried(p, self.feet.landing[i], -half);
+            let mut at = lift + (land - lift) * smooth(s);
+            at.z += p.step_height * sin(PI * s);
+            (at, false)
+        } else {
+            let tau = phase - start - length - half;
+            (carried(p, self.feet.landing[i], tau), true)
+        }
+    }
+
+    /// This gait with `feet` for its cycle and no cycle before.
+    fn with_feet(&self, feet: CycleFeet) -> Gait {
         Gait {
-            switch: None,
+            feet,
+            prior: None,
             ..*self
         }
-    }
-
-    /// The gait as it was before the change of parameters this cycle began with.
-    fn before_switch(&self) -> Option<Gait> {
-        self.switch
-            .filter(|sw| sw.cycle == self.cycle)
-            .map(|sw| Gait {
-                params: sw.before,
-                switch: None,
-                cycle: self.cycle.wrapping_sub(1),
-                ..*self
-            })
     }
 
     /// The body shift at `phase` (crawl only): at each swing's middle the body
@@ -482,20 +594,29 @@ impl Gait {
             return Vector3::zeros();
         }
         // From the middle of swing k to the middle of swing k + 1: late in a cycle,
-        // to the next cycle's first swing, where no foot is carried. Early in the
-        // first cycle after a change, the way on to its first swing starts where
-        // the old cycle left the body at the boundary, halfway from its last
-        // swing's point to its next first swing's.
+        // to the next cycle's first swing as this cycle would go on (no new
+        // parameters or footholds: those would make the shift jump when set).
+        // Early in a cycle, the way on to its first swing starts where the cycle
+        // before left the body at the boundary, halfway from its last swing's point
+        // to the first swing it foresaw.
         let q = rem_euclid(phase * 4.0 - 0.5, 4.0);
         let k = (q as usize).min(3);
         let late = k == 3 && phase >= 0.5;
         let to = if late {
-            self.uncarried().shift_target(0)
+            self.with_feet(self.next_feet(self.params, None))
+                .shift_target(0)
         } else {
             self.shift_target((k + 1) % 4)
         };
-        let from = match self.before_switch() {
-            Some(before) if k == 3 && !late => before.shift_target(3) + before.shift_target(0) - to,
+        let from = match self.prior {
+            Some((params, feet)) if k == 3 && !late => {
+                let before = Gait {
+                    params,
+                    ..self.with_feet(feet)
+                };
+                let foreseen = before.with_feet(before.next_feet(params, None));
+                before.shift_target(3) + foreseen.shift_target(0) - to
+            }
             _ => self.shift_target(k),
         };
         from + (to - from) * smooth(q - k as Real)
@@ -567,27 +688,30 @@ impl Gait {
     /// The gait at `now` (a time before the start counts as the start).
     pub fn sample(&mut self, now: Instant) -> GaitSample {
         let at = self.cycle_at(now);
-        let switched = at.params != self.params;
-        // The old cycle as it ended: every foot has swung in it, none is carried.
-        let before = self.uncarried();
+        if at.ended > 0 {
+            let switched = at.params != self.params;
+            let footholds = self.footholds.take();
+            // Every foot planted at the boundary stays where the old cycle left it
+            // (after a gap of more than a cycle, where a steady walk would).
+            let feet = if at.ended == 1 {
+                self.next_feet(at.params, footholds)
+            } else {
+                Gait {
+                    params: at.params,
+                    ..*self
+                }
+                .steady_feet()
+            };
+            self.prior = Some((self.params, self.feet));
+            self.feet = feet;
+            self.params = at.params;
+            if switched {
+                self.home_angles = self.solve_homes();
+            }
+        }
         self.cycle_start = at.start;
         self.cycle += at.ended;
-        self.params = at.params;
         self.pending = at.pending;
-        if switched {
-            self.home_angles = self.solve_homes();
-            self.switch = None;
-            // Each foot planted at the boundary stays where the old cycle left it.
-            let carry = Leg::ALL.map(|leg| match before.nominal(leg, 0.0) {
-                (was, true) => was - self.nominal(leg, 0.0).0,
-                _ => Vector3::zeros(),
-            });
-            self.switch = Some(Switch {
-                cycle: self.cycle,
-                before: before.params,
-                carry,
-            });
-        }
         let phase = at.phase;
         let shift = self.body_shift(phase);
         let mut feet = [Vector3::zeros(); 4];

@@ -350,3 +350,141 @@ fn any_change_of_steered_walk_stays_in_reach_and_within_the_safety_speed() {
         }
     }
 }
+
+/// `[x, y]` of `p` moved by the planar pose `[x, y, yaw]`.
+fn moved(pose: [Real; 3], p: [Real; 2]) -> [Real; 2] {
+    let (s, c) = (sin(pose[2]), cos(pose[2]));
+    [pose[0] + c * p[0] - s * p[1], pose[1] + s * p[0] + c * p[1]]
+}
+
+/// Where the foot of `leg` lands in the cycle under way, in the frame that cycle
+/// began in.
+fn landed(gait: &Gait, leg: Leg) -> [Real; 2] {
+    let (land, _) = gait.landing_phase(leg);
+    let at = carried(&gait.params, gait.nominal(leg, land).0, -land);
+    [at.x, at.y]
+}
+
+/// A cycle's motion carries the ground with it: a foot planted through a
+/// boundary stands, seen from the world, where it landed, whatever the steering.
+#[test]
+fn a_cycles_motion_is_the_grounds_and_the_landings_are_where_the_gait_lands() {
+    for kind in [GaitKind::Crawl, GaitKind::Trot] {
+        for steering in [0.0, 0.7, -1.0] {
+            let params = GaitParams {
+                steering,
+                ..GaitParams::default_for(kind)
+            };
+            let mut gait = Gait::new(kind, params, LITTLEDOG, Instant::ZERO).unwrap();
+            let landings = gait.landings();
+            gait.sample(Instant::ZERO);
+            let motion = cycle_motion(&params);
+            for leg in Leg::ALL {
+                let l = landed(&gait, leg);
+                let want = landings[leg.index()];
+                assert!((l[0] - want[0]).abs() < 1e-6 && (l[1] - want[1]).abs() < 1e-6);
+            }
+            let end = gait.feet;
+            gait.sample(Instant::from_micros((params.period * 1e6) as u64 + 1));
+            for leg in Leg::ALL {
+                let start = gait.feet.start[leg.index()];
+                let seen = moved(motion, [start.x, start.y]);
+                let was = landings[leg.index()];
+                assert!(
+                    (seen[0] - was[0]).abs() < 1e-6 && (seen[1] - was[1]).abs() < 1e-6,
+                    "{kind:?} {steering} {leg:?}: {seen:?} against {was:?}"
+                );
+            }
+            assert_eq!(gait.prior, Some((params, end)));
+        }
+    }
+}
+
+/// The footholds the test below asks for in `cycle`: each foot's landing moved to
+/// a corner of [`FOOTHOLD_SHIFT`]'s box, a different one each cycle and leg, for
+/// six cycles; then none.
+fn corner_footholds(gait: &Gait, cycle: u64) -> [Option<[Real; 2]>; 4] {
+    let [dx, dy] = FOOTHOLD_SHIFT;
+    let corners = [
+        [dx, dy],
+        [-dx, -dy],
+        [-dx, dy],
+        [dx, -dy],
+        [dx, 0.0],
+        [-dx, 0.0],
+    ];
+    let base = gait.landings();
+    core::array::from_fn(|i| {
+        let o = corners[(i + cycle as usize) % corners.len()];
+        (cycle < 6).then(|| [base[i][0] + o[0], base[i][1] + o[1]])
+    })
+}
+
+/// Crawl footholds asked for the next cycle, anywhere in [`FOOTHOLD_SHIFT`] of
+/// the gait's own landings, are where the feet land; the body stays more than
+/// 7 mm inside the other three feet (half the steady crawl's margin), every target is reachable and no joint
+/// moves faster than the safety check allows.
+#[test]
+fn feet_land_on_the_footholds_asked_and_the_crawl_stays_stable() {
+    let limit = crate::safety::SafetyLimits::default().max_joint_velocity;
+    for steering in [0.0, -0.5, 1.0] {
+        let params = GaitParams {
+            steering,
+            ..GaitParams::CRAWL
+        };
+        let mut gait = Gait::new(GaitKind::Crawl, params, LITTLEDOG, Instant::ZERO).unwrap();
+        let period_ms = (params.period * 1000.0) as u64;
+        let (mut worst, mut fastest, mut last) = (1.0 as Real, 0.0 as Real, None::<[Real; 12]>);
+        for cycle in 0..8u64 {
+            let ask = corner_footholds(&gait, cycle);
+            for leg in Leg::ALL {
+                if let Some(f) = ask[leg.index()] {
+                    gait.foothold_reachable(leg, f).unwrap();
+                }
+            }
+            gait.set_footholds(ask);
+            let begun = cycle * period_ms;
+            for ms in (begun + 10..=begun + period_ms).step_by(10) {
+                let (q, s) = gait.joint_targets(Instant::from_millis(ms)).unwrap();
+                worst = worst.min(support_margin(&s.feet, &s.stance));
+                if let Some(before) = last {
+                    for (now, was) in q.iter().zip(&before) {
+                        fastest = fastest.max((now - was).abs() / 0.01);
+                    }
+                }
+                last = Some(q);
+                if ms == begun + period_ms - 10 && cycle >= 1 {
+                    // The cycle under way lands where it was asked a cycle ago.
+                    let asked = corner_footholds(&gait, cycle - 1);
+                    let base = gait.landings();
+                    for leg in Leg::ALL {
+                        let l = landed(&gait, leg);
+                        let want = asked[leg.index()].unwrap_or(base[leg.index()]);
+                        assert!(
+                            (l[0] - want[0]).abs() < 1e-6 && (l[1] - want[1]).abs() < 1e-6,
+                            "{steering}: cycle {cycle} {leg:?} landed {l:?}, asked {want:?}"
+                        );
+                    }
+                }
+            }
+        }
+        eprintln!("steering {steering}: margin {worst:.4} m, fastest joint {fastest:.2} rad/s");
+        assert!(worst > 0.007, "{steering}: stability margin {worst} m");
+        assert!(fastest <= limit, "{steering}: a joint at {fastest} rad/s");
+    }
+}
+
+/// A foothold beyond a leg's reach is told before it is asked for.
+#[test]
+fn a_foothold_out_of_reach_is_told() {
+    let gait = Gait::new(GaitKind::Crawl, GaitParams::CRAWL, LITTLEDOG, Instant::ZERO).unwrap();
+    let [x, y] = gait.landings()[0];
+    assert!(gait.foothold_reachable(Leg::FrontLeft, [x, y]).is_ok());
+    assert!(matches!(
+        gait.foothold_reachable(Leg::FrontLeft, [x + 0.3, y]),
+        Err(GaitError::Unreachable {
+            leg: Leg::FrontLeft,
+            ..
+        })
+    ));
+}
