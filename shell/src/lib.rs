@@ -42,6 +42,7 @@ pub mod mapping;
 pub mod odometry;
 pub mod operator;
 pub mod plan;
+pub mod planning;
 pub mod race;
 pub mod record;
 pub mod runner;

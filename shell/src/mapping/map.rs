@@ -62,6 +62,8 @@ pub struct Known {
     pub variance: [f32; 3],
     /// The confidence: the views' weights, faded to now.
     pub confidence: f32,
+    /// How long ago it was last seen, s.
+    pub age_s: f64,
 }
 
 /// The overhead map.
@@ -87,6 +89,11 @@ impl GroundMap {
     /// Its grid.
     pub fn grid(&self) -> &Grid {
         &self.grid
+    }
+
+    /// The latest exposure blended in, µs.
+    pub fn now_us(&self) -> u64 {
+        self.now_us
     }
 
     /// The confidence `weight` of a cell last seen at `seen_us` keeps at `now_us`.
@@ -147,6 +154,7 @@ impl GroundMap {
             rgb: cell.mean,
             variance: cell.spread.map(|s| s / cell.weight),
             confidence,
+            age_s: self.now_us.saturating_sub(cell.seen_us) as f64 * 1e-6,
         })
     }
 

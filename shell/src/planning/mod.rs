@@ -1,0 +1,11 @@
+//! Footstep planning on the ground map (thesis 5.3): the map's obstacles as a
+//! distance field grown by what the map is unsure of ([`clearance`]), and the
+//! crawl's footstep planner over it ([`footsteps`]), guided by the body's way
+//! around the obstacles ([`guide`]).
+
+pub mod clearance;
+pub mod footsteps;
+pub mod guide;
+
+pub use clearance::{Clearance, ClearanceParams};
+pub use footsteps::{FootstepPlanner, Plan, PlanError, PlannerParams, Pose2, Step};
