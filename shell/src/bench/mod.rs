@@ -6,6 +6,7 @@
 //! then backwards, so it never jumps), because the filter's work depends on the
 //! data: contacts that begin and end, slips, the IMU's noise.
 
+pub mod planning;
 pub mod vision;
 
 use untether_core::Isometry3;
