@@ -3,6 +3,7 @@
 //! `cargo bench -p untether-hil --bench realtime_factor` simulates 60 s of LittleDog
 //! on each shipped scenario, swaying its body with the feet planted (so contacts
 //! load and unload), and prints simulated seconds per wall second on one core.
+//! The camera is off (`camera_render` measures what it adds).
 
 use std::time::Instant;
 
@@ -16,10 +17,12 @@ const SECONDS: u64 = 60;
 fn main() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios");
     println!(
-        "HIL real-time factor, {SECONDS} s simulated per scenario, 1 kHz physics, all sensors on"
+        "HIL real-time factor, {SECONDS} s simulated per scenario, 1 kHz physics, all sensors on but the camera"
     );
     for name in ["flat", "patches", "boxes", "low-friction"] {
-        let scenario = Scenario::load(&dir.join(format!("{name}.toml"))).expect("shipped scenario");
+        let mut scenario =
+            Scenario::load(&dir.join(format!("{name}.toml"))).expect("shipped scenario");
+        scenario.camera = None;
         let mut sim = Simulation::new(&scenario, 1);
         let started = Instant::now();
         let mut mocap = 0;

@@ -16,6 +16,7 @@
 
 pub mod board;
 pub mod camera;
+pub mod course;
 pub mod faults;
 pub mod lowlevel;
 pub mod mocap;

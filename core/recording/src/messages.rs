@@ -122,14 +122,42 @@ pub struct CameraTruth {
     pub replaced_by: Option<u32>,
 }
 
-/// A course painted on the HIL's ground (its scenario's `[[line]]`s and
-/// `[[gate]]`s), recorded once at the start: what a run on it is judged against.
+/// A course painted on the HIL's ground (its scenario's `[[line]]`s, `[[gate]]`s,
+/// `[[patch]]`es and `[goal]`), recorded once at the start: what a run on it is
+/// judged against.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Course {
     /// The painted lines.
     pub lines: Vec<PaintedLine>,
     /// The gates, in the order the body must cross them.
     pub gates: Vec<Gate>,
+    /// The no-step patches.
+    #[serde(default)]
+    pub patches: Vec<NoStep>,
+    /// Where a navigation goes, if the course has a goal.
+    #[serde(default)]
+    pub goal: Option<Goal>,
+}
+
+/// A no-step patch on the ground: a rectangle.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct NoStep {
+    /// Its corners in order around it (world x, y), m.
+    pub corners: [[f64; 2]; 4],
+}
+
+/// A course's goal (its scenario's `[goal]`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Goal {
+    /// Where the body's centre is to end (world x, y), m.
+    pub position: [f64; 2],
+    /// How close it must end, m.
+    pub tolerance: f64,
+    /// The rectangle the robot may walk in, `[[x0, y0], [x1, y1]]`, m.
+    pub area: [[f64; 2]; 2],
+    /// Whether the course has a path to the goal that no foot need step into a
+    /// patch on (the course generator's ruling).
+    pub path: bool,
 }
 
 /// A polyline painted on the ground.

@@ -18,10 +18,14 @@ use untether_hil::truth::TruthLog;
 /// untether-hil: the robot's low-level computer, its body and the world, over UDP.
 #[derive(Parser)]
 #[command(name = "untether-hil", version, about, long_about = None)]
+#[command(subcommand_negates_reqs = true, args_conflicts_with_subcommands = true)]
 struct Cli {
+    /// Something else than running a scenario.
+    #[command(subcommand)]
+    command: Option<Command>,
     /// The scenario file (TOML; docs/scenarios.md).
-    #[arg(long, value_name = "FILE")]
-    scenario: PathBuf,
+    #[arg(long, value_name = "FILE", required = true)]
+    scenario: Option<PathBuf>,
     /// Simulated time waits for the onboard computer (repeatable runs).
     #[arg(long, conflicts_with = "realtime")]
     lockstep: bool,
@@ -63,6 +67,29 @@ struct Cli {
     snapshot: Option<PathBuf>,
 }
 
+#[derive(clap::Subcommand)]
+enum Command {
+    /// Draws a navigation course at random: no-step patches between a start and
+    /// a goal, as a scenario file, and says whether a path exists.
+    GenCourse {
+        /// The seed: the same seed, the same course.
+        #[arg(long)]
+        seed: u64,
+        /// How many patches.
+        #[arg(long, default_value_t = 10)]
+        patches: usize,
+        /// From the start to the goal, m.
+        #[arg(long, default_value_t = 3.0)]
+        length: f64,
+        /// Across the area the robot may walk in, m.
+        #[arg(long, default_value_t = 1.6)]
+        width: f64,
+        /// The scenario file to write.
+        #[arg(short = 'o', long = "output", value_name = "FILE")]
+        output: PathBuf,
+    },
+}
+
 /// Why the HIL could not run.
 #[derive(Debug, thiserror::Error)]
 enum HilError {
@@ -89,6 +116,12 @@ enum HilError {
     /// The robot link failed while running.
     #[error("link failed: {0}")]
     Link(io::Error),
+    /// Neither a scenario nor a command.
+    #[error("--scenario FILE is required (or a command: gen-course)")]
+    NoScenario,
+    /// A course could not be drawn.
+    #[error("gen-course: {0}")]
+    Course(#[from] untether_hil::course::CourseError),
     /// A snapshot was asked of a scenario without a camera.
     #[error("--snapshot: scenario {0} has no [camera]")]
     NoCamera(String),
@@ -105,11 +138,52 @@ fn main() -> ExitCode {
     }
 }
 
+/// Draws a course and writes it.
+fn gen_course(spec: untether_hil::course::CourseSpec, output: &Path) -> Result<(), HilError> {
+    let course = untether_hil::course::generate(spec)?;
+    std::fs::write(output, course.to_toml()).map_err(|source| HilError::Output {
+        path: output.to_path_buf(),
+        source,
+    })?;
+    let ruling = if course.path {
+        "a path exists".to_string()
+    } else if course.wall {
+        "no path (a wall of patches across the area)".to_string()
+    } else {
+        "no path".to_string()
+    };
+    println!(
+        "untether-hil: course {} ({} patches, {} m) written to {}: {ruling}",
+        spec.seed,
+        course.patches.len(),
+        spec.length,
+        output.display()
+    );
+    Ok(())
+}
+
 fn run(cli: &Cli) -> Result<(), HilError> {
-    let scenario = Scenario::load(&cli.scenario)?;
+    if let Some(Command::GenCourse {
+        seed,
+        patches,
+        length,
+        width,
+        output,
+    }) = &cli.command
+    {
+        let spec = untether_hil::course::CourseSpec {
+            seed: *seed,
+            patches: *patches,
+            length: *length,
+            width: *width,
+        };
+        return gen_course(spec, output);
+    }
+    let path = cli.scenario.as_deref().ok_or(HilError::NoScenario)?;
+    let scenario = Scenario::load(path)?;
     if let Some(path) = &cli.snapshot {
         let image = untether_hil::render::snapshot(&scenario, cli.seed)
-            .ok_or_else(|| HilError::NoCamera(cli.scenario.display().to_string()))?;
+            .ok_or_else(|| HilError::NoCamera(path.display().to_string()))?;
         image.write_png(path).map_err(|source| HilError::Output {
             path: path.clone(),
             source,

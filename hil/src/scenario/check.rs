@@ -125,6 +125,35 @@ impl Scenario {
             problems: Vec::new(),
         };
         c.at_least("ground.friction", self.ground.friction, 0.0);
+        if let Some(g) = &self.goal {
+            let [[x0, y0], [x1, y1]] = g.area;
+            if c.finite("goal.area", &[x0, y0, x1, y1]) && !(x0 < x1 && y0 < y1) {
+                c.problems.push((
+                    "goal.area".into(),
+                    format!(
+                        "must be [[x0, y0], [x1, y1]] with x0 < x1 and y0 < y1, got {:?}",
+                        g.area
+                    ),
+                ));
+            }
+            c.above("goal.tolerance", g.tolerance, 0.0);
+            let inside = |p: [f64; 2]| p[0] >= x0 && p[0] <= x1 && p[1] >= y0 && p[1] <= y1;
+            if c.finite("goal.position", &g.position) && !inside(g.position) {
+                c.problems.push((
+                    "goal.position".into(),
+                    format!("must lie in goal.area {:?}, got {:?}", g.area, g.position),
+                ));
+            }
+            if !inside(self.robot.start) {
+                c.problems.push((
+                    "robot.start".into(),
+                    format!(
+                        "must lie in goal.area {:?}, got {:?}",
+                        g.area, self.robot.start
+                    ),
+                ));
+            }
+        }
         for (i, p) in self.patch.iter().enumerate() {
             c.finite(&format!("patch[{i}].center"), &p.center);
             c.positive_all(&format!("patch[{i}].size"), &p.size);

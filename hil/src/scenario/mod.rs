@@ -89,6 +89,8 @@ pub struct Scenario {
     pub chessboard: Option<Chessboard>,
     /// The robot's camera, if it has one (`[camera]`; none without the section).
     pub camera: Option<CameraSpec>,
+    /// Where a navigation goes, if anywhere (`[goal]`).
+    pub goal: Option<Goal>,
     /// Where the robot starts.
     pub robot: RobotStart,
     /// The joint motors.
@@ -114,6 +116,7 @@ impl Default for Scenario {
             boxes: Vec::new(),
             chessboard: None,
             camera: None,
+            goal: None,
             robot: RobotStart::default(),
             motors: Motors::default(),
             sensors: Sensors::default(),
@@ -194,6 +197,55 @@ pub struct Patch {
     /// Colour, RGB.
     #[serde(default = "red")]
     pub color: [u8; 3],
+}
+
+impl Patch {
+    /// Its corners on the ground, in order around it, m.
+    pub fn corners(&self) -> [[f64; 2]; 4] {
+        let (s, c) = self.yaw.sin_cos();
+        let [a, b] = [self.size[0] / 2.0, self.size[1] / 2.0];
+        [[a, b], [-a, b], [-a, -b], [a, -b]].map(|[x, y]| {
+            [
+                self.center[0] + c * x - s * y,
+                self.center[1] + s * x + c * y,
+            ]
+        })
+    }
+
+    /// How far `point` is from the patch, m (0 inside).
+    pub fn distance(&self, point: [f64; 2]) -> f64 {
+        let (s, c) = self.yaw.sin_cos();
+        let (dx, dy) = (point[0] - self.center[0], point[1] - self.center[1]);
+        let u = (c * dx + s * dy).abs() - self.size[0] / 2.0;
+        let v = (-s * dx + c * dy).abs() - self.size[1] / 2.0;
+        u.max(0.0).hypot(v.max(0.0))
+    }
+}
+
+/// `[goal]`: where a navigation goes (thesis 5.3), and the area it may walk in.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Goal {
+    /// Where the body's centre is to end, m.
+    pub position: [f64; 2],
+    /// How close it must end, m.
+    #[serde(default = "goal_tolerance")]
+    pub tolerance: f64,
+    /// The rectangle the robot may walk in (and its map covers),
+    /// `[[x0, y0], [x1, y1]]`, m.
+    pub area: [[f64; 2]; 2],
+    /// Whether a path exists on which no foot need step into a patch (the course
+    /// generator's ruling; what `navigate eval` expects).
+    #[serde(default = "yes")]
+    pub path: bool,
+}
+
+fn goal_tolerance() -> f64 {
+    0.1
+}
+
+fn yes() -> bool {
+    true
 }
 
 fn red() -> [u8; 3] {
@@ -705,11 +757,15 @@ impl Default for Mocap {
 }
 
 impl Scenario {
-    /// The course painted on the ground (its lines and gates), if it has one: what
-    /// the HIL records for a run on it to be judged against.
+    /// The course painted on the ground (its lines, gates, patches and goal), if
+    /// it has one: what the HIL records for a run on it to be judged against.
     pub fn course(&self) -> Option<untether_recording::messages::Course> {
-        use untether_recording::messages::{Course, Gate, PaintedLine};
-        (!(self.line.is_empty() && self.gate.is_empty())).then(|| Course {
+        use untether_recording::messages::{Course, Gate, Goal, NoStep, PaintedLine};
+        let bare = self.line.is_empty()
+            && self.gate.is_empty()
+            && self.patch.is_empty()
+            && self.goal.is_none();
+        (!bare).then(|| Course {
             lines: self
                 .line
                 .iter()
@@ -719,6 +775,19 @@ impl Scenario {
                 })
                 .collect(),
             gates: self.gate.iter().map(|g| Gate { a: g.a, b: g.b }).collect(),
+            patches: self
+                .patch
+                .iter()
+                .map(|p| NoStep {
+                    corners: p.corners(),
+                })
+                .collect(),
+            goal: self.goal.as_ref().map(|g| Goal {
+                position: g.position,
+                tolerance: g.tolerance,
+                area: g.area,
+                path: g.path,
+            }),
         })
     }
 

@@ -179,6 +179,8 @@ mod tests {
                     b: [2.3, 0.5],
                 },
             ],
+            patches: Vec::new(),
+            goal: None,
         }
     }
 
