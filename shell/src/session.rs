@@ -259,6 +259,7 @@ pub fn open_camera(
         line_band: config.line_band,
         ground_z: Arc::default(),
         seen_through: Arc::default(),
+        ground: None,
     }))
 }
 

@@ -4,7 +4,7 @@
 use untether_core::odometry::ESTIMATORS;
 use untether_core::protocol::{Command, MocapFrame, State};
 
-use crate::foxglove::{CameraCalibration, CompressedImage, FrameTransform, Log, PoseInFrame};
+use crate::foxglove::{CameraCalibration, CompressedImage, FrameTransform, Grid, Log, PoseInFrame};
 use crate::messages::{CameraFrame, CameraTruth, ControllerTick, Course, OperatorExchange, Truth};
 use crate::{AnyChannel, Channel};
 
@@ -57,6 +57,10 @@ pub const CAMERA_FRAME: Channel<CameraFrame> =
 pub const CAMERA_TRANSFORM: Channel<FrameTransform> =
     Channel::new("/camera/tf", "foxglove.FrameTransform");
 
+/// The ground map the camera draws (`[map]`): per cell its colour, what it is
+/// (unseen, ground, no-step) and how confident the map is, about once a second.
+pub const MAP: Channel<Grid> = Channel::new("/map", "foxglove.Grid");
+
 /// The HIL's true body pose, for Foxglove's 3-D panel.
 pub const TRUTH_POSE: Channel<PoseInFrame> = Channel::new("/truth/pose", "foxglove.PoseInFrame");
 /// The HIL's ground truth of each tick.
@@ -69,7 +73,7 @@ pub const TRUTH_CAMERA: Channel<CameraTruth> =
 pub const TRUTH_COURSE: Channel<Course> = Channel::new("/truth/course", "untether_hil.Course");
 
 /// Every channel `untether run` records, in the order they are registered.
-pub const ONBOARD: [AnyChannel; 16] = [
+pub const ONBOARD: [AnyChannel; 17] = [
     STATE.any(),
     COMMAND.any(),
     CONTROLLER.any(),
@@ -86,6 +90,7 @@ pub const ONBOARD: [AnyChannel; 16] = [
     CAMERA_CALIBRATION.any(),
     CAMERA_FRAME.any(),
     CAMERA_TRANSFORM.any(),
+    MAP.any(),
 ];
 
 /// Every channel an `untether-hil` recording holds.

@@ -229,6 +229,58 @@ impl CameraCalibration {
     }
 }
 
+/// A 2-vector.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Vector2 {
+    /// x
+    pub x: f64,
+    /// y
+    pub y: f64,
+}
+
+/// `foxglove.PackedElementField`: one field of each cell of a [`Grid`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct PackedElementField {
+    /// Its name.
+    pub name: String,
+    /// Its offset within a cell, bytes.
+    pub offset: u32,
+    /// Its type: Foxglove's `NumericType` (1 `UINT8`, 7 `FLOAT32`, …).
+    #[serde(rename = "type")]
+    pub numeric_type: u8,
+}
+
+/// Foxglove's `NumericType` of an unsigned byte.
+pub const UINT8: u8 = 1;
+/// Foxglove's `NumericType` of a little-endian `f32`.
+pub const FLOAT32: u8 = 7;
+
+/// `foxglove.Grid`: a 2-D grid of cells in the x-y plane of `pose`, row by row
+/// (rows along y, cells along x), each cell the packed `fields`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct Grid {
+    /// When it held.
+    pub timestamp: Time,
+    /// The frame it is given in.
+    pub frame_id: String,
+    /// The grid's corner (its first cell's outer corner) in that frame.
+    pub pose: Pose,
+    /// Cells along x.
+    pub column_count: u32,
+    /// A cell's sides, m.
+    pub cell_size: Vector2,
+    /// Bytes from a row to the next.
+    pub row_stride: u32,
+    /// Bytes from a cell to the next.
+    pub cell_stride: u32,
+    /// What each cell holds.
+    pub fields: Vec<PackedElementField>,
+    /// The cells (base64 in JSON).
+    #[serde(with = "base64_bytes")]
+    #[schemars(with = "String", extend("contentEncoding" = "base64"))]
+    pub data: Vec<u8>,
+}
+
 /// Bytes as a base64 string (JSON's encoding of Foxglove's `bytes` fields).
 mod base64_bytes {
     use base64::Engine;

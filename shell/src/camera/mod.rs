@@ -29,7 +29,7 @@ mod capture;
 
 #[cfg(feature = "opencv")]
 pub use capture::{IMAGE_EXTENSIONS, ImageFolder, VideoCapture};
-pub use onboard::{CameraSummary, CameraThread, OnboardCamera, calibration, jpeg};
+pub use onboard::{CameraSummary, CameraThread, GroundWatch, OnboardCamera, calibration, jpeg};
 pub use pairing::{
     Paired, PairedFrame, Pairing, PairingCounts, RECENT_FRAMES, StaleWatch, Staleness, StampKind,
     StampLag,

@@ -23,6 +23,7 @@ use super::{
     StampLag,
 };
 use crate::estimate::PoseHistory;
+use crate::mapping::{Grid, GroundMap, rectify};
 use crate::record::{CameraEntry, Entry, Sink};
 use crate::vision::follow::{LinePath, on_ground};
 use crate::vision::line::{LineDetector, LineParams};
@@ -62,6 +63,64 @@ pub struct OnboardCamera {
     /// The onboard clock up to which every frame the source gave has been paired
     /// and looked at, by the source's sync marks (a lock-step HIL's); 0 without.
     pub seen_through: Arc<AtomicU64>,
+    /// The ground map the frames are rectified into, if one is drawn (its lens
+    /// and mount known).
+    pub ground: Option<GroundWatch>,
+}
+
+/// What the camera draws the ground map with.
+pub struct GroundWatch {
+    /// The map, shared with those who plan on it.
+    pub map: Arc<Mutex<GroundMap>>,
+    /// How far from the camera the ground is mapped, m.
+    pub range: f64,
+    /// Maps recorded a second (`/map`); 0: none.
+    pub record_hz: f64,
+}
+
+/// The ground map drawn from the frames paired with their pose.
+struct GroundSight {
+    lens: Lens,
+    optical: Isometry3,
+    map: Arc<Mutex<GroundMap>>,
+    grid: Grid,
+    range: f64,
+    ground_z: Arc<AtomicU64>,
+    every_us: Option<u64>,
+    last_us: Option<u64>,
+}
+
+impl GroundSight {
+    /// Rectifies a posed RGB frame onto the map and blends it in; the map to
+    /// record when one is due.
+    fn see(&mut self, paired: &PairedFrame) -> Option<untether_recording::foxglove::Grid> {
+        let frame = &paired.frame;
+        if frame.format != PixelFormat::Rgb8 {
+            return None;
+        }
+        let camera = paired.body * self.optical;
+        let ground_z = f64::from_bits(self.ground_z.load(Ordering::Relaxed));
+        let overhead = rectify(
+            &frame.pixels,
+            &self.lens,
+            &camera,
+            ground_z,
+            &self.grid,
+            self.range,
+        )
+        .map_err(|e| tracing::warn!("map: frame {}: {e}", frame.sequence))
+        .ok()?;
+        let exposure = paired.exposure.micros();
+        let mut map = self.map.lock().ok()?;
+        map.blend(&overhead, exposure);
+        let due = self
+            .every_us
+            .is_some_and(|every| self.last_us.is_none_or(|last| exposure >= last + every));
+        due.then(|| {
+            self.last_us = Some(exposure);
+            map.to_grid(WORLD_FRAME)
+        })
+    }
 }
 
 /// The line detector on the frames paired with their pose, and the path on the
@@ -218,6 +277,7 @@ fn read(
         line_band,
         ground_z,
         seen_through,
+        ground,
     } = camera;
     let name = source.describe();
     let (send, frames) = std::sync::mpsc::sync_channel(READ_QUEUE);
@@ -269,6 +329,7 @@ fn read(
                 band: line_band,
                 ground_z,
                 seen_through,
+                ground,
             },
             sink,
             stop,
@@ -296,6 +357,8 @@ struct LineWatch {
     ground_z: Arc<AtomicU64>,
     /// The onboard clock up to which every frame was looked at.
     seen_through: Arc<AtomicU64>,
+    /// The ground map to draw, if any.
+    ground: Option<GroundWatch>,
 }
 
 fn pair_and_record(
@@ -313,7 +376,24 @@ fn pair_and_record(
         band: line_band,
         ground_z,
         seen_through,
+        ground,
     } = watch;
+    let mut ground = match (ground, lens, mount) {
+        (Some(g), Some(lens), Some(mount)) => {
+            let grid = g.map.lock().map(|m| *m.grid()).ok();
+            grid.map(|grid| GroundSight {
+                lens,
+                optical: mount.optical_in_body(),
+                map: g.map,
+                grid,
+                range: g.range,
+                ground_z: Arc::clone(&ground_z),
+                every_us: (g.record_hz > 0.0).then(|| (1e6 / g.record_hz) as u64),
+                last_us: None,
+            })
+        }
+        _ => None,
+    };
     let mut sight = match (line, lens, mount) {
         (Some(path), Some(lens), Some(mount)) => Some(LineSight {
             detector: LineDetector::new(LineParams {
@@ -362,9 +442,16 @@ fn pair_and_record(
             (Some(sight), Paired::Posed(p)) => sight.see(p),
             _ => None,
         };
+        let drawn = match (&mut ground, &paired) {
+            (Some(ground), Paired::Posed(p)) => ground.see(p),
+            _ => None,
+        };
         let Some(sink) = &sink else {
             continue;
         };
+        if let Some(grid) = drawn {
+            sink.record(Entry::Camera(Box::new(CameraEntry::Map(grid))));
+        }
         let (frame, outcome, why, body) = match paired {
             Paired::Posed(p) => (p.frame, "posed", None, Some(p.body.cast::<f64>())),
             Paired::Stale(frame, why) => (frame, "stale", Some(why.to_string()), None),

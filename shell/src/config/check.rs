@@ -83,6 +83,35 @@ impl Config {
         range("camera.record_hz", self.camera.record_hz, 0.0, 60.0)?;
         range("camera.jpeg_quality", self.camera.jpeg_quality, 1.0, 100.0)?;
         range("camera.line_band", self.camera.line_band, 0.1, 0.9)?;
+        range("map.cell", self.map.cell, 0.005, 0.1)?;
+        range("map.range", self.map.range, 0.3, 5.0)?;
+        range("map.fade_s", self.map.fade_s, 1.0, 3600.0)?;
+        range("map.chroma", self.map.chroma, 0.01, 0.5)?;
+        range("map.record_hz", self.map.record_hz, 0.0, 10.0)?;
+        if let Some([[x0, y0], [x1, y1]]) = self.map.area {
+            for (key, v) in [
+                ("map.area x0", x0),
+                ("map.area y0", y0),
+                ("map.area x1", x1),
+                ("map.area y1", y1),
+            ] {
+                range(key, v, -1000.0, 1000.0)?;
+            }
+            range(
+                "map.area x1 - x0",
+                x1 - x0,
+                self.map.cell,
+                4096.0 * self.map.cell,
+            )?;
+            range(
+                "map.area y1 - y0",
+                y1 - y0,
+                self.map.cell,
+                4096.0 * self.map.cell,
+            )?;
+            range("map.area: the start's x inside", 0.0, x0, x1)?;
+            range("map.area: the start's y inside", 0.0, y0, y1)?;
+        }
         if self.camera.jpeg_quality.fract() != 0.0 {
             return Err(ConfigError::OutOfRange {
                 origin: origin.into(),

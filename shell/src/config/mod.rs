@@ -14,7 +14,8 @@ use untether_core::safety::SafetyLimits;
 
 use sections::ConfigFile;
 pub use sections::{
-    Camera, Exercise, GainSet, Gains, Gait, Link, Odometry, Operator, Safety, fused_with_backlash,
+    Camera, Exercise, GainSet, Gains, Gait, Link, Map, Odometry, Operator, Safety,
+    fused_with_backlash,
 };
 
 /// Why a configuration was refused.
@@ -105,6 +106,8 @@ pub struct Config {
     pub odometry: Odometry,
     /// The onboard camera.
     pub camera: Camera,
+    /// The ground map.
+    pub map: Map,
 }
 
 impl Default for Config {
@@ -126,6 +129,7 @@ impl Default for Config {
             operator: Operator::default(),
             odometry: Odometry::default(),
             camera: Camera::default(),
+            map: Map::default(),
         }
     }
 }
@@ -174,6 +178,7 @@ impl Config {
             operator: file.operator,
             odometry: file.odometry,
             camera: file.camera,
+            map: file.map,
         };
         config.validate(origin)?;
         Ok(config)

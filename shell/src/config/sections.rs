@@ -128,6 +128,7 @@ pub(super) struct ConfigFile {
     pub(super) operator: Operator,
     pub(super) odometry: Odometry,
     pub(super) camera: Camera,
+    pub(super) map: Map,
 }
 
 impl Gait {
@@ -266,6 +267,62 @@ impl Default for Camera {
             record_hz: 1.0,
             jpeg_quality: 80.0,
             line_band: 0.8,
+        }
+    }
+}
+
+/// `[map]`: the ground map the camera draws (thesis 5.3), for the footstep
+/// planner: where, how finely, how far it sees and forgets, how it tells a
+/// no-step patch.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Map {
+    /// The rectangle the robot may walk in, which the map covers,
+    /// `[[x0, y0], [x1, y1]]` in the estimate's world (the start at the origin,
+    /// facing +x), m; none: no map.
+    pub area: Option<[[f64; 2]; 2]>,
+    /// A cell's side, m.
+    pub cell: f64,
+    /// How far from the camera the ground is mapped, m.
+    pub range: f64,
+    /// The time over which a cell's confidence falls to 1/e, s.
+    pub fade_s: f64,
+    /// The chromaticity distance from the ground's beyond which a cell is a
+    /// no-step patch.
+    pub chroma: f64,
+    /// Maps recorded a second (`/map`); 0: none.
+    pub record_hz: f64,
+}
+
+impl Default for Map {
+    fn default() -> Self {
+        let p = crate::mapping::MapParams::default();
+        Map {
+            area: None,
+            cell: 0.02,
+            range: 1.5,
+            fade_s: p.fade_s,
+            chroma: f64::from(p.chroma),
+            record_hz: 1.0,
+        }
+    }
+}
+
+impl Map {
+    /// The map's grid over its area, if it has one (the area checked).
+    pub fn grid(&self) -> Option<crate::mapping::Grid> {
+        let [[x0, y0], [x1, y1]] = self.area?;
+        let columns = ((x1 - x0) / self.cell).ceil() as usize;
+        let rows = ((y1 - y0) / self.cell).ceil() as usize;
+        crate::mapping::Grid::new([x0, y0], self.cell, columns, rows).ok()
+    }
+
+    /// How the map weighs, forgets and tells patches.
+    pub fn params(&self) -> crate::mapping::MapParams {
+        crate::mapping::MapParams {
+            fade_s: self.fade_s,
+            chroma: self.chroma as f32,
+            ..crate::mapping::MapParams::default()
         }
     }
 }

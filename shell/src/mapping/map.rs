@@ -194,6 +194,73 @@ impl GroundMap {
     }
 }
 
+/// What a cell of the recorded map (`/map`) is: unseen, ground, no-step.
+pub const UNSEEN: u8 = 0;
+/// See [`UNSEEN`].
+pub const GROUND: u8 = 1;
+/// See [`UNSEEN`].
+pub const NO_STEP: u8 = 2;
+
+impl GroundMap {
+    /// The map as Foxglove's grid in `frame_id`, at the latest exposure blended:
+    /// per cell its mean colour (`red`, `green`, `blue`), what it is (`class`:
+    /// [`UNSEEN`], [`GROUND`], [`NO_STEP`]) and its `confidence`.
+    pub fn to_grid(&self, frame_id: &str) -> untether_recording::foxglove::Grid {
+        use untether_recording::foxglove::{
+            FLOAT32, Grid as Foxglove, PackedElementField, Pose, Time, UINT8, Vector2,
+        };
+        const STRIDE: usize = 8;
+        let g = &self.grid;
+        let ground = self.ground_chroma();
+        let mut data = vec![0u8; g.columns() * g.rows() * STRIDE];
+        for row in 0..g.rows() {
+            for column in 0..g.columns() {
+                let at = (row * g.columns() + column) * STRIDE;
+                let Some(k) = self.known(column, row) else {
+                    continue;
+                };
+                for c in 0..3 {
+                    data[at + c] = k.rgb[c].round().clamp(0.0, 255.0) as u8;
+                }
+                let obstacle = ground.and_then(|gc| self.obstacle(column, row, &gc));
+                data[at + 3] = if obstacle == Some(true) {
+                    NO_STEP
+                } else {
+                    GROUND
+                };
+                data[at + 4..at + 8].copy_from_slice(&k.confidence.to_le_bytes());
+            }
+        }
+        let [x, y] = g.centre(0, 0);
+        let half = g.cell() / 2.0;
+        let field = |name: &str, offset: u32, numeric_type: u8| PackedElementField {
+            name: name.into(),
+            offset,
+            numeric_type,
+        };
+        Foxglove {
+            timestamp: Time::from_micros(self.now_us),
+            frame_id: frame_id.into(),
+            pose: Pose::from_wxyz([x - half, y - half, 0.0], [1.0, 0.0, 0.0, 0.0]),
+            column_count: g.columns() as u32,
+            cell_size: Vector2 {
+                x: g.cell(),
+                y: g.cell(),
+            },
+            row_stride: (g.columns() * STRIDE) as u32,
+            cell_stride: STRIDE as u32,
+            fields: vec![
+                field("red", 0, UINT8),
+                field("green", 1, UINT8),
+                field("blue", 2, UINT8),
+                field("class", 3, UINT8),
+                field("confidence", 4, FLOAT32),
+            ],
+            data,
+        }
+    }
+}
+
 /// Each channel's share of a colour's brightness; `None` for one too dark to
 /// tell (below `dark`, the channels' sum).
 fn chroma(rgb: &[f32; 3], dark: f32) -> Option<[f32; 3]> {

@@ -31,11 +31,11 @@ use untether_core::protocol::{Message, Refusal, Status};
 use untether_core::{Isometry3, Real};
 use untether_recording::channels::{
     self, CAMERA_CALIBRATION, CAMERA_FRAME, CAMERA_IMAGE, CAMERA_TRANSFORM, COMMAND, CONTROLLER,
-    FUSED_ODOMETRY, LOG, MOCAP, MOCAP_TRANSFORM, ONBOARD, OPERATOR, STATE,
+    FUSED_ODOMETRY, LOG, MAP, MOCAP, MOCAP_TRANSFORM, ONBOARD, OPERATOR, STATE,
 };
 pub use untether_recording::default_path;
 use untether_recording::foxglove::{
-    CameraCalibration, CompressedImage, FrameTransform, Log, Pose, PoseInFrame, Time,
+    CameraCalibration, CompressedImage, FrameTransform, Grid, Log, Pose, PoseInFrame, Time,
 };
 use untether_recording::messages::{CameraFrame, ControllerTick, OperatorExchange};
 use untether_recording::{Channel, McapWriter};
@@ -81,6 +81,8 @@ pub enum CameraEntry {
     Frame(CameraFrame),
     /// The camera's pose at a paired exposure (`/camera/tf`).
     Transform(FrameTransform),
+    /// The ground map (`/map`).
+    Map(Grid),
 }
 
 /// An operator datagram and the reply it got.
@@ -403,6 +405,7 @@ fn write_entry(
             CameraEntry::Calibration(c) => file.write(&CAMERA_CALIBRATION, at, c),
             CameraEntry::Frame(frame) => file.write(&CAMERA_FRAME, at, frame),
             CameraEntry::Transform(t) => file.write(&CAMERA_TRANSFORM, at, t),
+            CameraEntry::Map(grid) => file.write(&MAP, at, grid),
         },
         Entry::Log {
             level,

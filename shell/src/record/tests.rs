@@ -121,6 +121,13 @@ fn a_recording_holds_every_channel_and_reads_back() {
             translation: pose.position,
             rotation: pose.orientation,
         }),
+        CameraEntry::Map(
+            crate::mapping::GroundMap::new(
+                crate::mapping::Grid::new([0.0, 0.0], 0.02, 4, 3).unwrap(),
+                crate::mapping::MapParams::default(),
+            )
+            .to_grid("world"),
+        ),
     ];
     for entry in camera {
         recorder.record(Entry::Camera(Box::new(entry)));

@@ -30,11 +30,12 @@ pub use schedule::{OnboardClock, Pace, ROBOT_WAIT, Schedule, Wake};
 pub use stats::RunSummary;
 use stats::{Marks, Stats};
 
-use crate::camera::{CameraThread, OnboardCamera};
+use crate::camera::{CameraThread, GroundWatch, OnboardCamera};
 use crate::config::Config;
 use crate::controller::{Controller, Event};
 use crate::estimate::{Estimation, PoseHistory};
 use crate::link::{RobotLink, Source};
+use crate::mapping::GroundMap;
 use crate::operator::{OperatorServer, Request};
 use crate::plan::{Next, PlanStep, Sequence};
 use crate::record::{Entry, Exchange, LogClock, Recorder};
@@ -156,6 +157,14 @@ pub fn run(
                 camera.line = Some(Arc::clone(&path));
                 ground_z = Some(Arc::clone(&camera.ground_z));
                 tick.guide(path, FollowParams::default());
+                // With an area to map, it draws the ground map too.
+                if let Some(grid) = config.map.grid() {
+                    camera.ground = Some(GroundWatch {
+                        map: Arc::new(Mutex::new(GroundMap::new(grid, config.map.params()))),
+                        range: config.map.range,
+                        record_hz: config.map.record_hz,
+                    });
+                }
                 if pace != Pace::Wall {
                     seen_through = Some(Arc::clone(&camera.seen_through));
                 }
