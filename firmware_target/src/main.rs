@@ -8,6 +8,7 @@
 
 #[cfg(feature = "opencv")]
 mod calibrate;
+mod navigate;
 
 use std::io::Write;
 use std::net::{SocketAddr, ToSocketAddrs};
@@ -84,6 +85,11 @@ enum Command {
     Line {
         #[command(subcommand)]
         action: LineAction,
+    },
+    /// Navigation to a goal across no-step patches on the HIL, judged by its truth.
+    Navigate {
+        #[command(subcommand)]
+        action: navigate::NavigateAction,
     },
     /// Calibrate the camera (host builds, with OpenCV).
     #[cfg(feature = "opencv")]
@@ -333,6 +339,9 @@ fn main() -> ExitCode {
         Command::Line {
             action: LineAction::Eval(args),
         } => line_eval(&args),
+        Command::Navigate {
+            action: navigate::NavigateAction::Eval(args),
+        } => navigate::eval(&args),
         #[cfg(feature = "plot")]
         Command::Line {
             action:
@@ -708,6 +717,7 @@ fn ctl(
         steering: steer,
         amplitude,
         period,
+        goal: None,
     };
     // The console does not read the robot's configuration: defaults are LittleDog's.
     let behaviour = name

@@ -5,12 +5,14 @@
 //! `steps=N` (walk, line-follow: gait cycles) end it and start the next; an item without either
 //! runs until an operator switches or the run ends. Parameters: walk `gait`
 //! (crawl|trot), `speed` (m/s), `steer` ([-1, 1]); line-follow `gait`, `speed`
-//! (its steering is the line's); sway and wiggle `amplitude`, `period`. Omitted
-//! parameters come from the configuration.
+//! (its steering is the line's); navigate `x`, `y` (the goal, m, in the estimate's
+//! world: the start at the origin facing +x) and `pose` (odometry, the default, or
+//! mocap); sway and wiggle `amplitude`, `period`. Omitted parameters come from the
+//! configuration.
 
 use std::time::Duration;
 
-use untether_core::protocol::{Behaviour, Exercise, Gait, Walk};
+use untether_core::protocol::{Behaviour, Exercise, Gait, Goal, PoseSource, Walk};
 use untether_core::time::Instant;
 
 use crate::config::Config;
@@ -161,6 +163,7 @@ pub fn parse_step(text: &str, config: &Config) -> Result<PlanStep, PlanError> {
     let mut until = Until::Switched;
     let mut gait = Gait::Crawl;
     let (mut speed, mut steer, mut amplitude, mut period) = (None, 0.0f32, None, None);
+    let (mut x, mut y, mut pose) = (None, None, PoseSource::Odometry);
     let bad = |key: &'static str, expected: &'static str, value: &str| PlanError::BadValue {
         item: text.into(),
         key,
@@ -205,6 +208,15 @@ pub fn parse_step(text: &str, config: &Config) -> Result<PlanStep, PlanError> {
             "steer" => steer = number("steer")? as f32,
             "amplitude" => amplitude = Some(number("amplitude")? as f32),
             "period" => period = Some(number("period")? as f32),
+            "x" => x = Some(number("x")? as f32),
+            "y" => y = Some(number("y")? as f32),
+            "pose" => {
+                pose = match value {
+                    "odometry" => PoseSource::Odometry,
+                    "mocap" => PoseSource::Mocap,
+                    _ => return Err(bad("pose", "odometry or mocap", value)),
+                }
+            }
             _ => {
                 return Err(PlanError::UnknownKey {
                     item: text.into(),
@@ -219,7 +231,16 @@ pub fn parse_step(text: &str, config: &Config) -> Result<PlanStep, PlanError> {
         steering: steer,
         amplitude,
         period,
+        goal: x.zip(y).map(|(x, y)| Goal { x, y, pose }),
     };
+    if name == "navigate" && parameters.goal.is_none() {
+        return Err(PlanError::BadValue {
+            item: text.into(),
+            key: "x, y",
+            expected: "both given: the goal, m",
+            value: String::new(),
+        });
+    }
     let behaviour = behaviour(name, &parameters, config).map_err(|e| match e {
         PlanError::UnknownBehaviour { name, .. } => PlanError::UnknownBehaviour {
             item: text.into(),
@@ -248,13 +269,26 @@ pub struct Parameters {
     pub amplitude: Option<f32>,
     /// Sway or wiggle period, s (default: the configuration's).
     pub period: Option<f32>,
+    /// Navigate: the goal, and the pose the camera's frames are placed with.
+    pub goal: Option<Goal>,
 }
 
-/// The behaviour `name` (stand, walk, line-follow, sway, wiggle, crouch, stop) with these
+/// The behaviour `name` (stand, walk, line-follow, navigate, sway, wiggle, crouch, stop) with these
 /// parameters, defaults from `config`.
 pub fn behaviour(name: &str, p: &Parameters, config: &Config) -> Result<Behaviour, PlanError> {
     Ok(match name {
         "stand" => Behaviour::Stand,
+        "navigate" => match p.goal {
+            Some(goal) => Behaviour::Navigate(goal),
+            None => {
+                return Err(PlanError::BadValue {
+                    item: name.into(),
+                    key: "x, y",
+                    expected: "both given: the goal, m",
+                    value: String::new(),
+                });
+            }
+        },
         "crouch" => Behaviour::Crouch,
         "stop" => Behaviour::Stop,
         "walk" | "line-follow" => {
@@ -371,5 +405,16 @@ mod tests {
         );
         assert!(refusal("stand,for").contains("expected key=value, got \"for\""));
         assert!(refusal("walk,colour=red").contains("unknown key \"colour\""));
+        let go = parse_step("navigate,x=3,y=-0.5", &c).unwrap();
+        assert_eq!(
+            go.behaviour,
+            Behaviour::Navigate(Goal {
+                x: 3.0,
+                y: -0.5,
+                pose: PoseSource::Odometry
+            })
+        );
+        assert!(refusal("navigate,x=3").contains("x, y"));
+        assert!(refusal("navigate,x=3,y=0,pose=gps").contains("pose must be odometry or mocap"));
     }
 }

@@ -12,6 +12,7 @@ use std::sync::{Arc, Mutex};
 
 use crate::controller::{Controller, TickReport};
 use crate::estimate::{Estimated, Estimation};
+use crate::planning::{NavParams, Navigator, Next, Pose2};
 use crate::vision::follow::{FollowParams, Follower, LinePath};
 
 /// A message and when it was read, on the recording's clock ([`LogClock`]).
@@ -94,7 +95,17 @@ pub struct Tick {
     guide: Option<(Arc<Mutex<LinePath>>, Follower)>,
     /// The line-follows begun as of the last tick ([`Controller::follows`]).
     follows: u64,
+    /// The navigation the camera thread maps and plans for (`navigate`), and
+    /// how it plans.
+    navigation: Option<(SharedNavigator, NavParams)>,
+    /// The navigations begun as of the last tick ([`Controller::navigations`]).
+    navigations: u64,
 }
+
+/// The running navigation, shared by the control loop (which hands its steps to
+/// the crawl) and the camera thread (which maps and plans): none before a
+/// `navigate` begins.
+pub type SharedNavigator = Arc<Mutex<Option<Navigator>>>;
 
 impl Tick {
     /// The stages, none of which has run.
@@ -106,7 +117,17 @@ impl Tick {
             newest: None,
             guide: None,
             follows: 0,
+            navigation: None,
+            navigations: 0,
         }
+    }
+
+    /// Hands a navigation's steps to the crawl from `navigator` (the camera
+    /// thread maps and plans for it), made with `params` when one begins;
+    /// without it a `navigate` is refused.
+    pub fn navigate(&mut self, navigator: SharedNavigator, params: NavParams) {
+        self.navigation = Some((navigator, params));
+        self.controller.set_navigable(true);
     }
 
     /// Steers a line-follow along `path` (the camera thread extends it) with
@@ -204,6 +225,57 @@ impl Tick {
         self.controller.steer(now, steer);
     }
 
+    /// A navigation's step, when it needs one: a new navigation's navigator
+    /// made, then the step of the cycle it asks for, placed from the newest
+    /// estimate of the body.
+    fn navigate_pilot(&mut self, now: Instant) {
+        let Some((slot, params)) = &self.navigation else {
+            return;
+        };
+        if self.controller.navigations() != self.navigations {
+            self.navigations = self.controller.navigations();
+            if let Some(goal) = self.controller.navigation_goal()
+                && let Ok(mut held) = slot.lock()
+            {
+                *held = Navigator::new(
+                    untether_core::kinematics::LITTLEDOG,
+                    [f64::from(goal.x), f64::from(goal.y)],
+                    *params,
+                )
+                .map_err(|e| tracing::error!("navigate: {e}"))
+                .ok();
+            }
+        }
+        let (Some(need), Some(body)) = (
+            self.controller.navigation_need(now),
+            self.estimation.newest().map(|e| e.pose),
+        ) else {
+            return;
+        };
+        let (_, _, yaw) = body.rotation.euler_angles();
+        let t = body.translation.vector;
+        let frame = Pose2 {
+            x: t.x,
+            y: t.y,
+            yaw,
+        }
+        .then(need.frame);
+        let next = match slot.lock() {
+            Ok(mut held) => match held.as_mut() {
+                Some(navigator) if need.ahead => {
+                    navigator.anchor(need.cycle, frame, need.steering, need.step_length);
+                    return;
+                }
+                Some(navigator) => {
+                    navigator.step_for(need.cycle, frame, need.steering, need.step_length)
+                }
+                None => Next::NoPath,
+            },
+            Err(_) => Next::NoPath,
+        };
+        self.controller.navigation_step(now, &need, next);
+    }
+
     /// The stance set in force: the one the last state was estimated with (what a
     /// tick that will not control takes its states with).
     pub fn stance_in_force(&self) -> [bool; 4] {
@@ -215,6 +287,7 @@ impl Tick {
     /// the command to send, once a behaviour runs.
     pub fn control(&mut self, record: &mut TickRecord, planned: [bool; 4]) -> Option<Control> {
         self.pilot(record.time);
+        self.navigate_pilot(record.time);
         let fresh = record.newest_state().copied();
         let report = self.controller.tick(record.time, fresh.as_ref())?;
         let state = self.newest?;

@@ -76,9 +76,11 @@ fn check_recording(trial: &Trial, steps: u64) {
             "{} not registered",
             channel.topic
         );
-        // The trial has no camera (camera_e2e records one).
+        // The trial has no camera (camera_e2e records one), so no map and no
+        // navigation either (mapping_hil, navigate_eval).
+        let camera_fed = ["/camera/", "/map", "/plan/"];
         assert!(
-            channel.topic.starts_with("/camera/")
+            camera_fed.iter().any(|p| channel.topic.starts_with(p))
                 || counts.get(channel.topic).copied().unwrap_or(0) > 0,
             "nothing on {}",
             channel.topic

@@ -4,7 +4,9 @@
 use untether_core::odometry::ESTIMATORS;
 use untether_core::protocol::{Command, MocapFrame, State};
 
-use crate::foxglove::{CameraCalibration, CompressedImage, FrameTransform, Grid, Log, PoseInFrame};
+use crate::foxglove::{
+    CameraCalibration, CompressedImage, FrameTransform, Grid, Log, PoseInFrame, PosesInFrame,
+};
 use crate::messages::{CameraFrame, CameraTruth, ControllerTick, Course, OperatorExchange, Truth};
 use crate::{AnyChannel, Channel};
 
@@ -61,6 +63,11 @@ pub const CAMERA_TRANSFORM: Channel<FrameTransform> =
 /// (unseen, ground, no-step) and how confident the map is, about once a second.
 pub const MAP: Channel<Grid> = Channel::new("/map", "foxglove.Grid");
 
+/// A navigation's footstep plan, each time it is made: every foothold still to
+/// come, in order (cycle by cycle, the feet in leg order), as a pose on the
+/// ground facing the way its cycle heads.
+pub const PLAN: Channel<PosesInFrame> = Channel::new("/plan/footholds", "foxglove.PosesInFrame");
+
 /// The HIL's true body pose, for Foxglove's 3-D panel.
 pub const TRUTH_POSE: Channel<PoseInFrame> = Channel::new("/truth/pose", "foxglove.PoseInFrame");
 /// The HIL's ground truth of each tick.
@@ -73,7 +80,7 @@ pub const TRUTH_CAMERA: Channel<CameraTruth> =
 pub const TRUTH_COURSE: Channel<Course> = Channel::new("/truth/course", "untether_hil.Course");
 
 /// Every channel `untether run` records, in the order they are registered.
-pub const ONBOARD: [AnyChannel; 17] = [
+pub const ONBOARD: [AnyChannel; 18] = [
     STATE.any(),
     COMMAND.any(),
     CONTROLLER.any(),
@@ -91,6 +98,7 @@ pub const ONBOARD: [AnyChannel; 17] = [
     CAMERA_FRAME.any(),
     CAMERA_TRANSFORM.any(),
     MAP.any(),
+    PLAN.any(),
 ];
 
 /// Every channel an `untether-hil` recording holds.

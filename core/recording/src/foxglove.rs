@@ -102,6 +102,18 @@ impl PoseInFrame {
     }
 }
 
+/// `foxglove.PosesInFrame`: timestamped poses in a named frame (Foxglove's 3-D
+/// panel draws each as an arrow).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct PosesInFrame {
+    /// When the poses held.
+    pub timestamp: Time,
+    /// The frame they are given in.
+    pub frame_id: String,
+    /// The poses.
+    pub poses: Vec<Pose>,
+}
+
 /// `foxglove.FrameTransform`: where one frame is in another.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct FrameTransform {

@@ -340,10 +340,15 @@ fn carried(params: &GaitParams, p: Vector3, tau: Real) -> Vector3 {
 /// How the gait frame moves over one cycle, in its own frame at the cycle's
 /// start: `[x, y, yaw]` (the arc of `step_length` turning `steering × max_turn`).
 pub fn cycle_motion(params: &GaitParams) -> [Real; 3] {
+    motion(params, 1.0)
+}
+
+/// How the gait frame moves over `tau` cycles, in its own frame at their start.
+fn motion(params: &GaitParams, tau: Real) -> [Real; 3] {
     // The new frame's origin is the ground point the motion carries to zero:
-    // `step_length (sin θ / θ, (1 − cos θ) / θ)`.
-    let ahead = carried(params, Vector3::zeros(), 1.0);
-    [-ahead.x, ahead.y, params.steering * params.max_turn]
+    // `step_length τ (sin θτ / θτ, (1 − cos θτ) / θτ)`.
+    let ahead = carried(params, Vector3::zeros(), tau);
+    [-ahead.x, ahead.y, params.steering * params.max_turn * tau]
 }
 
 /// Where a gait is at a time: see [`Gait::cycle_at`].
@@ -395,6 +400,12 @@ impl Gait {
         Leg::ALL.map(|leg| self.geometry.leg(leg).inverse(self.home(leg)).ok())
     }
 
+    /// Starts the gait at `start` instead of when it was made (before its first
+    /// sample: a gait that waits for a blend into its first posture).
+    pub fn start_at(&mut self, start: Instant) {
+        self.cycle_start = start;
+    }
+
     /// When the current cycle began (the gait's start, before its first cycle ends).
     pub fn start(&self) -> Instant {
         self.cycle_start
@@ -437,6 +448,41 @@ impl Gait {
         self.footholds = Some(footholds);
     }
 
+    /// Where each foot lands in the cycle under way, for a gait no foot of which
+    /// has lifted yet (one just made): as [`Gait::set_footholds`] takes them, in
+    /// the frame the cycle began in. Later in a cycle it changes the landings
+    /// still to come, which may make a planted foot jump: a caller's mistake.
+    pub fn set_first_footholds(&mut self, footholds: [Option<[Real; 2]>; 4]) {
+        self.feet.landing = Leg::ALL.map(|leg| self.landing(leg, footholds[leg.index()]));
+    }
+
+    /// Where `leg` lands in a cycle of this gait's parameters at `foothold` (the
+    /// cycle's start frame) or its home, as the point it passes at mid-stance
+    /// ([`CycleFeet::landing`]).
+    fn landing(&self, leg: Leg, foothold: Option<[Real; 2]>) -> Vector3 {
+        let home = self.home(leg);
+        match foothold {
+            Some([x, y]) => {
+                let (land, half) = self.landing_phase(leg);
+                carried(&self.params, Vector3::new(x, y, home.z), land + half)
+            }
+            None => home,
+        }
+    }
+
+    /// Where the next cycle's frame will be as it begins, `[x, y, yaw]` in the
+    /// body frame at `now` (within the cycle of the last sample): the gait frame
+    /// now, the body less the crawl's shift, carried on by the ground's motion
+    /// through the rest of the cycle. A footstep planner places the next cycle's
+    /// footholds ([`Gait::set_footholds`]) in that frame.
+    pub fn next_frame(&self, now: Instant) -> [Real; 3] {
+        let at = self.cycle_at(now);
+        let phase = if at.ended > 0 { 0.0 } else { at.phase };
+        let shift = self.body_shift(phase);
+        let [x, y, yaw] = motion(&self.params, 1.0 - phase);
+        [x - shift.x, y - shift.y, yaw]
+    }
+
     /// Where each foot lands in a cycle of this gait's parameters if no foothold is
     /// asked: `[x, y]` in the gait frame as the cycle begins, in [`Leg`] order.
     pub fn landings(&self) -> [[Real; 2]; 4] {
@@ -453,12 +499,7 @@ impl Gait {
     /// less the steady walk's body shift then, with the feet rolled.
     pub fn foothold_reachable(&self, leg: Leg, foothold: [Real; 2]) -> Result<(), GaitError> {
         let (land, half) = self.landing_phase(leg);
-        let home = self.home(leg);
-        let at = carried(
-            &self.params,
-            Vector3::new(foothold[0], foothold[1], home.z),
-            land + half,
-        );
+        let at = self.landing(leg, Some(foothold));
         let steady = self.with_feet(self.steady_feet());
         for tau in [-half, 0.0, half] {
             let phase = rem_euclid(land + half + tau, 1.0);
@@ -540,16 +581,7 @@ impl Gait {
         let next = Gait { params, ..*self };
         CycleFeet {
             start: Leg::ALL.map(|leg| self.nominal(leg, 1.0).0),
-            landing: Leg::ALL.map(|leg| {
-                let home = next.home(leg);
-                match footholds.and_then(|f| f[leg.index()]) {
-                    Some([x, y]) => {
-                        let (land, half) = next.landing_phase(leg);
-                        carried(&params, Vector3::new(x, y, home.z), land + half)
-                    }
-                    None => home,
-                }
-            }),
+            landing: Leg::ALL.map(|leg| next.landing(leg, footholds.and_then(|f| f[leg.index()]))),
         }
     }
 

@@ -488,3 +488,43 @@ fn a_foothold_out_of_reach_is_told() {
         })
     ));
 }
+
+/// The next cycle's frame, seen from the body late in a cycle, is where a foot
+/// planted through the boundary stands: the same ground point both ways.
+#[test]
+fn the_next_frame_is_where_the_planted_feet_say() {
+    for steering in [0.0, 0.6, -1.0] {
+        let params = GaitParams {
+            steering,
+            ..GaitParams::CRAWL
+        };
+        let mut gait = Gait::new(GaitKind::Crawl, params, LITTLEDOG, Instant::ZERO).unwrap();
+        let late = Instant::from_millis((params.period * 800.0) as u64);
+        let s = gait.sample(late);
+        let frame = gait.next_frame(late);
+        let leg = Leg::HindRight;
+        assert!(s.stance[leg.index()]);
+        let now = gait.nominal(leg, s.phase).0 - gait.body_shift(s.phase);
+        gait.sample(Instant::from_millis((params.period * 1000.0) as u64 + 1));
+        let start = gait.feet.start[leg.index()];
+        let seen = moved(frame, [start.x, start.y]);
+        assert!(
+            (seen[0] - now.x).abs() < 1e-9 && (seen[1] - now.y).abs() < 1e-9,
+            "{steering}: {seen:?} against {now:?}"
+        );
+    }
+}
+
+/// A gait just made lands its first cycle's feet where asked.
+#[test]
+fn the_first_cycle_lands_where_asked() {
+    let mut gait = Gait::new(GaitKind::Crawl, GaitParams::CRAWL, LITTLEDOG, Instant::ZERO).unwrap();
+    let ask = corner_footholds(&gait, 0);
+    gait.set_first_footholds(ask);
+    gait.sample(Instant::ZERO);
+    for leg in Leg::ALL {
+        let l = landed(&gait, leg);
+        let want = ask[leg.index()].unwrap();
+        assert!((l[0] - want[0]).abs() < 1e-6 && (l[1] - want[1]).abs() < 1e-6);
+    }
+}

@@ -267,6 +267,31 @@ pub enum Behaviour {
     /// Walk along the painted line the camera sees (the Mobot race, thesis 3.3):
     /// the walk's steering comes from the line, not from the request.
     LineFollow(Walk),
+    /// Crawl to a goal across the no-step patches the camera maps, on footholds
+    /// a footstep planner chooses (thesis 5.3).
+    Navigate(Goal),
+}
+
+/// Where a navigation goes, and what it takes for the body's pose.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+pub struct Goal {
+    /// The goal in the estimate's world (the start at the origin, facing +x), m.
+    pub x: f32,
+    /// m.
+    pub y: f32,
+    /// The pose the camera's frames are placed with.
+    pub pose: PoseSource,
+}
+
+/// Which pose the camera's frames are placed with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+pub enum PoseSource {
+    /// The fused odometry's estimate: the robot alone.
+    Odometry,
+    /// Motion capture's, where the lab has it.
+    Mocap,
 }
 
 /// Which behaviour runs, without parameters (for status replies).
@@ -289,6 +314,8 @@ pub enum BehaviourKind {
     Stop,
     /// `line-follow`.
     LineFollow,
+    /// `navigate`.
+    Navigate,
 }
 
 impl Behaviour {
@@ -302,6 +329,7 @@ impl Behaviour {
             Behaviour::Crouch => BehaviourKind::Crouch,
             Behaviour::Stop => BehaviourKind::Stop,
             Behaviour::LineFollow(_) => BehaviourKind::LineFollow,
+            Behaviour::Navigate(_) => BehaviourKind::Navigate,
         }
     }
 }
@@ -475,6 +503,7 @@ impl Message {
             Message::Behaviour(b) => match b.behaviour {
                 Behaviour::Walk(w) | Behaviour::LineFollow(w) => all(&[w.speed, w.steering]),
                 Behaviour::Sway(e) | Behaviour::Wiggle(e) => all(&[e.amplitude, e.period]),
+                Behaviour::Navigate(g) => all(&[g.x, g.y]),
                 Behaviour::Stand | Behaviour::Crouch | Behaviour::Stop => true,
             },
             Message::Status(s) => {

@@ -25,6 +25,7 @@ use super::{
 use crate::estimate::PoseHistory;
 use crate::mapping::{Grid, GroundMap, rectify};
 use crate::record::{CameraEntry, Entry, Sink};
+use crate::tick::SharedNavigator;
 use crate::vision::follow::{LinePath, on_ground};
 use crate::vision::line::{LineDetector, LineParams};
 use untether_core::Isometry3;
@@ -76,6 +77,8 @@ pub struct GroundWatch {
     pub range: f64,
     /// Maps recorded a second (`/map`); 0: none.
     pub record_hz: f64,
+    /// The navigation planning on the map, told of each frame blended in.
+    pub navigation: Option<SharedNavigator>,
 }
 
 /// The ground map drawn from the frames paired with their pose.
@@ -88,39 +91,73 @@ struct GroundSight {
     ground_z: Arc<AtomicU64>,
     every_us: Option<u64>,
     last_us: Option<u64>,
+    navigation: Option<SharedNavigator>,
 }
 
 impl GroundSight {
-    /// Rectifies a posed RGB frame onto the map and blends it in; the map to
-    /// record when one is due.
-    fn see(&mut self, paired: &PairedFrame) -> Option<untether_recording::foxglove::Grid> {
+    /// Rectifies a posed RGB frame onto the map and blends it in, and tells the
+    /// navigation; the map to record when one is due, and the plan when it was
+    /// made again.
+    fn see(&mut self, paired: &PairedFrame) -> Drawn {
+        let mut drawn = Drawn::default();
         let frame = &paired.frame;
         if frame.format != PixelFormat::Rgb8 {
-            return None;
+            return drawn;
         }
         let camera = paired.body * self.optical;
         let ground_z = f64::from_bits(self.ground_z.load(Ordering::Relaxed));
-        let overhead = rectify(
+        let overhead = match rectify(
             &frame.pixels,
             &self.lens,
             &camera,
             ground_z,
             &self.grid,
             self.range,
-        )
-        .map_err(|e| tracing::warn!("map: frame {}: {e}", frame.sequence))
-        .ok()?;
+        ) {
+            Ok(o) => o,
+            Err(e) => {
+                tracing::warn!("map: frame {}: {e}", frame.sequence);
+                return drawn;
+            }
+        };
         let exposure = paired.exposure.micros();
-        let mut map = self.map.lock().ok()?;
+        let Ok(mut map) = self.map.lock() else {
+            return drawn;
+        };
         map.blend(&overhead, exposure);
+        if let Some(slot) = &self.navigation
+            && let Ok(mut held) = slot.lock()
+            && let Some(navigator) = held.as_mut()
+            && let Some(r) = navigator.update(&map, exposure)
+        {
+            match &r.outcome {
+                Ok(cycles) => tracing::info!(
+                    "navigate: planned {cycles} cycles to the goal ({}) in {:.1} ms",
+                    r.why,
+                    r.seconds * 1e3
+                ),
+                Err(e) => tracing::warn!("navigate: {e} ({})", r.why),
+            }
+            drawn.plan = Some(navigator.footholds(WORLD_FRAME, exposure));
+        }
         let due = self
             .every_us
             .is_some_and(|every| self.last_us.is_none_or(|last| exposure >= last + every));
-        due.then(|| {
+        if due {
             self.last_us = Some(exposure);
-            map.to_grid(WORLD_FRAME)
-        })
+            drawn.map = Some(map.to_grid(WORLD_FRAME));
+        }
+        drawn
     }
+}
+
+/// What a frame added to the ground map, to record.
+#[derive(Default)]
+struct Drawn {
+    /// The map, when one is due.
+    map: Option<untether_recording::foxglove::Grid>,
+    /// The plan, when it was made again.
+    plan: Option<untether_recording::foxglove::PosesInFrame>,
 }
 
 /// The line detector on the frames paired with their pose, and the path on the
@@ -390,6 +427,7 @@ fn pair_and_record(
                 ground_z: Arc::clone(&ground_z),
                 every_us: (g.record_hz > 0.0).then(|| (1e6 / g.record_hz) as u64),
                 last_us: None,
+                navigation: g.navigation,
             })
         }
         _ => None,
@@ -444,13 +482,16 @@ fn pair_and_record(
         };
         let drawn = match (&mut ground, &paired) {
             (Some(ground), Paired::Posed(p)) => ground.see(p),
-            _ => None,
+            _ => Drawn::default(),
         };
         let Some(sink) = &sink else {
             continue;
         };
-        if let Some(grid) = drawn {
+        if let Some(grid) = drawn.map {
             sink.record(Entry::Camera(Box::new(CameraEntry::Map(grid))));
+        }
+        if let Some(plan) = drawn.plan {
+            sink.record(Entry::Camera(Box::new(CameraEntry::Plan(plan))));
         }
         let (frame, outcome, why, body) = match paired {
             Paired::Posed(p) => (p.frame, "posed", None, Some(p.body.cast::<f64>())),

@@ -32,14 +32,15 @@ use untether_core::gait::{Gait, GaitKind, GaitSample, exercise};
 use untether_core::kinematics::{LITTLEDOG, Leg, RobotGeometry};
 use untether_core::odometry;
 use untether_core::protocol::{
-    Behaviour, BehaviourKind, Command, Exercise, Faults, Gait as WireGait, Outcome, PdGains,
-    Refusal, State, Walk,
+    Behaviour, BehaviourKind, Command, Exercise, Faults, Gait as WireGait, Goal, Outcome, PdGains,
+    PoseSource, Refusal, State, Walk,
 };
 use untether_core::safety::{CROUCH, FallDetector, SafetyLimits, Violation, check_targets, tilt};
 use untether_core::time::{Duration, Instant};
 use untether_core::{Real, Vector3};
 
 use crate::config::Config;
+use crate::planning::Next;
 use crate::vision::follow::Steer;
 
 /// Samples a tilt must persist for before a fall is declared (50 ms).
@@ -71,7 +72,53 @@ enum Running {
     Wiggle(Exercise),
     Crouch,
     Stop,
+    Navigate(Box<Navigation>),
 }
+
+/// A navigation as the controller runs it: standing until the navigator hands
+/// it a step, then the crawl, each next cycle's step asked for late in the one
+/// before ([`Controller::navigation_need`]).
+#[derive(Clone, Debug)]
+struct Navigation {
+    goal: Goal,
+    /// The crawl, once a step came; none while standing for one.
+    gait: Option<Gait>,
+    /// Walk cycles of the crawls before this one (a stand between).
+    cycles_before: u64,
+    /// The walk cycle whose step was last asked for.
+    asked: Option<u64>,
+    /// The walk cycle the plan was last anchored for.
+    anchored: Option<u64>,
+    /// The crawl ends with this walk cycle, the navigator having said this.
+    end_after: Option<(u64, Next)>,
+}
+
+/// What a navigation needs from its navigator: the step of walk cycle `cycle`,
+/// which begins at `frame` (`[x, y, yaw]` in the body frame now), the cycle
+/// before walking `steering` and `step_length`; or, `ahead` of it, the plan
+/// anchored there.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NavNeed {
+    /// Only the plan anchored at the cycle's frame, not yet its step.
+    pub ahead: bool,
+    /// The walk cycle, counted from the navigation's start.
+    pub cycle: u64,
+    /// Where its gait frame begins, in the body frame now.
+    pub frame: [f64; 3],
+    /// The steering of the cycle before.
+    pub steering: f64,
+    /// The step length of the cycle before, m.
+    pub step_length: f64,
+}
+
+/// How late in a crawl cycle the navigation asks for the next one's step.
+const NAV_ASK_PHASE: f64 = 0.8;
+/// How late in a crawl cycle the navigation anchors the plan at the next one's
+/// frame.
+const NAV_ANCHOR_PHASE: f64 = 0.65;
+/// How long a navigation stands still after its blend before it asks for a
+/// step: the body settles (a stand twists it on its gears' backlash), s.
+const NAV_SETTLE_S: f64 = 0.5;
 
 impl Running {
     /// The request that starts this behaviour again.
@@ -88,6 +135,7 @@ impl Running {
             Running::Wiggle(e) => Behaviour::Wiggle(*e),
             Running::Crouch => Behaviour::Crouch,
             Running::Stop => Behaviour::Stop,
+            Running::Navigate(n) => Behaviour::Navigate(n.goal),
         }
     }
 }
@@ -134,6 +182,10 @@ pub enum Event {
     LowBattery,
     /// A line-follow lost the line and its search did not find it: stopping.
     LineLost,
+    /// A navigation reached its goal: standing.
+    Arrived,
+    /// A navigation found no path to its goal: standing.
+    NoPath,
 }
 
 impl Event {
@@ -194,8 +246,13 @@ pub struct Controller {
     stand: [Vector3; 4],
     /// Whether a line can be followed (a calibrated camera casts it on the ground).
     guided: bool,
-    /// What the line's steering decided by itself, for the next tick's report.
-    line_event: Option<Event>,
+    /// Whether a navigation can run (a calibrated camera draws the ground map).
+    navigable: bool,
+    /// What the line's steering or a navigation decided by itself, for the next
+    /// tick's report.
+    guide_event: Option<Event>,
+    /// The navigations begun: one resumed after a hold goes on with its plan.
+    navigations: u64,
     /// The line-follows begun: a follow resumed after a hold (a gap in the
     /// robot's states) goes on, a new one starts its path again.
     follows: u64,
@@ -280,8 +337,10 @@ impl Controller {
             estop: false,
             crouch_after_cycle: None,
             guided: false,
-            line_event: None,
+            navigable: false,
+            guide_event: None,
             follows: 0,
+            navigations: 0,
         }
     }
 
@@ -289,6 +348,12 @@ impl Controller {
     /// (without it a `line-follow` is refused, not now).
     pub fn set_guided(&mut self, guided: bool) {
         self.guided = guided;
+    }
+
+    /// Whether a navigation can run: the camera draws the ground map (without it
+    /// a `navigate` is refused, not now).
+    pub fn set_navigable(&mut self, navigable: bool) {
+        self.navigable = navigable;
     }
 
     /// While a line-follow walks: the tightest curvature its gait turns, 1/m, at
@@ -338,7 +403,7 @@ impl Controller {
             Steer::Follow { curvature } => (curvature, full),
             Steer::Search { curvature, speed } => (curvature, full * speed),
             Steer::Lost => {
-                self.line_event = self.switch(Behaviour::Stop, now, Event::LineLost);
+                self.guide_event = self.switch(Behaviour::Stop, now, Event::LineLost);
                 return;
             }
         };
@@ -394,6 +459,14 @@ impl Controller {
                 blend,
                 ..
             }) if !self.holding && (now - *since).secs() >= *blend => gait.stance(now),
+            Some(Active {
+                running: Running::Navigate(n),
+                since,
+                blend,
+                ..
+            }) if !self.holding && (now - *since).secs() >= *blend => {
+                n.gait.as_ref().map_or([true; 4], |g| g.stance(now))
+            }
             _ => [true; 4],
         }
     }
@@ -453,9 +526,12 @@ impl Controller {
             .is_some_and(|at| (now - at).secs() >= STATE_HOLD.secs());
         self.estopped()
             || (!stopping && (self.fall.fallen() || stale))
-            || (matches!(behaviour, Behaviour::Walk(_) | Behaviour::LineFollow(_))
-                && self.faults.contains(Faults::LOW_BATTERY))
+            || (matches!(
+                behaviour,
+                Behaviour::Walk(_) | Behaviour::LineFollow(_) | Behaviour::Navigate(_)
+            ) && self.faults.contains(Faults::LOW_BATTERY))
             || (matches!(behaviour, Behaviour::LineFollow(_)) && !self.guided)
+            || (matches!(behaviour, Behaviour::Navigate(_)) && !self.navigable)
     }
 
     /// Checks and starts a behaviour at `now`; requested before the first robot
@@ -494,6 +570,23 @@ impl Controller {
         from: [Real; 12],
     ) -> Result<Option<Active>, Refusal> {
         let running = match *behaviour {
+            Behaviour::Navigate(goal) => {
+                if !(goal.x.is_finite() && goal.y.is_finite()) {
+                    return Err(Refusal::OutOfRange);
+                }
+                // The camera's frames are placed by the fused estimate's poses.
+                if goal.pose == PoseSource::Mocap {
+                    return Err(Refusal::NotNow);
+                }
+                Running::Navigate(Box::new(Navigation {
+                    goal,
+                    gait: None,
+                    cycles_before: 0,
+                    asked: None,
+                    anchored: None,
+                    end_after: None,
+                }))
+            }
             Behaviour::Stand => Running::Stand,
             Behaviour::Crouch => Running::Crouch,
             Behaviour::Stop => Running::Stop,
@@ -568,24 +661,39 @@ impl Controller {
             from,
             blend: 0.0,
         };
-        let Some((first, _)) = self.posture(&mut active, now, true) else {
-            return Err(Refusal::OutOfRange);
+        active.blend = self
+            .blend_into(&mut active, now)
+            .ok_or(Refusal::OutOfRange)?;
+        Self::start_after_blend(&mut active, now);
+        Ok(Some(active))
+    }
+
+    /// The gait starts when the blend into its first posture ends.
+    fn start_after_blend(active: &mut Active, now: Instant) {
+        let gait = match &mut active.running {
+            Running::Walk { gait, .. } => Some(&mut **gait),
+            Running::Navigate(n) => n.gait.as_mut(),
+            _ => None,
         };
-        let largest = from
+        if let Some(gait) = gait
+            && let Some(start) = now.checked_add(Duration::from_micros((active.blend * 1e6) as i64))
+        {
+            gait.start_at(start);
+        }
+    }
+
+    /// The blend from `from` into `active`'s first posture: as long as the largest
+    /// joint change takes at the stop's joint speed, half a second at least;
+    /// `None` if it has no posture.
+    fn blend_into(&self, active: &mut Active, now: Instant) -> Option<Real> {
+        let (first, _) = self.posture(active, now, true)?;
+        let largest = active
+            .from
             .iter()
             .zip(&first)
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, Real::max);
-        active.blend =
-            (core::f64::consts::FRAC_PI_2 * largest / self.limits.stop_joint_velocity).max(0.5);
-        // The gait starts when the blend ends.
-        if let Running::Walk { gait, .. } = &mut active.running
-            && let Some(start) = now.checked_add(Duration::from_micros((active.blend * 1e6) as i64))
-            && let Ok(g) = Gait::new(gait.kind(), gait.params(), self.geometry, start)
-        {
-            **gait = g;
-        }
-        Ok(Some(active))
+        Some((core::f64::consts::FRAC_PI_2 * largest / self.limits.stop_joint_velocity).max(0.5))
     }
 
     /// Switches to `behaviour` by itself, for `event`.
@@ -603,6 +711,9 @@ impl Controller {
         if active.kind == BehaviourKind::LineFollow {
             self.follows += 1;
         }
+        if active.kind == BehaviourKind::Navigate {
+            self.navigations += 1;
+        }
         self.active = Some(active);
         self.holding = false;
     }
@@ -611,6 +722,190 @@ impl Controller {
     /// changed (not when it resumes after a hold).
     pub fn follows(&self) -> u64 {
         self.follows
+    }
+
+    /// How many navigations have begun: the one running is new when this
+    /// changed (not when it resumes after a hold or stands between crawls).
+    pub fn navigations(&self) -> u64 {
+        self.navigations
+    }
+
+    /// The running navigation's goal, if one runs.
+    pub fn navigation_goal(&self) -> Option<Goal> {
+        match &self.active {
+            Some(Active {
+                running: Running::Navigate(n),
+                ..
+            }) => Some(n.goal),
+            _ => None,
+        }
+    }
+
+    /// What the running navigation needs from its navigator at `now`, if one
+    /// runs and needs something: standing, its first step; crawling, late in a
+    /// cycle, the next cycle's (asked once a cycle).
+    pub fn navigation_need(&mut self, now: Instant) -> Option<NavNeed> {
+        if self.holding {
+            return None;
+        }
+        let crawl = self.config.crawl.params(0.0);
+        let Some(Active {
+            running: Running::Navigate(n),
+            since,
+            blend,
+            ..
+        }) = &mut self.active
+        else {
+            return None;
+        };
+        if n.end_after.is_some() {
+            return None;
+        }
+        match &mut n.gait {
+            None => ((now - *since).secs() >= *blend + NAV_SETTLE_S).then_some(NavNeed {
+                ahead: false,
+                cycle: n.cycles_before,
+                frame: [0.0; 3],
+                steering: 0.0,
+                step_length: crawl.step_length,
+            }),
+            Some(gait) => {
+                if now < gait.start() {
+                    return None;
+                }
+                let s = gait.sample(now);
+                let cycle = n.cycles_before + s.cycle + 1;
+                let ahead = match (s.phase, n.asked == Some(cycle), n.anchored == Some(cycle)) {
+                    (p, false, _) if p >= NAV_ASK_PHASE => false,
+                    (p, false, false) if p >= NAV_ANCHOR_PHASE => true,
+                    _ => return None,
+                };
+                if ahead {
+                    n.anchored = Some(cycle);
+                }
+                let next = gait.next_params();
+                Some(NavNeed {
+                    ahead,
+                    cycle,
+                    frame: gait.next_frame(now),
+                    steering: next.steering,
+                    step_length: next.step_length,
+                })
+            }
+        }
+    }
+
+    /// The navigator's answer to `need` at `now`: a step is walked (the crawl
+    /// begins with it, or walks it next cycle); otherwise a crawl ends with the
+    /// cycle under way and stands, waiting for a step, or at the goal, or with no
+    /// path, which it says.
+    pub fn navigation_step(&mut self, now: Instant, need: &NavNeed, next: Next) {
+        let crawl = self.config.crawl.params(0.0);
+        let Some(Active {
+            running: Running::Navigate(n),
+            ..
+        }) = &mut self.active
+        else {
+            return;
+        };
+        n.asked = Some(need.cycle);
+        let walk = match next {
+            Next::Walk {
+                step_length,
+                steering,
+                footholds,
+            } => Some((
+                untether_core::gait::GaitParams {
+                    step_length,
+                    steering,
+                    ..crawl
+                },
+                footholds,
+            )),
+            _ => None,
+        };
+        if let Some(gait) = &mut n.gait {
+            match walk {
+                Some((params, footholds)) if gait.set_params(params).is_ok() => {
+                    gait.set_footholds(footholds.map(Some));
+                }
+                // A step the gait refuses (none the planner makes) stands it.
+                Some(_) => n.end_after = Some((need.cycle - 1, Next::Wait)),
+                None => n.end_after = Some((need.cycle - 1, next)),
+            }
+            return;
+        }
+        match walk {
+            Some((params, footholds)) => {
+                let navigation = (**n).clone();
+                self.begin_crawl(now, navigation, params, footholds);
+            }
+            None if next == Next::Wait => {}
+            None => {
+                let event = self.end_crawl(now, next, need.cycle);
+                self.guide_event = self.guide_event.or(event);
+            }
+        }
+    }
+
+    /// Starts navigation's crawl at `now` with its first cycle `params`, landing
+    /// on `footholds`, blended from the posture commanded; refused, it stops.
+    fn begin_crawl(
+        &mut self,
+        now: Instant,
+        navigation: Navigation,
+        params: untether_core::gait::GaitParams,
+        footholds: [[Real; 2]; 4],
+    ) {
+        let Ok(mut gait) = Gait::new(GaitKind::Crawl, params, self.geometry, now) else {
+            self.guide_event = self.switch(Behaviour::Stop, now, Event::Refused);
+            return;
+        };
+        gait.set_first_footholds(footholds.map(Some));
+        let mut active = Active {
+            running: Running::Navigate(Box::new(Navigation {
+                gait: Some(gait),
+                ..navigation
+            })),
+            kind: BehaviourKind::Navigate,
+            since: now,
+            from: self.targets.or(self.measured).unwrap_or(CROUCH),
+            blend: 0.0,
+        };
+        let Some(blend) = self.blend_into(&mut active, now) else {
+            self.guide_event = self.switch(Behaviour::Stop, now, Event::Refused);
+            return;
+        };
+        active.blend = blend;
+        Self::start_after_blend(&mut active, now);
+        self.active = Some(active);
+    }
+
+    /// A navigation's crawl ends after `cycles` walk cycles: it stands, to wait
+    /// for a step, or at the goal, or with no path (the event says which).
+    fn end_crawl(&mut self, now: Instant, said: Next, cycles: u64) -> Option<Event> {
+        let Some(Active {
+            running: Running::Navigate(n),
+            ..
+        }) = &self.active
+        else {
+            return None;
+        };
+        match said {
+            Next::Arrived => self.switch(Behaviour::Stand, now, Event::Arrived),
+            Next::NoPath => self.switch(Behaviour::Stand, now, Event::NoPath),
+            Next::Wait | Next::Walk { .. } => {
+                let goal = n.goal;
+                let from = self.targets.or(self.measured).unwrap_or(CROUCH);
+                if let Ok(Some(mut active)) = self.prepare(&Behaviour::Navigate(goal), now, from) {
+                    if let Running::Navigate(n) = &mut active.running {
+                        n.cycles_before = cycles;
+                    }
+                    self.active = Some(active);
+                }
+                None
+            }
+        }
     }
 
     /// The behaviour's posture at `now` (past the blend), or its first posture; a
@@ -646,6 +941,13 @@ impl Controller {
                 let at = if first { gait.start() } else { now };
                 return gait.joint_targets(at).ok().map(|(q, s)| (q, Some(s)));
             }
+            Running::Navigate(n) => match &mut n.gait {
+                Some(gait) => {
+                    let at = if first { gait.start() } else { now };
+                    return gait.joint_targets(at).ok().map(|(q, s)| (q, Some(s)));
+                }
+                None => self.ik(&stand),
+            },
         };
         q.map(|q| (q, None))
     }
@@ -653,7 +955,9 @@ impl Controller {
     fn gains(&self, kind: BehaviourKind) -> PdGains {
         let g = &self.config.gains;
         match kind {
-            BehaviourKind::Walk | BehaviourKind::LineFollow => g.walk.wire(),
+            BehaviourKind::Walk | BehaviourKind::LineFollow | BehaviourKind::Navigate => {
+                g.walk.wire()
+            }
             BehaviourKind::Crouch | BehaviourKind::Stop => g.crouch.wire(),
             _ => g.stand.wire(),
         }
@@ -710,12 +1014,17 @@ impl Controller {
                         cycles_before,
                         ..
                     } => *cycles_before + gait.sample(now).cycle,
+                    Running::Navigate(n) => {
+                        n.cycles_before + n.gait.as_mut().map_or(0, |g| g.sample(now).cycle + 1)
+                    }
                     _ => 0,
                 };
                 let from = self.targets.or(self.measured).unwrap_or(CROUCH);
                 if let Ok(Some(mut active)) = self.prepare(&again, now, from) {
-                    if let Running::Walk { cycles_before, .. } = &mut active.running {
-                        *cycles_before = walked;
+                    match &mut active.running {
+                        Running::Walk { cycles_before, .. } => *cycles_before = walked,
+                        Running::Navigate(n) => n.cycles_before = walked,
+                        _ => {}
                     }
                     self.active = Some(active);
                 }
@@ -733,7 +1042,7 @@ impl Controller {
             Some(state) => self.take_state(now, state),
             None => None,
         }
-        .or(self.line_event.take());
+        .or(self.guide_event.take());
         self.measured?;
         if self.estopped() {
             self.idle();
@@ -801,8 +1110,10 @@ impl Controller {
                 (None, Running::Walk { gait, .. }) => Some(gait.sample(now)),
                 (None, _) => None,
             };
-            if let (Some(s), Running::Walk { cycles_before, .. }) = (&mut sample, &active.running) {
-                s.cycle += *cycles_before;
+            match (&mut sample, &active.running) {
+                (Some(s), Running::Walk { cycles_before, .. }) => s.cycle += *cycles_before,
+                (Some(s), Running::Navigate(n)) => s.cycle += n.cycles_before,
+                _ => {}
             }
             posture.map(|(q, _)| q)
         };
@@ -834,6 +1145,17 @@ impl Controller {
                 self.targets = chosen;
                 event = event.or(self.switch(Behaviour::Stop, now, Event::Refused));
             }
+        }
+        if let Some(s) = sample
+            && let Some(Active {
+                running: Running::Navigate(n),
+                ..
+            }) = &self.active
+            && let Some((cycle, said)) = n.end_after
+            && s.cycle > cycle
+        {
+            self.targets = chosen.or(self.targets);
+            event = event.or(self.end_crawl(now, said, s.cycle));
         }
         if let (Some(cycle), Some(s)) = (self.crouch_after_cycle, sample)
             && s.cycle > cycle

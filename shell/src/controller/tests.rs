@@ -463,3 +463,99 @@ fn a_line_follow_resumed_after_a_hold_is_the_same_follow() {
     assert_eq!(c.request(&line_follow(0.033), at(1250)), Outcome::Accepted);
     assert_eq!(c.follows(), 2);
 }
+
+fn navigate(x: f32, y: f32) -> Behaviour {
+    Behaviour::Navigate(Goal {
+        x,
+        y,
+        pose: PoseSource::Odometry,
+    })
+}
+
+/// A navigation needs the camera's ground map; it stands until its first step
+/// comes, crawls on the steps handed to it (asking each next one late in the
+/// cycle before, after anchoring the plan), and stands when told it arrived.
+#[test]
+fn a_navigation_stands_for_its_first_step_crawls_the_steps_and_stands_at_the_goal() {
+    let mut c = Controller::new(Config::default());
+    let s = state();
+    c.tick(at(0), Some(&s));
+    assert_eq!(
+        c.request(&navigate(1.0, 0.0), at(10)),
+        Outcome::Refused(Refusal::NotNow)
+    );
+    c.set_navigable(true);
+    let mocap = Behaviour::Navigate(Goal {
+        x: 1.0,
+        y: 0.0,
+        pose: PoseSource::Mocap,
+    });
+    assert_eq!(c.request(&mocap, at(10)), Outcome::Refused(Refusal::NotNow));
+    assert_eq!(c.request(&navigate(1.0, 0.0), at(10)), Outcome::Accepted);
+    assert_eq!(c.behaviour(), BehaviourKind::Navigate);
+    assert_eq!(c.navigations(), 1);
+    assert_eq!(c.navigation_goal().map(|g| g.x), Some(1.0));
+    // Standing (blended, then settled) before it asks.
+    assert_eq!(c.navigation_need(at(20)), None);
+    run(&mut c, &s, 20, 1500);
+    let first = c
+        .navigation_need(at(1520))
+        .expect("the first step asked for");
+    assert_eq!(
+        (first.ahead, first.cycle, first.frame),
+        (false, 0, [0.0; 3])
+    );
+    c.navigation_step(at(1520), &first, Next::Wait);
+    assert!(
+        matches!(&c.active, Some(Active { running: Running::Navigate(n), .. }) if n.gait.is_none())
+    );
+    let gait = Gait::new(
+        GaitKind::Crawl,
+        untether_core::gait::GaitParams::CRAWL,
+        LITTLEDOG,
+        Instant::ZERO,
+    )
+    .unwrap();
+    let step = Next::Walk {
+        step_length: 0.08,
+        steering: 0.0,
+        footholds: gait.landings(),
+    };
+    c.navigation_step(at(1530), &first, step);
+    // The crawl blends in, then walks: the plan is anchored at 0.65 of the
+    // cycle, the next step asked at 0.8.
+    let started = match &c.active {
+        Some(Active {
+            running: Running::Navigate(n),
+            ..
+        }) => n.gait.as_ref().expect("crawling").start(),
+        _ => panic!("navigating"),
+    };
+    let t0 = started.micros() / 1000;
+    run(&mut c, &s, 1540, t0 - 1540 + 1500);
+    // The estimator is told which feet swing.
+    assert!(
+        (t0..t0 + 2400)
+            .step_by(10)
+            .any(|t| c.planned_stance(at(t)).contains(&false))
+    );
+    let anchor = c.navigation_need(at(t0 + 1570)).expect("anchored");
+    assert!(anchor.ahead && anchor.cycle == 1, "{anchor:?}");
+    assert_eq!(c.navigation_need(at(t0 + 1580)), None, "anchored once");
+    run(&mut c, &s, t0 + 1580, 400);
+    let next = c.navigation_need(at(t0 + 1980)).expect("the next step");
+    assert!(!next.ahead && next.cycle == 1, "{next:?}");
+    // Told it arrived, the crawl ends its cycle and stands, saying so.
+    c.navigation_step(at(t0 + 1980), &next, Next::Arrived);
+    assert_eq!(
+        c.behaviour(),
+        BehaviourKind::Navigate,
+        "until the cycle ends"
+    );
+    let mut said = None;
+    for t in (t0 + 1990..t0 + 2600).step_by(10) {
+        said = said.or(c.tick(at(t), Some(&s)).and_then(|r| r.event));
+    }
+    assert_eq!(said, Some(Event::Arrived));
+    assert_eq!(c.behaviour(), BehaviourKind::Stand);
+}

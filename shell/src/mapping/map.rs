@@ -34,7 +34,7 @@ impl Default for MapParams {
         MapParams {
             fade_s: 20.0,
             least: 0.2,
-            chroma: 0.08,
+            chroma: 0.2,
             dark: 60.0,
         }
     }

@@ -211,6 +211,25 @@ impl Clearance {
         self.at(point) >= need
     }
 
+    /// How far `point`'s cell's centre is from the nearest grown obstacle, m:
+    /// [`Clearance::at`] to within half a cell's diagonal, for the price of a
+    /// lookup; off the grid, [`Clearance::FAR`].
+    pub fn near(&self, point: [f64; 2]) -> f64 {
+        let g = &self.grid;
+        let [x0, y0] = g.centre(0, 0);
+        let column = ((point[0] - x0) / g.cell()).round();
+        let row = ((point[1] - y0) / g.cell()).round();
+        if column >= 0.0
+            && row >= 0.0
+            && (column as usize) < g.columns()
+            && (row as usize) < g.rows()
+        {
+            self.at_centre(column as usize, row as usize)
+        } else {
+            Self::FAR
+        }
+    }
+
     /// How many obstacle cells it holds.
     pub fn obstacles(&self) -> usize {
         self.sources.len()

@@ -10,8 +10,10 @@
 //! ([`Gait::foothold_reachable`], checked once for every candidate when the
 //! planner is made), or the cycle is refused. Footholds must lie on the map.
 //!
-//! A cycle costs one, plus a price for turning, for changing the steering and
-//! for each foothold moved, so that the plan prefers straight, even steps; the
+//! A cycle costs one, plus a price for turning, for changing the steering, for
+//! each foothold moved and for each that lands near an obstacle, so that the plan
+//! prefers straight, even steps with room to spare (a turn on the spot, a cycle
+//! without a step, gets the robot out of a corner); the
 //! heuristic is the straight-line distance to the goal over the longest step,
 //! weighted (the search is then within that factor of the cheapest plan, as in
 //! ARA*'s first pass) or, where the map's obstacles stand between, the body's
@@ -81,6 +83,9 @@ pub struct PlannerParams {
     pub change_cost: f64,
     /// The price of a foothold moved the whole of [`FOOTHOLD_SHIFT`], in cycles.
     pub shift_cost: f64,
+    /// The price of a foothold right at its clearance, falling to none
+    /// [`NEAR`] further from the obstacles, in cycles.
+    pub near_cost: f64,
     /// The heuristic's weight, ≥ 1: 1 is A* (the cheapest plan), more finds one
     /// sooner that costs at most that many times as much.
     pub heuristic_weight: f64,
@@ -92,11 +97,12 @@ impl Default for PlannerParams {
     fn default() -> Self {
         PlannerParams {
             gait: GaitParams::CRAWL,
-            goal_tolerance: 0.04,
+            goal_tolerance: 0.03,
             turn_cost: 0.3,
             change_cost: 0.3,
             shift_cost: 0.3,
-            heuristic_weight: 1.5,
+            near_cost: 0.15,
+            heuristic_weight: 2.0,
             max_expansions: 200_000,
         }
     }
@@ -180,10 +186,13 @@ struct Action {
 /// A cycle's footholds in the world and in its own frame, and their price.
 type Landed = ([[f64; 2]; 4], [[f64; 2]; 4], f64);
 
+/// How far past its clearance a foothold is free of [`PlannerParams::near_cost`], m.
+pub const NEAR: f64 = 0.03;
+
 /// The steerings a plan uses.
 const STEERINGS: [f64; 5] = [-1.0, -0.5, 0.0, 0.5, 1.0];
-/// The step lengths, as shares of the gait's.
-const STEPS: [f64; 2] = [1.0, 0.5];
+/// The step lengths, as shares of the gait's (none: a turn on the spot).
+const STEPS: [f64; 3] = [1.0, 0.5, 0.0];
 /// How far the guide lets a foot stand from its home, m: half a step and a
 /// foothold's move.
 const GUIDE_SLACK: f64 = 0.02;
@@ -249,6 +258,7 @@ impl FootstepPlanner {
             ("turn_cost", params.turn_cost),
             ("change_cost", params.change_cost),
             ("shift_cost", params.shift_cost),
+            ("near_cost", params.near_cost),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(&format!("{name} is at least 0"));
@@ -274,6 +284,10 @@ impl FootstepPlanner {
         let mut actions = Vec::new();
         for (step, share) in STEPS.iter().enumerate() {
             for (steering, s) in STEERINGS.iter().enumerate() {
+                if *share == 0.0 && *s == 0.0 {
+                    // A cycle that goes nowhere.
+                    continue;
+                }
                 let p = GaitParams {
                     step_length: params.gait.step_length * share,
                     steering: *s,
@@ -347,7 +361,9 @@ impl FootstepPlanner {
                 .find(|(m, _)| self.clear(clearance, pose.apply([at[0] + m[0], at[1] + m[1]])))?;
             local[leg] = [at[0] + m[0], at[1] + m[1]];
             world[leg] = pose.apply(local[leg]);
-            price += cost;
+            // A foothold near an obstacle costs more: the walk drifts from its plan.
+            let spare = clearance.near(world[leg]) - self.foot_radius;
+            price += cost + self.params.near_cost * (1.0 - spare / NEAR).clamp(0.0, 1.0);
         }
         Some((world, local, price))
     }
@@ -379,7 +395,14 @@ impl FootstepPlanner {
             footholds: [[0.0; 2]; 4],
             local: [[0.0; 2]; 4],
         };
-        let guide = Guide::new(clearance, &self.homes, self.foot_radius, GUIDE_SLACK, goal);
+        let guide = Guide::new(
+            clearance,
+            &self.homes,
+            self.foot_radius,
+            GUIDE_SLACK,
+            goal,
+            [start.x, start.y],
+        );
         if guide.to_goal([start.x, start.y]).is_none() && !self.feet_reach(&start, goal, clearance)
         {
             return Err(PlanError::NoPath { expansions: 0 });

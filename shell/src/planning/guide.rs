@@ -48,19 +48,24 @@ impl PartialOrd for Reached {
     }
 }
 
+/// How much further than the start the guide reaches, m.
+pub const BEYOND: f64 = 0.6;
+
 /// The yaws the guide tries a stance at.
 const YAWS: usize = 12;
 
 impl Guide {
     /// The guide to `goal` over `clearance`, for a robot whose feet stand at
     /// `feet` (body frame x, y) with radius `foot_radius`, each allowed within
-    /// `slack` of its home.
+    /// `slack` of its home; out to [`BEYOND`] further than `start` is (a search
+    /// from there seldom goes further), all of it if `start` is not reached.
     pub fn new(
         clearance: &Clearance,
         feet: &[[f64; 2]; 4],
         foot_radius: f64,
         slack: f64,
         goal: [f64; 2],
+        start: [f64; 2],
     ) -> Guide {
         let g = *clearance.grid();
         let (columns, rows, cell) = (g.columns(), g.rows(), g.cell());
@@ -96,11 +101,19 @@ impl Guide {
             queue.push(Reached(0.0, r * columns + c));
         }
         let diagonal = (cell * std::f64::consts::SQRT_2) as f32;
+        let from = g.cell_of(start[0], start[1]).map(|(c, r)| r * columns + c);
+        let mut until = f32::INFINITY;
         while let Some(Reached(d, k)) = queue.pop() {
             if d >= cost[k] {
                 continue;
             }
+            if d > until {
+                break;
+            }
             cost[k] = d;
+            if Some(k) == from {
+                until = d + BEYOND as f32;
+            }
             let (column, row) = (k % columns, k / columns);
             for (dc, dr) in NEIGHBOURS {
                 let (c, r) = (column as isize + dc, row as isize + dr);

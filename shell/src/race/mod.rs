@@ -11,8 +11,6 @@ pub mod judge;
 mod plot;
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use untether_core::protocol::BehaviourKind;
@@ -23,11 +21,9 @@ use untether_recording::messages::Course;
 pub use judge::{Judged, TrackPoint, judge};
 
 use crate::config::Config;
-use crate::link::{LinkCounters, LinkError, RobotLink, UdpRobotLink};
-use crate::lockstep::{HilProcess, WalkError};
+use crate::link::LinkCounters;
 use crate::plan::{PlanStep, parse_step};
-use crate::record::{OffLoop, Recorder};
-use crate::runner::{self, Io, Pace, RunSummary};
+use crate::runner::{Pace, RunSummary};
 
 /// What to race.
 #[derive(Clone, Debug)]
@@ -84,26 +80,9 @@ pub enum RaceError {
     /// The plan item was refused.
     #[error("{0}")]
     Plan(#[from] crate::plan::PlanError),
-    /// The HIL did not start, or did not stop.
+    /// The run on the HIL failed.
     #[error("{0}")]
-    Hil(#[from] WalkError),
-    /// The scenario has no camera.
-    #[error("{0}: the course has no [camera] to see the line with")]
-    NoCamera(PathBuf),
-    /// The camera could not be opened.
-    #[error("{0}")]
-    Camera(String),
-    /// The robot link failed.
-    #[error("robot link: {0}")]
-    Link(#[from] LinkError),
-    /// The loop or a recording failed.
-    #[error("{what}: {source}")]
-    Io {
-        /// Which.
-        what: &'static str,
-        /// Why.
-        source: std::io::Error,
-    },
+    Run(#[from] crate::hil_run::SeenRunError),
     /// A recording could not be read back, or lacks what the verdict needs.
     #[error("{path}: {why}")]
     Recording {
@@ -126,58 +105,18 @@ pub fn run(race: &Race<'_>) -> Result<Raced, RaceError> {
     }
     let plan: Vec<PlanStep> = vec![parse_step("stand,for=2", race.config)?, follow];
 
-    let hil = HilProcess::start_paced(
-        race.hil,
-        race.scenario,
-        race.seed,
-        Some(race.truth),
-        race.pace,
-    )?;
-    let address = hil
-        .camera
-        .ok_or_else(|| RaceError::NoCamera(race.scenario.to_path_buf()))?;
-    let camera = crate::session::open_camera(camera, Some(&format!("tcp:{address}")))
-        .map_err(|e| RaceError::Camera(e.to_string()))?;
-    let session = crate::link::random_session();
-    let mut link = UdpRobotLink::connect(hil.robot, Duration::from_secs(5), session)?;
-    let mut recorder = Recorder::create(
-        race.record,
-        concat!("untether ", env!("CARGO_PKG_VERSION")),
-        OffLoop::none(),
-    )
-    .map_err(|source| RaceError::Io {
-        what: "recording",
-        source,
-    })?;
-    crate::session::log_to_stderr_and(Some(&recorder));
-    let io = Io {
-        pace: race.pace,
-        recorder: Some(&mut recorder),
-        camera,
-        end_when_stopped: true,
-        ..Io::robot(&mut link)
-    };
     // Stand, then the follow: the limit is the follow's.
-    let duration = Duration::from_secs(2) + race.limit;
-    let result = runner::run(
-        race.config,
-        io,
-        &plan,
-        Some(duration),
-        &Arc::new(AtomicBool::new(false)),
-    );
-    let finished = recorder.finish();
-    let counters = link.counters();
-    let stopped = hil.finish();
-    let summary = result.map_err(|source| RaceError::Io {
-        what: "the control loop",
-        source,
+    let (summary, counters) = crate::hil_run::run(&crate::hil_run::SeenRun {
+        hil: race.hil,
+        scenario: race.scenario,
+        seed: race.seed,
+        config: race.config,
+        plan: &plan,
+        record: race.record,
+        truth: race.truth,
+        limit: Duration::from_secs(2) + race.limit,
+        pace: race.pace,
     })?;
-    finished.map_err(|source| RaceError::Io {
-        what: "recording",
-        source,
-    })?;
-    stopped?;
 
     let follow_from_s = follow_start(race.record)?;
     let (course, track) = truth(race.truth)?;

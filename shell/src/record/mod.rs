@@ -31,11 +31,12 @@ use untether_core::protocol::{Message, Refusal, Status};
 use untether_core::{Isometry3, Real};
 use untether_recording::channels::{
     self, CAMERA_CALIBRATION, CAMERA_FRAME, CAMERA_IMAGE, CAMERA_TRANSFORM, COMMAND, CONTROLLER,
-    FUSED_ODOMETRY, LOG, MAP, MOCAP, MOCAP_TRANSFORM, ONBOARD, OPERATOR, STATE,
+    FUSED_ODOMETRY, LOG, MAP, MOCAP, MOCAP_TRANSFORM, ONBOARD, OPERATOR, PLAN, STATE,
 };
 pub use untether_recording::default_path;
 use untether_recording::foxglove::{
-    CameraCalibration, CompressedImage, FrameTransform, Grid, Log, Pose, PoseInFrame, Time,
+    CameraCalibration, CompressedImage, FrameTransform, Grid, Log, Pose, PoseInFrame, PosesInFrame,
+    Time,
 };
 use untether_recording::messages::{CameraFrame, ControllerTick, OperatorExchange};
 use untether_recording::{Channel, McapWriter};
@@ -83,6 +84,8 @@ pub enum CameraEntry {
     Transform(FrameTransform),
     /// The ground map (`/map`).
     Map(Grid),
+    /// A navigation's footstep plan (`/plan/footholds`).
+    Plan(PosesInFrame),
 }
 
 /// An operator datagram and the reply it got.
@@ -406,6 +409,7 @@ fn write_entry(
             CameraEntry::Frame(frame) => file.write(&CAMERA_FRAME, at, frame),
             CameraEntry::Transform(t) => file.write(&CAMERA_TRANSFORM, at, t),
             CameraEntry::Map(grid) => file.write(&MAP, at, grid),
+            CameraEntry::Plan(plan) => file.write(&PLAN, at, plan),
         },
         Entry::Log {
             level,

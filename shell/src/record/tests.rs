@@ -128,6 +128,11 @@ fn a_recording_holds_every_channel_and_reads_back() {
             )
             .to_grid("world"),
         ),
+        CameraEntry::Plan(untether_recording::foxglove::PosesInFrame {
+            timestamp: Time::from_micros(1),
+            frame_id: "world".into(),
+            poses: vec![pose],
+        }),
     ];
     for entry in camera {
         recorder.record(Entry::Camera(Box::new(entry)));

@@ -38,7 +38,9 @@ use crate::link::{RobotLink, Source};
 use crate::mapping::GroundMap;
 use crate::operator::{OperatorServer, Request};
 use crate::plan::{Next, PlanStep, Sequence};
+use crate::planning::{NavParams, PlannerParams};
 use crate::record::{Entry, Exchange, LogClock, Recorder};
+use crate::tick::SharedNavigator;
 use crate::tick::{Read, ReadState, Tick, TickRecord};
 use crate::vision::follow::{FollowParams, LinePath};
 
@@ -158,11 +160,25 @@ pub fn run(
                 ground_z = Some(Arc::clone(&camera.ground_z));
                 tick.guide(path, FollowParams::default());
                 // With an area to map, it draws the ground map too.
+                // With an area to map, it draws the ground map too, and a
+                // navigation plans on it.
                 if let Some(grid) = config.map.grid() {
+                    let navigation = SharedNavigator::default();
+                    tick.navigate(
+                        Arc::clone(&navigation),
+                        NavParams {
+                            planner: PlannerParams {
+                                gait: config.crawl.params(0.0),
+                                ..PlannerParams::default()
+                            },
+                            ..NavParams::default()
+                        },
+                    );
                     camera.ground = Some(GroundWatch {
                         map: Arc::new(Mutex::new(GroundMap::new(grid, config.map.params()))),
                         range: config.map.range,
                         record_hz: config.map.record_hz,
+                        navigation: Some(navigation),
                     });
                 }
                 if pace != Pace::Wall {
@@ -336,6 +352,8 @@ fn report_event(event: Event, behaviour: BehaviourKind) {
         Event::RobotEstop => "the robot's emergency stop is latched: commanding ends",
         Event::LowBattery => "low battery: crouching (a walk finishes its cycle first)",
         Event::LineLost => "the line is lost and the search did not find it: stopping",
+        Event::Arrived => "the navigation reached its goal: standing",
+        Event::NoPath => "the navigation found no path to its goal: standing",
     };
     if event.stops() {
         tracing::warn!(?behaviour, "{why}");
