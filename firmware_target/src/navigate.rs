@@ -54,6 +54,11 @@ pub struct EvalArgs {
     /// `runs/navigate-<start time>/`).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
+    /// Draw the map as each run saw it every this many seconds, and after each
+    /// plan the map made again, as PNGs beside the recordings (host builds);
+    /// 0: none.
+    #[arg(long, default_value_t = 15.0)]
+    snapshots: f64,
     /// Print exactly one JSON object.
     #[arg(long)]
     json: bool,
@@ -106,6 +111,9 @@ fn draw(hil: &Path, seed: u64, args: &EvalArgs, folder: &Path) -> Result<PathBuf
 /// Runs `untether navigate eval`.
 pub fn eval(args: &EvalArgs) -> Result<ExitCode> {
     let config = Config::load(&args.config)?;
+    if !(args.snapshots.is_finite() && args.snapshots >= 0.0) {
+        bail!("--snapshots {}: seconds, 0 (none) or more", args.snapshots);
+    }
     let limit = match args.limit {
         s if s.is_finite() && s > 0.0 && s <= plan::MAX_SECONDS => Duration::from_secs_f64(s),
         s => bail!(
@@ -155,6 +163,7 @@ pub fn eval(args: &EvalArgs) -> Result<ExitCode> {
             map.add(m);
         }
         eprintln!("{}", line(course, &trip));
+        snapshots(&record, args.snapshots, &folder)?;
     }
     let iou = map.iou().unwrap_or(0.0);
     if args.json {
@@ -170,6 +179,27 @@ pub fn eval(args: &EvalArgs) -> Result<ExitCode> {
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The map snapshots of the recording `record`, every `every_s` seconds (0: none).
+#[cfg(feature = "plot")]
+fn snapshots(record: &Path, every_s: f64, folder: &Path) -> Result<()> {
+    if every_s == 0.0 {
+        return Ok(());
+    }
+    let written = untether_shell::navigation::snapshot::draw_all(record, every_s, folder)
+        .map_err(|e| anyhow::anyhow!("snapshots of {}: {e}", record.display()))?;
+    eprintln!("{} map snapshots in {}", written.len(), folder.display());
+    Ok(())
+}
+
+/// Without plotting there is nothing to draw with.
+#[cfg(not(feature = "plot"))]
+fn snapshots(_: &Path, every_s: f64, _: &Path) -> Result<()> {
+    if every_s != 0.0 {
+        eprintln!("this untether was built without plotting: no map snapshots");
+    }
+    Ok(())
 }
 
 /// One course's verdict, for standard error.

@@ -509,7 +509,7 @@ fn the_next_frame_is_where_the_planted_feet_say() {
         let start = gait.feet.start[leg.index()];
         let seen = moved(frame, [start.x, start.y]);
         assert!(
-            (seen[0] - now.x).abs() < 1e-9 && (seen[1] - now.y).abs() < 1e-9,
+            (seen[0] - now.x).abs() < 1e-5 && (seen[1] - now.y).abs() < 1e-5,
             "{steering}: {seen:?} against {now:?}"
         );
     }

@@ -9,9 +9,12 @@
 //! navigation arrives or says there is no path, or a time limit. The verdict is
 //! the HIL's ([`judge()`]): where the body ended, every footfall against the true
 //! patches, what the navigation said, and the map's last `/map` against the
-//! patches over the ground it saw.
+//! patches over the ground it saw. [`snapshot`] draws the map as the run saw it
+//! (host builds, with plotting).
 
 pub mod judge;
+#[cfg(feature = "plot")]
+pub mod snapshot;
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
