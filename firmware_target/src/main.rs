@@ -1,4 +1,6 @@
 //! `untether`: the onboard computer's program.
+//! (Past 600 lines: the argument mapping of every subcommand; the navigation's
+//! and the calibration's stand apart.)
 //!
 //! The command line only: each subcommand maps its arguments onto `untether-shell`
 //! (a run is `untether_shell::session`), which does the work with `untether-core`.

@@ -470,6 +470,13 @@ impl Gait {
         }
     }
 
+    /// The cycles ended since the last sample and the phase at `now`, without
+    /// advancing the gait.
+    pub fn phase_at(&self, now: Instant) -> (u64, Real) {
+        let at = self.cycle_at(now);
+        (self.cycle + at.ended, at.phase)
+    }
+
     /// Where the next cycle's frame will be as it begins, `[x, y, yaw]` in the
     /// body frame at `now` (within the cycle of the last sample): the gait frame
     /// now, the body less the crawl's shift, carried on by the ground's motion

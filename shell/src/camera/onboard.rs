@@ -5,6 +5,9 @@
 //! calibration (`/camera/calibration`). It never holds up the control loop: it
 //! reads the pose history the loop writes, and hands the recorder entries it may
 //! drop.
+//!
+//! (Past 600 lines: the reader, the pairing and what each frame feeds, the line
+//! and the ground map, share one loop over the frames.)
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};

@@ -1,7 +1,8 @@
 //! The controller on its own: behaviours, blends, safety checks, heading hold.
 
 use super::*;
-use untether_core::protocol::{Message, golden};
+use crate::planning::Next;
+use untether_core::protocol::{Goal, Message, golden};
 use untether_core::safety::joint_distance;
 
 /// The golden state: standing, upright, no faults.

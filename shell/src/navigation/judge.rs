@@ -40,17 +40,7 @@ pub fn distance_to(corners: &[[f64; 2]; 4], p: [f64; 2]) -> f64 {
         return 0.0;
     }
     (0..4)
-        .map(|i| {
-            let (a, b) = (corners[i], corners[(i + 1) % 4]);
-            let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
-            let length2 = dx * dx + dy * dy;
-            let t = if length2 > 0.0 {
-                (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / length2).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            (p[0] - a[0] - t * dx).hypot(p[1] - a[1] - t * dy)
-        })
+        .map(|i| crate::race::judge::distance_to_segment(p, corners[i], corners[(i + 1) % 4]))
         .fold(f64::INFINITY, f64::min)
 }
 

@@ -18,6 +18,7 @@
 
 use std::collections::{BinaryHeap, VecDeque};
 
+use super::MinFirst;
 use super::clearance::{Clearance, NEIGHBOURS};
 
 /// The guide's distances to the goal, m, per cell.
@@ -28,24 +29,6 @@ pub struct Guide {
     origin: [f64; 2],
     cell: f64,
     cost: Vec<f32>,
-}
-
-/// A cell in the Dijkstra's queue.
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct Reached(f32, usize);
-
-impl Eq for Reached {}
-
-impl Ord for Reached {
-    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
-        other.0.total_cmp(&self.0).then(other.1.cmp(&self.1))
-    }
-}
-
-impl PartialOrd for Reached {
-    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(other))
-    }
 }
 
 /// How much further than the start the guide reaches, m.
@@ -98,12 +81,13 @@ impl Guide {
         let mut cost = vec![f32::INFINITY; columns * rows];
         let mut queue = BinaryHeap::new();
         if let Some((c, r)) = g.cell_of(goal[0], goal[1]) {
-            queue.push(Reached(0.0, r * columns + c));
+            queue.push(MinFirst(0.0, r * columns + c));
         }
         let diagonal = (cell * std::f64::consts::SQRT_2) as f32;
         let from = g.cell_of(start[0], start[1]).map(|(c, r)| r * columns + c);
         let mut until = f32::INFINITY;
-        while let Some(Reached(d, k)) = queue.pop() {
+        while let Some(MinFirst(d, k)) = queue.pop() {
+            let d = d as f32;
             if d >= cost[k] {
                 continue;
             }
@@ -128,7 +112,7 @@ impl Guide {
                     cell as f32
                 };
                 if free && d + step < cost[next] {
-                    queue.push(Reached(d + step, next));
+                    queue.push(MinFirst(f64::from(d + step), next));
                 }
             }
         }

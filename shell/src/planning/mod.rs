@@ -12,3 +12,22 @@ pub mod navigate;
 pub use clearance::{Clearance, ClearanceParams};
 pub use footsteps::{FootstepPlanner, Plan, PlanError, PlannerParams, Pose2, Step};
 pub use navigate::{NavParams, Navigator, Next, Status};
+
+/// A search's queue entry ordered for a min-first `BinaryHeap`: its key, then
+/// its index (the older first among equal keys, so every search repeats).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct MinFirst(f64, usize);
+
+impl Eq for MinFirst {}
+
+impl Ord for MinFirst {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        other.0.total_cmp(&self.0).then(other.1.cmp(&self.1))
+    }
+}
+
+impl PartialOrd for MinFirst {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}

@@ -140,7 +140,8 @@ pub fn along(course: &Course, p: [f64; 2]) -> f64 {
     best.1
 }
 
-fn distance_to_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+/// The distance from `p` to the segment from `a` to `b`.
+pub(crate) fn distance_to_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     nearest_on_segment(p, a, b).0
 }
 

@@ -32,6 +32,7 @@ use untether_core::gait::{
 use untether_core::kinematics::{Leg, RobotGeometry};
 use untether_core::time::Instant;
 
+use super::MinFirst;
 use super::clearance::Clearance;
 use super::guide::{Guide, foot_reaches};
 
@@ -226,24 +227,6 @@ struct Node {
     local: [[f64; 2]; 4],
 }
 
-/// An open state: its estimated total and its index.
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct Open(f64, usize);
-
-impl Eq for Open {}
-
-impl Ord for Open {
-    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
-        other.0.total_cmp(&self.0).then(other.1.cmp(&self.1))
-    }
-}
-
-impl PartialOrd for Open {
-    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(other))
-    }
-}
-
 impl FootstepPlanner {
     /// A planner for `geometry`'s crawl.
     pub fn new(geometry: RobotGeometry, params: PlannerParams) -> Result<Self, PlanError> {
@@ -415,10 +398,10 @@ impl FootstepPlanner {
         };
         let mut nodes = vec![first];
         let mut open = BinaryHeap::new();
-        open.push(Open(heuristic(&start), 0));
+        open.push(MinFirst(heuristic(&start), 0));
         let mut closed = HashSet::new();
         let mut expansions = 0;
-        while let Some(Open(_, index)) = open.pop() {
+        while let Some(MinFirst(_, index)) = open.pop() {
             let node = nodes[index];
             if !closed.insert(key(&node)) {
                 continue;
@@ -463,7 +446,7 @@ impl FootstepPlanner {
                     continue;
                 }
                 nodes.push(next);
-                open.push(Open(cost + heuristic(&pose), nodes.len() - 1));
+                open.push(MinFirst(cost + heuristic(&pose), nodes.len() - 1));
             }
         }
         // Out of states, or out of budget where a foot could still get there.
@@ -545,123 +528,4 @@ fn key(n: &Node) -> (i64, i64, i64, usize, usize) {
 }
 
 #[cfg(test)]
-mod tests {
-    use untether_core::kinematics::LITTLEDOG;
-
-    use super::*;
-    use crate::mapping::Grid;
-
-    fn planner() -> FootstepPlanner {
-        FootstepPlanner::new(LITTLEDOG, PlannerParams::default()).unwrap()
-    }
-
-    /// A course 3 m long and 1.2 m across, 2 cm cells, with the rectangles
-    /// `patches` (`[x0, y0, x1, y1]`) as obstacles.
-    fn course(patches: &[[f64; 4]]) -> Clearance {
-        let grid = Grid::new([-0.4, -0.6], 0.02, 170, 60).unwrap();
-        Clearance::from_cells(grid, |c, r| {
-            let [x, y] = grid.centre(c, r);
-            patches
-                .iter()
-                .any(|p| x > p[0] && x < p[2] && y > p[1] && y < p[3])
-                .then_some(0.0)
-        })
-    }
-
-    const START: Pose2 = Pose2 {
-        x: 0.0,
-        y: 0.0,
-        yaw: 0.0,
-    };
-
-    /// Every foothold of `plan` is clear, every steering change one the gait
-    /// makes, each step starts where the one before ends, and the plan ends at
-    /// its goal.
-    fn check(planner: &FootstepPlanner, plan: &Plan, clearance: &Clearance) {
-        let mut before: Option<&Step> = None;
-        for (i, step) in plan.steps.iter().enumerate() {
-            for f in step.footholds {
-                assert!(planner.clear(clearance, f), "step {i}: {f:?}");
-            }
-            if let Some(b) = before {
-                let change = (step.steering - b.steering).abs();
-                let most = MAX_STEERING_CHANGE[usize::from(step.step_length > b.step_length)];
-                assert!(change <= most + 1e-9, "step {i}: steering {change}");
-                let moved = b
-                    .start
-                    .then(cycle_motion(&b.params(&planner.params().gait)));
-                assert!(
-                    (moved.x - step.start.x).abs() < 1e-9 && (moved.y - step.start.y).abs() < 1e-9
-                );
-            }
-            before = Some(step);
-        }
-        assert!(plan.end.distance(plan.goal) <= planner.params().goal_tolerance);
-    }
-
-    #[test]
-    fn on_an_empty_map_the_plan_walks_straight() {
-        let planner = planner();
-        let clearance = course(&[]);
-        let plan = planner
-            .plan(START, 0.0, 0.08, [2.0, 0.0], &clearance)
-            .unwrap();
-        check(&planner, &plan, &clearance);
-        assert!(plan.steps.iter().all(|s| s.steering == 0.0), "{plan:?}");
-        assert_eq!(plan.steps.len(), 25, "2 m less the tolerance in 8 cm steps");
-        // The footholds are the gait's own.
-        let gait = Gait::new(GaitKind::Crawl, GaitParams::CRAWL, LITTLEDOG, Instant::ZERO).unwrap();
-        assert_eq!(plan.steps[3].local, gait.landings());
-    }
-
-    #[test]
-    fn the_plan_steps_around_a_patch_and_off_none() {
-        let planner = planner();
-        let clearance = course(&[[0.6, -0.2, 0.9, 0.15], [1.5, -0.05, 1.7, 0.5]]);
-        let plan = planner
-            .plan(START, 0.0, 0.08, [2.5, 0.0], &clearance)
-            .unwrap();
-        check(&planner, &plan, &clearance);
-        assert!(plan.steps.iter().any(|s| s.steering != 0.0), "it turns");
-        // The straight plan would have landed on the first patch.
-        let straight = planner
-            .plan(START, 0.0, 0.08, [2.5, 0.0], &course(&[]))
-            .unwrap();
-        assert_eq!(
-            planner.retest(&straight, 0, &clearance).map(|i| i < 15),
-            Some(true)
-        );
-        assert_eq!(planner.retest(&plan, 0, &clearance), None);
-    }
-
-    #[test]
-    fn a_wall_across_the_course_has_no_path() {
-        let planner = FootstepPlanner::new(
-            LITTLEDOG,
-            PlannerParams {
-                max_expansions: 2_000_000,
-                ..PlannerParams::default()
-            },
-        )
-        .unwrap();
-        let grid = Grid::new([-0.3, -0.3], 0.02, 50, 30).unwrap();
-        let clearance = Clearance::from_cells(grid, |c, _| (30..40).contains(&c).then_some(0.0));
-        let e = planner
-            .plan(START, 0.0, 0.08, [0.6, 0.0], &clearance)
-            .unwrap_err();
-        assert!(matches!(e, PlanError::NoPath { .. }), "{e}");
-    }
-
-    #[test]
-    fn bad_parameters_are_named() {
-        let e = FootstepPlanner::new(
-            LITTLEDOG,
-            PlannerParams {
-                heuristic_weight: 0.5,
-                ..PlannerParams::default()
-            },
-        )
-        .unwrap_err();
-        assert!(e.to_string().contains("heuristic_weight"), "{e}");
-    }
-}
+mod tests;
