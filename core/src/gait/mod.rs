@@ -77,7 +77,8 @@ pub const CRAWL_SHIFT_FORE_AFT: Real = 0.4;
 /// where the step lengthens there too. A turn reversed at once carries the feet
 /// planted then out of their legs' reach (the crawl's front legs, from full left to
 /// full right) or drives a joint past the safety check's speed; half the range a
-/// cycle, a quarter with a longer step (a search's half step walked on), keeps
+/// cycle, a quarter with a longer step (a search's half step walked on; longer
+/// either way, forward or back), keeps
 /// every change of step length and steering reachable and within it
 /// (`gait::tests`).
 pub const MAX_STEERING_CHANGE: [Real; 2] = [1.0, 0.5];
@@ -91,7 +92,9 @@ pub const FOOTHOLD_SHIFT: [Real; 2] = [0.01, 0.005];
 /// Parameters of a gait, SI units.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GaitParams {
-    /// Distance the body advances per cycle, m (each foot moves once per cycle).
+    /// Distance the body advances per cycle, m (each foot moves once per cycle);
+    /// less than 0 walks it backward (the crawl's body shift keeps it over its
+    /// feet either way: a footstep planner's way out of a corner).
     pub step_length: Real,
     /// Height a swinging foot lifts, m.
     pub step_height: Real,
@@ -150,7 +153,7 @@ impl GaitParams {
     /// The first parameter outside its range, if any.
     pub fn validate(&self) -> Result<(), GaitError> {
         let checks: [(GaitField, Real, Real, Real); 8] = [
-            (GaitField::StepLength, self.step_length, 0.0, 0.12),
+            (GaitField::StepLength, self.step_length, -0.12, 0.12),
             (GaitField::StepHeight, self.step_height, 0.0, 0.06),
             (GaitField::Period, self.period, 0.2, 20.0),
             (GaitField::BodyHeight, self.body_height, 0.08, 0.17),
@@ -176,7 +179,7 @@ impl GaitParams {
 /// A gait parameter, to name it in errors.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum GaitField {
-    /// `step_length`, allowed [0, 0.12] m.
+    /// `step_length`, allowed [-0.12, 0.12] m (less than 0: backward).
     StepLength,
     /// `step_height`, allowed [0, 0.06] m.
     StepHeight,
@@ -198,7 +201,7 @@ impl GaitField {
     /// The parameter's name and allowed range, as configuration files spell them.
     pub const fn describe(self) -> (&'static str, Real, Real) {
         match self {
-            GaitField::StepLength => ("step_length", 0.0, 0.12),
+            GaitField::StepLength => ("step_length", -0.12, 0.12),
             GaitField::StepHeight => ("step_height", 0.0, 0.06),
             GaitField::Period => ("period", 0.2, 20.0),
             GaitField::BodyHeight => ("body_height", 0.08, 0.17),
@@ -231,6 +234,12 @@ pub enum GaitError {
 /// 15× (a centre moved by `δ` turns the shin by about `δ / 0.15 m`), so three leave
 /// micrometres.
 const ROLLING_STEPS: usize = 3;
+/// The stretches a planted foot's way to its lift is checked in
+/// ([`Gait::planted_reachable`]).
+const PLANTED_SAMPLES: usize = 2;
+/// How far the body shift may stand from the steady walk's, m, either way and
+/// in x and y, when the cycle before walked other parameters or footholds.
+pub const PLANTED_MARGIN: Real = 0.006;
 
 /// The gait at one instant.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -519,6 +528,51 @@ impl Gait {
         Ok(())
     }
 
+    /// Whether `leg`'s foot, planted at `at` as a cycle of this gait's parameters
+    /// begins (`[x, y]` in that cycle's frame: where the cycle before left it,
+    /// [`Gait::planted_feet`]), stays in reach until it lifts: the inverse
+    /// kinematics where it stands as the cycle begins, halfway to its lift and
+    /// at its lift, less the steady walk's body shift give or take
+    /// [`PLANTED_MARGIN`] (the body shifts over the feet where they stand), with
+    /// the feet rolled. A foot landed under a shorter step or another steering stands
+    /// elsewhere than this cycle's own landing would have put it, so
+    /// [`Gait::foothold_reachable`] of the cycle before does not tell.
+    pub fn planted_reachable(&self, leg: Leg, at: [Real; 2]) -> Result<(), GaitError> {
+        let (lift, _) = swing_window(self.kind, leg, self.params.swing_fraction);
+        let steady = self.with_feet(self.steady_feet());
+        let p = Vector3::new(at[0], at[1], self.home(leg).z);
+        for k in 0..=PLANTED_SAMPLES {
+            let tau = lift * k as Real / PLANTED_SAMPLES as Real;
+            let target = carried(&self.params, p, tau) - steady.body_shift(tau);
+            // Where it stands, and the corner of the body shift's margin that
+            // takes it furthest from the hip.
+            let o = self.geometry.leg(leg).hip_roll_origin;
+            let m = PLANTED_MARGIN;
+            let far = Vector3::new(
+                m.copysign(target.x - o[0]),
+                m.copysign(target.y - o[1]),
+                0.0,
+            );
+            for at in [target, target + far] {
+                self.geometry
+                    .leg(leg)
+                    .inverse(self.rolled(leg, at))
+                    .map_err(|why| GaitError::Unreachable { leg, why })?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Where each foot stands as the next cycle begins, `[x, y]` in that cycle's
+    /// frame (as [`Gait::set_footholds`] takes footholds), in [`Leg`] order: in a
+    /// crawl or a trot every foot has landed by then.
+    pub fn planted_feet(&self) -> [[Real; 2]; 4] {
+        Leg::ALL.map(|leg| {
+            let p = self.nominal(leg, 1.0).0;
+            [p.x, p.y]
+        })
+    }
+
     /// A foot's home: under its hip, `stance_half_width` out, `body_height` down.
     pub fn home(&self, leg: Leg) -> Vector3 {
         let o = self.geometry.leg(leg).hip_roll_origin;
@@ -702,7 +756,8 @@ impl Gait {
             at.ended += 1;
             if let Some(p) = at.pending.take() {
                 let change = p.steering - at.params.steering;
-                let most = MAX_STEERING_CHANGE[usize::from(p.step_length > at.params.step_length)];
+                let longer = p.step_length.abs() > at.params.step_length.abs();
+                let most = MAX_STEERING_CHANGE[usize::from(longer)];
                 if change.abs() <= most {
                     at.params = p;
                 } else {

@@ -528,3 +528,75 @@ fn the_first_cycle_lands_where_asked() {
         assert!((l[0] - want[0]).abs() < 1e-6 && (l[1] - want[1]).abs() < 1e-6);
     }
 }
+
+/// Any sequence of the crawl cycles a footstep planner may ask (a full, half or
+/// no step, or half a step back, any steering within the rate limit, each foothold anywhere in
+/// [`FOOTHOLD_SHIFT`] of its landing that [`Gait::foothold_reachable`] accepts,
+/// each cycle one whose stance the feet planted before it can walk,
+/// [`Gait::planted_reachable`]) keeps every foot in reach, tick by tick; and the
+/// check refuses some (a lengthened step while turning carries a foot landed
+/// under the shorter one out of reach).
+#[test]
+fn any_planned_sequence_of_crawl_cycles_stays_in_reach() {
+    let base = GaitParams::CRAWL;
+    let mut state: u64 = 0x9e37_79b9_7f4a_7c15;
+    let mut random = move |n: usize| {
+        state = state
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        ((state >> 33) as usize) % n
+    };
+    let [dx, dy] = FOOTHOLD_SHIFT;
+    let mut gait = Gait::new(GaitKind::Crawl, base, LITTLEDOG, Instant::ZERO).unwrap();
+    let period_ms = (base.period * 1000.0) as u64;
+    let (mut params, mut refused) = (base, 0);
+    for cycle in 0..1000u64 {
+        // The next cycle, as a planner would ask it late in this one.
+        let (next, fresh) = loop {
+            let share = [1.0, 0.5, 0.0, -0.5][random(4)];
+            let steering = [-1.0, -0.5, 0.0, 0.5, 1.0][random(5)];
+            let longer = (share * base.step_length).abs() > params.step_length.abs();
+            let change = (steering - params.steering).abs();
+            if (share == 0.0 && steering == 0.0)
+                || change > MAX_STEERING_CHANGE[usize::from(longer)] + 1e-9
+            {
+                continue;
+            }
+            let next = GaitParams {
+                step_length: base.step_length * share,
+                steering,
+                ..base
+            };
+            let fresh = Gait::new(GaitKind::Crawl, next, LITTLEDOG, Instant::ZERO).unwrap();
+            let planted = gait.planted_feet();
+            if Leg::ALL
+                .iter()
+                .all(|l| fresh.planted_reachable(*l, planted[l.index()]).is_ok())
+            {
+                break (next, fresh);
+            }
+            refused += 1;
+        };
+        let landings = fresh.landings();
+        let footholds = Leg::ALL.map(|leg| {
+            let at = landings[leg.index()];
+            let options: Vec<[Real; 2]> = [-1.0, -0.5, 0.0, 0.5, 1.0]
+                .into_iter()
+                .flat_map(|a| [-1.0, 0.0, 1.0].map(|b| [at[0] + a * dx, at[1] + b * dy]))
+                .filter(|f| fresh.foothold_reachable(leg, *f).is_ok())
+                .collect();
+            Some(options[random(options.len())])
+        });
+        let begun = cycle * period_ms;
+        for ms in (begun + 10..=begun + period_ms).step_by(10) {
+            if ms == begun + period_ms * 8 / 10 {
+                gait.set_params(next).unwrap();
+                gait.set_footholds(footholds);
+            }
+            gait.joint_targets(Instant::from_millis(ms))
+                .unwrap_or_else(|e| panic!("cycle {cycle}, {params:?} then {next:?}: {e:?}"));
+        }
+        params = gait.next_params();
+    }
+    assert!(refused > 0, "some cycles cannot follow some others");
+}

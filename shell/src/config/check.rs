@@ -33,6 +33,8 @@ impl Config {
             range(&format!("gains.{name}.kd"), g.kd, 0.0, 2.0)?;
         }
         for (name, gait) in [("crawl", &self.crawl), ("trot", &self.trot)] {
+            // A configured walk goes forward (only a navigation steps back).
+            range(&format!("{name}.step_length"), gait.step_length, 0.0, 0.12)?;
             if let Err(untether_core::gait::GaitError::OutOfRange { field }) =
                 gait.params(0.0).validate()
             {
