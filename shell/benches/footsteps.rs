@@ -57,11 +57,11 @@ fn main() {
         };
         plans.push(t);
         plan_states.push(planned.expansions);
-        let Some((more, start, steering, step)) = replan_case(&p, &planned) else {
+        let Some((more, start)) = replan_case(&p, &planned) else {
             continue;
         };
         let again = clearance(&more);
-        let (t, replanned) = best(|| planner.plan(start, steering, step, GOAL, &again));
+        let (t, replanned) = best(|| planner.plan(&start, GOAL, &again));
         match replanned {
             Ok(r) => {
                 replans.push(t);

@@ -12,7 +12,7 @@ use std::sync::{Arc, Mutex};
 
 use crate::controller::{Controller, TickReport};
 use crate::estimate::{Estimated, Estimation};
-use crate::planning::{NavParams, Navigator, Next, Pose2};
+use crate::planning::{FootstepPlanner, NavParams, Navigator, Next, PlanError, Pose2, Start};
 use crate::vision::follow::{FollowParams, Follower, LinePath};
 
 /// A message and when it was read, on the recording's clock ([`LogClock`]).
@@ -95,9 +95,9 @@ pub struct Tick {
     guide: Option<(Arc<Mutex<LinePath>>, Follower)>,
     /// The line-follows begun as of the last tick ([`Controller::follows`]).
     follows: u64,
-    /// The navigation the camera thread maps and plans for (`navigate`), and
-    /// how it plans.
-    navigation: Option<(SharedNavigator, NavParams)>,
+    /// The navigation the camera thread maps and plans for (`navigate`), how
+    /// it plans, and its footstep planner (made once: its tables take long).
+    navigation: Option<(SharedNavigator, NavParams, Arc<FootstepPlanner>)>,
     /// The navigations begun as of the last tick ([`Controller::navigations`]).
     navigations: u64,
 }
@@ -124,10 +124,17 @@ impl Tick {
 
     /// Hands a navigation's steps to the crawl from `navigator` (the camera
     /// thread maps and plans for it), made with `params` when one begins;
-    /// without it a `navigate` is refused.
-    pub fn navigate(&mut self, navigator: SharedNavigator, params: NavParams) {
-        self.navigation = Some((navigator, params));
+    /// without it a `navigate` is refused. Its footstep planner is made here,
+    /// before the loop runs: an error names a parameter it cannot plan with.
+    pub fn navigate(
+        &mut self,
+        navigator: SharedNavigator,
+        params: NavParams,
+    ) -> Result<(), PlanError> {
+        let planner = FootstepPlanner::new(untether_core::kinematics::LITTLEDOG, params.planner)?;
+        self.navigation = Some((navigator, params, Arc::new(planner)));
         self.controller.set_navigable(true);
+        Ok(())
     }
 
     /// Steers a line-follow along `path` (the camera thread extends it) with
@@ -229,7 +236,7 @@ impl Tick {
     /// made, then the step of the cycle it asks for, placed from the newest
     /// estimate of the body.
     fn navigate_pilot(&mut self, now: Instant) {
-        let Some((slot, params)) = &self.navigation else {
+        let Some((slot, params, planner)) = &self.navigation else {
             return;
         };
         if self.controller.navigations() != self.navigations {
@@ -237,8 +244,8 @@ impl Tick {
             if let Some(goal) = self.controller.navigation_goal()
                 && let Ok(mut held) = slot.lock()
             {
-                *held = Navigator::new(
-                    untether_core::kinematics::LITTLEDOG,
+                *held = Navigator::with_planner(
+                    Arc::clone(planner),
                     [f64::from(goal.x), f64::from(goal.y)],
                     *params,
                 )
@@ -260,15 +267,19 @@ impl Tick {
             yaw,
         }
         .then(need.frame);
+        let start = Start {
+            pose: frame,
+            steering: need.steering,
+            step_length: need.step_length,
+            feet: need.feet,
+        };
         let next = match slot.lock() {
             Ok(mut held) => match held.as_mut() {
                 Some(navigator) if need.ahead => {
-                    navigator.anchor(need.cycle, frame, need.steering, need.step_length);
+                    navigator.anchor(need.cycle, start);
                     return;
                 }
-                Some(navigator) => {
-                    navigator.step_for(need.cycle, frame, need.steering, need.step_length)
-                }
+                Some(navigator) => navigator.step_for(need.cycle, start),
                 None => Next::NoPath,
             },
             Err(_) => Next::NoPath,

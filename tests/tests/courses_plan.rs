@@ -8,7 +8,7 @@ use untether_hil::course::{CourseSpec, generate};
 use untether_hil::scenario::Scenario;
 use untether_shell::mapping::Grid;
 use untether_shell::planning::{
-    Clearance, ClearanceParams, FootstepPlanner, PlanError, PlannerParams, Pose2,
+    Clearance, ClearanceParams, FootstepPlanner, PlanError, PlannerParams, Pose2, Start,
 };
 
 #[test]
@@ -63,7 +63,7 @@ fn the_planner_agrees_with_every_ruling_of_twenty_courses() {
             y: 0.0,
             yaw: 0.0,
         };
-        let planned = planner.plan(start, 0.0, 0.08, course.goal, &clearance);
+        let planned = planner.plan(&Start::standing(start, 0.08), course.goal, &clearance);
         match (&planned, course.path) {
             (Ok(plan), true) => {
                 // No foothold's disc touches a true patch.

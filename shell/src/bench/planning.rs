@@ -12,7 +12,7 @@
 use untether_core::kinematics::LITTLEDOG;
 
 use crate::mapping::Grid;
-use crate::planning::{Clearance, FootstepPlanner, Plan, PlanError, PlannerParams, Pose2};
+use crate::planning::{Clearance, FootstepPlanner, Plan, PlanError, PlannerParams, Pose2, Start};
 
 /// A rectangle on the ground: centre, half sides, yaw.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -96,9 +96,7 @@ pub fn planner() -> FootstepPlanner {
 /// Plans course `k` from the start.
 pub fn plan(planner: &FootstepPlanner, clearance: &Clearance) -> Result<Plan, PlanError> {
     planner.plan(
-        START,
-        0.0,
-        planner.params().gait.step_length,
+        &Start::standing(START, planner.params().gait.step_length),
         GOAL,
         clearance,
     )
@@ -106,8 +104,9 @@ pub fn plan(planner: &FootstepPlanner, clearance: &Clearance) -> Result<Plan, Pl
 
 /// The replan of course `k`'s plan `plan`: the patches with one more over the
 /// footholds five cycles past a third of the way, and where the replan starts
-/// (that cycle, its steering and step). `None` for a plan too short to have them.
-pub fn replan_case(patches: &[Patch], plan: &Plan) -> Option<(Vec<Patch>, Pose2, f64, f64)> {
+/// (that cycle, after the one before it). `None` for a plan too short to have
+/// them.
+pub fn replan_case(patches: &[Patch], plan: &Plan) -> Option<(Vec<Patch>, Start)> {
     let from = plan.steps.len() / 3;
     let under = plan.steps.get(from + 5)?;
     let [x, y] = under.footholds[0];
@@ -117,18 +116,63 @@ pub fn replan_case(patches: &[Patch], plan: &Plan) -> Option<(Vec<Patch>, Pose2,
         half: [0.06, 0.06],
         yaw: 0.0,
     });
-    let at = &plan.steps[from];
-    Some((more, at.start, at.steering, at.step_length))
+    let (before, at) = (&plan.steps[from.checked_sub(1)?], &plan.steps[from]);
+    let start = Start {
+        pose: at.start,
+        steering: before.steering,
+        step_length: before.step_length,
+        feet: Some(before.footholds.map(|f| at.start.local(f))),
+    };
+    Some((more, start))
 }
 
-/// A checksum of `plans` plans, course after course, so that nothing is
-/// optimised away.
-pub fn plans(plans: u64) -> f64 {
+/// The courses the workload cycles through.
+pub const COURSES: u64 = 20;
+
+/// What a count of [`run`] repeats.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Work {
+    /// A course planned from the start.
+    Plan,
+    /// A course's replan ([`replan_case`]).
+    Replan,
+}
+
+impl std::str::FromStr for Work {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Work, String> {
+        match s {
+            "plan" => Ok(Work::Plan),
+            "replan" => Ok(Work::Replan),
+            other => Err(format!("{other:?} is not a planning work: plan or replan")),
+        }
+    }
+}
+
+/// The workload that `count` plans (or replans) of `work` cost more than none:
+/// the planner made, every course's map and plan (and its replan case) made
+/// beforehand; then the plans, course after course. Returns a checksum, so that
+/// nothing is optimised away.
+pub fn run(work: Work, count: u64) -> f64 {
     let planner = planner();
+    let cases: Vec<(Clearance, Start)> = (0..COURSES)
+        .filter_map(|k| {
+            let p = patches(k);
+            let c = clearance(&p);
+            let first = plan(&planner, &c).ok()?;
+            match work {
+                Work::Plan => Some((c, first.start)),
+                Work::Replan => {
+                    let (more, start) = replan_case(&p, &first)?;
+                    Some((clearance(&more), start))
+                }
+            }
+        })
+        .collect();
     let mut sum = 0.0;
-    for k in 0..plans {
-        let c = clearance(&patches(k % 20));
-        if let Ok(p) = plan(&planner, &c) {
+    for (clearance, start) in cases.iter().cycle().take(count as usize) {
+        if let Ok(p) = planner.plan(start, GOAL, clearance) {
             sum += p.steps.len() as f64 + p.end.x;
         }
     }
@@ -157,13 +201,13 @@ mod tests {
             assert!(c.obstacles() > 100, "{}", c.obstacles());
             if let Ok(plan) = plan(&planner, &c) {
                 planned += 1;
-                let (more, start, steering, step) = replan_case(&p, &plan).unwrap();
+                let (more, start) = replan_case(&p, &plan).unwrap();
                 let again = clearance(&more);
                 assert!(
                     planner.retest(&plan, 0, &again).is_some(),
                     "the new patch is in the way"
                 );
-                let replan = planner.plan(start, steering, step, GOAL, &again).unwrap();
+                let replan = planner.plan(&start, GOAL, &again).unwrap();
                 assert_eq!(planner.retest(&replan, 0, &again), None);
             }
         }

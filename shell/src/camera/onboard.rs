@@ -27,6 +27,7 @@ use super::{
 };
 use crate::estimate::PoseHistory;
 use crate::mapping::{Grid, GroundMap, rectify};
+use crate::planning::Clearance;
 use crate::record::{CameraEntry, Entry, Sink};
 use crate::tick::SharedNavigator;
 use crate::vision::follow::{LinePath, on_ground};
@@ -128,20 +129,8 @@ impl GroundSight {
             return drawn;
         };
         map.blend(&overhead, exposure);
-        if let Some(slot) = &self.navigation
-            && let Ok(mut held) = slot.lock()
-            && let Some(navigator) = held.as_mut()
-            && let Some(r) = navigator.update(&map, exposure)
-        {
-            match &r.outcome {
-                Ok(cycles) => tracing::info!(
-                    "navigate: planned {cycles} cycles to the goal ({}) in {:.1} ms",
-                    r.why,
-                    r.seconds * 1e3
-                ),
-                Err(e) => tracing::warn!("navigate: {e} ({})", r.why),
-            }
-            drawn.plan = Some(navigator.footholds(WORLD_FRAME, exposure));
+        if let Some(slot) = &self.navigation {
+            drawn.plan = navigate(slot, &map, exposure);
         }
         let due = self
             .every_us
@@ -152,6 +141,39 @@ impl GroundSight {
         }
         drawn
     }
+}
+
+/// Tells the navigation in `slot` of `map`, which took a frame exposed at
+/// `exposure` (µs): its clearance made again when due and its plan when needed,
+/// both without holding the navigator, which the control loop takes each step
+/// from; the plan to record when one was made.
+fn navigate(
+    slot: &SharedNavigator,
+    map: &GroundMap,
+    exposure: u64,
+) -> Option<untether_recording::foxglove::PosesInFrame> {
+    let params = {
+        let held = slot.lock().ok()?;
+        let navigator = held.as_ref()?;
+        navigator
+            .clearance_due(exposure)
+            .then(|| navigator.params().clearance)
+    };
+    let fresh = params.map(|p| Clearance::from_map(map, &p));
+    let job = slot.lock().ok()?.as_mut()?.replan_job(fresh, exposure)?;
+    let planned = job.plan();
+    let mut held = slot.lock().ok()?;
+    let navigator = held.as_mut()?;
+    let r = navigator.replanned(job, planned);
+    match &r.outcome {
+        Ok(cycles) => tracing::info!(
+            "navigate: planned {cycles} cycles to the goal ({}) in {:.1} ms",
+            r.why,
+            r.seconds * 1e3
+        ),
+        Err(e) => tracing::warn!("navigate: {e} ({})", r.why),
+    }
+    Some(navigator.footholds(WORLD_FRAME, exposure))
 }
 
 /// What a frame added to the ground map, to record.

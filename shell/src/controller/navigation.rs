@@ -46,6 +46,9 @@ pub struct NavNeed {
     pub steering: f64,
     /// The step length of the cycle before, m.
     pub step_length: f64,
+    /// Where each foot stands as the cycle begins, in its gait frame
+    /// ([`Gait::planted_feet`]); `None` before the crawl begins.
+    pub feet: Option<[[f64; 2]; 4]>,
 }
 
 /// How late in a crawl cycle the navigation asks for the next one's step.
@@ -102,6 +105,7 @@ impl Controller {
                 frame: [0.0; 3],
                 steering: 0.0,
                 step_length: crawl.step_length,
+                feet: None,
             }),
             Some(gait) => {
                 if now < gait.start() {
@@ -124,6 +128,7 @@ impl Controller {
                     frame: gait.next_frame(now),
                     steering: next.steering,
                     step_length: next.step_length,
+                    feet: Some(gait.planted_feet()),
                 })
             }
         }

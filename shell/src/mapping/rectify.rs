@@ -97,8 +97,10 @@ impl Grid {
 
     /// The cell `(x, y)` lies in, if the grid covers it.
     pub fn cell_of(&self, x: f64, y: f64) -> Option<(usize, usize)> {
+        // Truncation is the floor here, and cheaper than one (a library call
+        // on the board's CPU).
         let at = |v: f64, k: usize, n: usize| {
-            let i = ((v - self.origin[k]) / self.cell).floor();
+            let i = (v - self.origin[k]) / self.cell;
             (i >= 0.0 && i < n as f64).then_some(i as usize)
         };
         Some((at(x, 0, self.columns)?, at(y, 1, self.rows)?))

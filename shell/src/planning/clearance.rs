@@ -185,48 +185,44 @@ impl Clearance {
         f64::from(self.centres[row * self.grid.columns() + column])
     }
 
+    /// [`Clearance::at_centre`] of the cell at `index` (`row × columns + column`).
+    pub(super) fn at_index(&self, index: usize) -> f64 {
+        f64::from(self.centres[index])
+    }
+
     /// Whether `point` is at least `need` from every grown obstacle: read from
     /// its cell's centre where that decides it (the distance moves no faster
     /// than the point), measured exactly ([`Clearance::at`]) where it does not.
     pub fn clear_by(&self, point: [f64; 2], need: f64) -> bool {
+        self.room(point, need).is_some()
+    }
+
+    /// [`Clearance::clear_by`] and [`Clearance::near`] with one lookup: `None`
+    /// where `point` is not `need` clear, else its cell centre's distance.
+    pub fn room(&self, point: [f64; 2], need: f64) -> Option<f64> {
         let g = &self.grid;
-        let cell = g.cell();
-        let [x0, y0] = g.centre(0, 0);
-        let column = ((point[0] - x0) / cell).round();
-        let row = ((point[1] - y0) / cell).round();
-        if column >= 0.0
-            && row >= 0.0
-            && (column as usize) < g.columns()
-            && (row as usize) < g.rows()
-        {
-            let centre = self.at_centre(column as usize, row as usize);
-            let half_diagonal = cell * std::f64::consts::FRAC_1_SQRT_2;
-            if centre >= need + half_diagonal {
-                return true;
-            }
-            if centre < need - half_diagonal {
-                return false;
-            }
-        }
-        self.at(point) >= need
+        let Some((column, row)) = g.cell_of(point[0], point[1]) else {
+            return (self.at(point) >= need).then_some(Self::FAR);
+        };
+        let centre = self.at_centre(column, row);
+        let half_diagonal = g.cell() * std::f64::consts::FRAC_1_SQRT_2;
+        let clear = if centre >= need + half_diagonal {
+            true
+        } else if centre < need - half_diagonal {
+            false
+        } else {
+            self.at(point) >= need
+        };
+        clear.then_some(centre)
     }
 
     /// How far `point`'s cell's centre is from the nearest grown obstacle, m:
     /// [`Clearance::at`] to within half a cell's diagonal, for the price of a
     /// lookup; off the grid, [`Clearance::FAR`].
     pub fn near(&self, point: [f64; 2]) -> f64 {
-        let g = &self.grid;
-        let [x0, y0] = g.centre(0, 0);
-        let column = ((point[0] - x0) / g.cell()).round();
-        let row = ((point[1] - y0) / g.cell()).round();
-        if column >= 0.0
-            && row >= 0.0
-            && (column as usize) < g.columns()
-            && (row as usize) < g.rows()
-        {
-            self.at_centre(column as usize, row as usize)
-        } else {
-            Self::FAR
+        match self.grid.cell_of(point[0], point[1]) {
+            Some((column, row)) => self.at_centre(column, row),
+            None => Self::FAR,
         }
     }
 
@@ -249,19 +245,27 @@ impl Clearance {
     /// as the cells at its edge say.
     pub fn at(&self, point: [f64; 2]) -> f64 {
         let g = &self.grid;
-        let cell = g.cell();
-        let column = ((point[0] - g.centre(0, 0)[0]) / cell).round();
-        let row = ((point[1] - g.centre(0, 0)[1]) / cell).round();
-        let column = column.clamp(0.0, (g.columns() - 1) as f64) as isize;
-        let row = row.clamp(0.0, (g.rows() - 1) as f64) as isize;
-        let mut least = Self::FAR;
-        for (dc, dr) in NEIGHBOURS.iter().copied().chain([(0, 0)]) {
-            let (c, r) = (column + dc, row + dr);
-            if c < 0 || r < 0 || c as usize >= g.columns() || r as usize >= g.rows() {
-                continue;
-            }
-            if let Some(source) = self.nearest[r as usize * g.columns() + c as usize] {
-                least = least.min(self.distance(source, point));
+        // The cell `point` is in, or the nearest at the grid's edge (truncation
+        // is the floor of the clamped value).
+        let [x0, y0] = g.centre(0, 0);
+        let half = g.cell() / 2.0;
+        let index = |v: f64, origin: f64, n: usize| {
+            ((v - origin + half) / g.cell()).clamp(0.0, (n - 1) as f64) as isize
+        };
+        let column = index(point[0], x0, g.columns()) as usize;
+        let row = index(point[1], y0, g.rows()) as usize;
+        // The cell and its neighbours on the grid.
+        let columns = column.saturating_sub(1)..(column + 2).min(g.columns());
+        let rows = row.saturating_sub(1)..(row + 2).min(g.rows());
+        let (mut least, mut last) = (Self::FAR, None);
+        for r in rows {
+            let cells = &self.nearest[r * g.columns()..(r + 1) * g.columns()];
+            for &source in cells[columns.clone()].iter().flatten() {
+                // Neighbours mostly share their nearest source: once is enough.
+                if last != Some(source) {
+                    least = least.min(self.distance(source, point));
+                    last = Some(source);
+                }
             }
         }
         least

@@ -16,9 +16,8 @@
 //! footholds joins a foot's start to the ring around the goal its home makes,
 //! no plan can exist, whatever the search has tried.
 
-use std::collections::{BinaryHeap, VecDeque};
+use std::collections::VecDeque;
 
-use super::MinFirst;
 use super::clearance::{Clearance, NEIGHBOURS};
 
 /// The guide's distances to the goal, m, per cell.
@@ -33,6 +32,55 @@ pub struct Guide {
 
 /// How much further than the start the guide reaches, m.
 pub const BEYOND: f64 = 0.6;
+
+/// A step to a side neighbour and to a diagonal one, in the guide's whole units:
+/// 99/70 is √2 to a ten-thousandth, and whole costs let the search take its
+/// cells from buckets ([`Buckets`]) instead of a heap.
+const STRAIGHT: u32 = 70;
+const DIAGONAL: u32 = 99;
+
+/// Dial's queue: a bucket for each cost within the longest step of the least,
+/// used round and round; popping takes from the least cost's bucket, so the
+/// cells come out cost by cost, as a heap would give them, for a pass along the
+/// buckets instead of a logarithm each.
+struct Buckets {
+    buckets: Vec<Vec<usize>>,
+    at: u32,
+    len: usize,
+}
+
+impl Buckets {
+    fn new() -> Buckets {
+        Buckets {
+            buckets: vec![Vec::new(); DIAGONAL as usize + 1],
+            at: 0,
+            len: 0,
+        }
+    }
+
+    /// Queues `item` at `cost`, no less than the last popped and within
+    /// [`DIAGONAL`] of it.
+    fn push(&mut self, cost: u32, item: usize) {
+        let n = self.buckets.len() as u32;
+        self.buckets[(cost % n) as usize].push(item);
+        self.len += 1;
+    }
+
+    /// The item of least cost, with its cost.
+    fn pop(&mut self) -> Option<(u32, usize)> {
+        if self.len == 0 {
+            return None;
+        }
+        let n = self.buckets.len() as u32;
+        loop {
+            if let Some(item) = self.buckets[(self.at % n) as usize].pop() {
+                self.len -= 1;
+                return Some((self.at, item));
+            }
+            self.at += 1;
+        }
+    }
+}
 
 /// The yaws the guide tries a stance at.
 const YAWS: usize = 12;
@@ -65,7 +113,28 @@ impl Guide {
             })
             .collect();
         let need = foot_radius - slack;
+        // Away from the grid's edge by more than any foot's offset, a foot's cell
+        // is the body's index moved by a constant.
+        let reach = offsets
+            .iter()
+            .flatten()
+            .map(|(dc, dr)| dc.unsigned_abs().max(dr.unsigned_abs()))
+            .max()
+            .unwrap_or(0);
+        let moved: Vec<[isize; 4]> = offsets
+            .iter()
+            .map(|feet| feet.map(|(dc, dr)| dr * columns as isize + dc))
+            .collect();
         let standable = |column: usize, row: usize| {
+            let inside =
+                column >= reach && row >= reach && column + reach < columns && row + reach < rows;
+            if inside {
+                let k = (row * columns + column) as isize;
+                return moved.iter().any(|feet| {
+                    feet.iter()
+                        .all(|d| clearance.at_index((k + d) as usize) >= need)
+                });
+            }
             offsets.iter().any(|feet| {
                 feet.iter().all(|(dc, dr)| {
                     let (c, r) = (column as isize + dc, row as isize + dr);
@@ -78,16 +147,14 @@ impl Guide {
             })
         };
         let mut open = vec![None::<bool>; columns * rows];
-        let mut cost = vec![f32::INFINITY; columns * rows];
-        let mut queue = BinaryHeap::new();
+        let mut cost = vec![u32::MAX; columns * rows];
+        let mut queue = Buckets::new();
         if let Some((c, r)) = g.cell_of(goal[0], goal[1]) {
-            queue.push(MinFirst(0.0, r * columns + c));
+            queue.push(0, r * columns + c);
         }
-        let diagonal = (cell * std::f64::consts::SQRT_2) as f32;
         let from = g.cell_of(start[0], start[1]).map(|(c, r)| r * columns + c);
-        let mut until = f32::INFINITY;
-        while let Some(MinFirst(d, k)) = queue.pop() {
-            let d = d as f32;
+        let mut until = u32::MAX;
+        while let Some((d, k)) = queue.pop() {
             if d >= cost[k] {
                 continue;
             }
@@ -96,7 +163,7 @@ impl Guide {
             }
             cost[k] = d;
             if Some(k) == from {
-                until = d + BEYOND as f32;
+                until = d.saturating_add((BEYOND / cell * f64::from(STRAIGHT)) as u32);
             }
             let (column, row) = (k % columns, k / columns);
             for (dc, dr) in NEIGHBOURS {
@@ -105,14 +172,15 @@ impl Guide {
                     continue;
                 }
                 let next = r as usize * columns + c as usize;
-                let free = *open[next].get_or_insert_with(|| standable(c as usize, r as usize));
                 let step = if dc != 0 && dr != 0 {
-                    diagonal
+                    DIAGONAL
                 } else {
-                    cell as f32
+                    STRAIGHT
                 };
-                if free && d + step < cost[next] {
-                    queue.push(MinFirst(f64::from(d + step), next));
+                if d + step < cost[next]
+                    && *open[next].get_or_insert_with(|| standable(c as usize, r as usize))
+                {
+                    queue.push(d + step, next);
                 }
             }
         }
@@ -121,15 +189,24 @@ impl Guide {
             rows,
             origin: g.centre(0, 0),
             cell,
-            cost,
+            cost: cost
+                .into_iter()
+                .map(|d| match d {
+                    u32::MAX => f32::INFINITY,
+                    d => (f64::from(d) * cell / f64::from(STRAIGHT)) as f32,
+                })
+                .collect(),
         }
     }
 
     /// The body's way to the goal from `point`, m, if the guide knows one.
     pub fn to_goal(&self, point: [f64; 2]) -> Option<f64> {
-        let c = ((point[0] - self.origin[0]) / self.cell).round();
-        let r = ((point[1] - self.origin[1]) / self.cell).round();
-        if c < 0.0 || r < 0.0 || c as usize >= self.columns || r as usize >= self.rows {
+        // The cell `point` is in (truncation is the floor where it is not
+        // negative).
+        let half = self.cell / 2.0;
+        let c = (point[0] - self.origin[0] + half) / self.cell;
+        let r = (point[1] - self.origin[1] + half) / self.cell;
+        if !(c >= 0.0 && r >= 0.0 && c < self.columns as f64 && r < self.rows as f64) {
             return None;
         }
         let d = self.cost[r as usize * self.columns + c as usize];

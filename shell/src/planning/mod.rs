@@ -10,8 +10,8 @@ pub mod guide;
 pub mod navigate;
 
 pub use clearance::{Clearance, ClearanceParams};
-pub use footsteps::{FootstepPlanner, Plan, PlanError, PlannerParams, Pose2, Step};
-pub use navigate::{NavParams, Navigator, Next, Status};
+pub use footsteps::{FootstepPlanner, Plan, PlanError, PlannerParams, Pose2, Start, Step};
+pub use navigate::{NavParams, Navigator, Next, Planned, Replan, Replanned, Status};
 
 /// A search's queue entry ordered for a min-first `BinaryHeap`: its key, then
 /// its index (the older first among equal keys, so every search repeats).

@@ -25,8 +25,10 @@ use untether_core::gait::{FOOTHOLD_SHIFT, Gait, GaitKind};
 use untether_core::kinematics::{Leg, RobotGeometry};
 use untether_core::time::Instant;
 
+use std::sync::Arc;
+
 use super::clearance::{Clearance, ClearanceParams};
-use super::footsteps::{FootstepPlanner, Plan, PlanError, PlannerParams, Pose2};
+use super::footsteps::{FootstepPlanner, Plan, PlanError, PlannerParams, Pose2, Start};
 use crate::mapping::GroundMap;
 
 /// How the navigation plans and keeps its plan.
@@ -93,9 +95,7 @@ pub enum Next {
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Ask {
     cycle: u64,
-    frame: Pose2,
-    steering: f64,
-    step_length: f64,
+    start: Start,
 }
 
 /// How far the frame a cycle begins in may have moved since the plan was
@@ -123,7 +123,7 @@ pub struct Replanned {
 /// A navigation to a goal.
 #[derive(Clone, Debug)]
 pub struct Navigator {
-    planner: FootstepPlanner,
+    planner: Arc<FootstepPlanner>,
     params: NavParams,
     goal: [f64; 2],
     /// The plan walked, in the estimate's world.
@@ -133,7 +133,7 @@ pub struct Navigator {
     /// The plan's steps before this one are handed to the gait.
     next: usize,
     asked: Option<Ask>,
-    clearance: Option<Clearance>,
+    clearance: Option<Arc<Clearance>>,
     clearance_at_us: Option<u64>,
     status: Status,
     replans: u64,
@@ -147,6 +147,22 @@ impl Navigator {
         goal: [f64; 2],
         params: NavParams,
     ) -> Result<Navigator, PlanError> {
+        let planner = FootstepPlanner::new(geometry, params.planner)?;
+        Navigator::with_planner(Arc::new(planner), goal, params)
+    }
+
+    /// A navigation to `goal` planned by `planner` (made for `params.planner`:
+    /// making one takes a while, so one serves every navigation of a run).
+    pub fn with_planner(
+        planner: Arc<FootstepPlanner>,
+        goal: [f64; 2],
+        params: NavParams,
+    ) -> Result<Navigator, PlanError> {
+        if planner.params() != &params.planner {
+            return Err(PlanError::Params(
+                "the planner was made for other parameters".into(),
+            ));
+        }
         if !goal.iter().all(|v| v.is_finite()) {
             return Err(PlanError::Params(format!("a goal of {goal:?}: finite, m")));
         }
@@ -156,8 +172,9 @@ impl Navigator {
         if !(params.clearance_hz.is_finite() && params.clearance_hz > 0.0) {
             return Err(PlanError::Params("clearance_hz: above 0".into()));
         }
+        let geometry = planner.geometry();
         Ok(Navigator {
-            planner: FootstepPlanner::new(geometry, params.planner)?,
+            planner,
             params,
             goal,
             plan: None,
@@ -218,9 +235,14 @@ impl Navigator {
         }
     }
 
+    /// How it navigates.
+    pub fn params(&self) -> &NavParams {
+        &self.params
+    }
+
     /// The clearance it last planned on.
     pub fn clearance(&self) -> Option<&Clearance> {
-        self.clearance.as_ref()
+        self.clearance.as_deref()
     }
 
     /// Plans again, at the camera's next frame, from where the walk's cycle
@@ -228,32 +250,23 @@ impl Navigator {
     /// before walking `steering` and `step_length`: asked half a cycle ahead, so
     /// that the plan the cycle's step is taken from starts where the walk really
     /// is, whatever it drifted from the plan before.
-    pub fn anchor(&mut self, cycle: u64, frame: Pose2, steering: f64, step_length: f64) {
+    pub fn anchor(&mut self, cycle: u64, start: Start) {
         if matches!(self.status, Status::Planning | Status::Walking) {
-            self.asked = Some(Ask {
-                cycle,
-                frame,
-                steering,
-                step_length,
-            });
+            self.asked = Some(Ask { cycle, start });
         }
     }
 
     /// The step of the walk's cycle `cycle`, which begins at `frame` (the world
     /// pose of the gait frame then), the cycle before having walked `steering`
     /// and `step_length`.
-    pub fn step_for(&mut self, cycle: u64, frame: Pose2, steering: f64, step_length: f64) -> Next {
+    pub fn step_for(&mut self, cycle: u64, start: Start) -> Next {
         match &self.status {
             Status::Arrived => return Next::Arrived,
             Status::NoPath(_) => return Next::NoPath,
             Status::Planning | Status::Walking => {}
         }
-        let ask = Ask {
-            cycle,
-            frame,
-            steering,
-            step_length,
-        };
+        let frame = start.pose;
+        let ask = Ask { cycle, start };
         let Some(plan) = &self.plan else {
             self.asked = Some(ask);
             return Next::Wait;
@@ -266,7 +279,8 @@ impl Navigator {
                 // made: the frame's two predictions differ by the body's sway
                 // more than by its drift.
                 let anchored = (i == 0 && near(&step.start, &frame)).then_some(step.local);
-                match anchored.or_else(|| self.place(&step, &frame)) {
+                let placed = anchored.or_else(|| self.place(&step, &frame));
+                match placed.filter(|_| self.walkable(&step, &start)) {
                     Some(footholds) => {
                         self.next = i + 1;
                         self.status = Status::Walking;
@@ -293,6 +307,20 @@ impl Navigator {
                 Next::Wait
             }
         }
+    }
+
+    /// Whether the feet where `start` has them can walk `step`'s stance
+    /// ([`Gait::planted_reachable`]).
+    fn walkable(&self, step: &super::Step, start: &Start) -> bool {
+        let Some(feet) = start.feet else {
+            return true;
+        };
+        let params = step.params(&self.params.planner.gait);
+        Gait::new(GaitKind::Crawl, params, self.geometry, Instant::ZERO).is_ok_and(|gait| {
+            Leg::ALL
+                .iter()
+                .all(|leg| gait.planted_reachable(*leg, feet[leg.index()]).is_ok())
+        })
     }
 
     /// `step`'s footholds in `frame`, if the crawl can land on each there.
@@ -322,61 +350,88 @@ impl Navigator {
     /// The camera's map has taken a frame exposed at `now_us`: the clearance is
     /// made again (at most [`NavParams::clearance_hz`] a second), and the plan
     /// again if the walk asked or a footstep to come now lands on an obstacle.
+    /// [`Navigator::clearance_due`], [`Navigator::replan_job`],
+    /// [`Replan::plan`] and [`Navigator::replanned`] in turn, for a caller who
+    /// holds the navigator the whole time.
     pub fn update(&mut self, map: &GroundMap, now_us: u64) -> Option<Replanned> {
-        let every_us = (1e6 / self.params.clearance_hz) as u64;
-        let due = self
-            .clearance_at_us
-            .is_none_or(|at| now_us >= at.saturating_add(every_us));
-        if due || self.clearance.is_none() {
-            self.clearance = Some(Clearance::from_map(map, &self.params.clearance));
-            self.clearance_at_us = Some(now_us);
-        }
-        self.replan_if_needed()
+        let fresh = self
+            .clearance_due(now_us)
+            .then(|| Clearance::from_map(map, &self.params.clearance));
+        let job = self.replan_job(fresh, now_us)?;
+        let planned = job.plan();
+        Some(self.replanned(job, planned))
     }
 
-    /// Plans again if the walk asked or the map changed under a footstep to come.
-    fn replan_if_needed(&mut self) -> Option<Replanned> {
+    /// Whether the clearance is due to be made again from the map at `now_us`.
+    pub fn clearance_due(&self, now_us: u64) -> bool {
+        let every_us = (1e6 / self.params.clearance_hz) as u64;
+        self.clearance.is_none()
+            || self
+                .clearance_at_us
+                .is_none_or(|at| now_us >= at.saturating_add(every_us))
+    }
+
+    /// The map's `fresh` clearance (made at `now_us`, when due) taken in, and the
+    /// plan to make again, if the walk asked or the map changed under a
+    /// footstep to come: made by [`Replan::plan`] without the navigator, which
+    /// the walk goes on taking steps from meanwhile.
+    pub fn replan_job(&mut self, fresh: Option<Clearance>, now_us: u64) -> Option<Replan> {
+        if let Some(c) = fresh {
+            self.clearance = Some(Arc::new(c));
+            self.clearance_at_us = Some(now_us);
+        }
         if matches!(self.status, Status::Arrived | Status::NoPath(_)) {
             return None;
         }
-        let clearance = self.clearance.as_ref()?;
+        let clearance = Arc::clone(self.clearance.as_ref()?);
         let (ask, why) = match (self.asked.take(), &self.plan) {
             (Some(ask), _) => (ask, "the walk asked"),
             (None, Some(plan)) => {
-                let broken = self.planner.retest(plan, self.next, clearance)?;
+                let broken = self.planner.retest(plan, self.next, &clearance)?;
                 // From the first step not yet handed over (the one that broke, or
                 // an earlier one).
                 let from = self.next.min(broken);
-                let before = from.checked_sub(1).map(|b| plan.steps[b]);
                 let step = plan.steps[from];
+                let start = match from.checked_sub(1).map(|b| plan.steps[b]) {
+                    Some(before) => Start {
+                        pose: step.start,
+                        steering: before.steering,
+                        step_length: before.step_length,
+                        feet: Some(before.footholds.map(|f| step.start.local(f))),
+                    },
+                    None => plan.start,
+                };
                 (
                     Ask {
                         cycle: self.first_cycle + from as u64,
-                        frame: step.start,
-                        steering: before.map_or(step.steering, |b| b.steering),
-                        step_length: before.map_or(step.step_length, |b| b.step_length),
+                        start,
                     },
                     "the map changed under a footstep",
                 )
             }
             (None, None) => return None,
         };
-        let started = std::time::Instant::now();
-        let planned = self.planner.plan(
-            ask.frame,
-            ask.steering,
-            ask.step_length,
-            self.goal,
+        Some(Replan {
+            ask,
+            why,
+            planner: Arc::clone(&self.planner),
             clearance,
-        );
-        let seconds = started.elapsed().as_secs_f64();
+            goal: self.goal,
+        })
+    }
+
+    /// `job`'s plan taken in: walked from its first cycle on (less the cycles
+    /// the walk took from the plan before while it was made), or, without one,
+    /// the navigation has no path.
+    pub fn replanned(&mut self, job: Replan, planned: Planned) -> Replanned {
         self.replans += 1;
-        let outcome = match planned {
+        let outcome = match planned.plan {
             Ok(plan) => {
                 let cycles = plan.steps.len();
+                let handed = self.first_cycle + self.next as u64;
+                self.next = handed.saturating_sub(job.ask.cycle) as usize;
+                self.first_cycle = job.ask.cycle;
                 self.plan = Some(plan);
-                self.first_cycle = ask.cycle;
-                self.next = 0;
                 Ok(cycles)
             }
             Err(e) => {
@@ -385,11 +440,43 @@ impl Navigator {
                 Err(e)
             }
         };
-        Some(Replanned {
-            why,
-            seconds,
+        Replanned {
+            why: job.why,
+            seconds: planned.seconds,
             outcome,
-        })
+        }
+    }
+}
+
+/// A plan to make again ([`Navigator::replan_job`]): what it starts from and
+/// plans on.
+#[derive(Debug)]
+pub struct Replan {
+    ask: Ask,
+    why: &'static str,
+    planner: Arc<FootstepPlanner>,
+    clearance: Arc<Clearance>,
+    goal: [f64; 2],
+}
+
+/// What [`Replan::plan`] made, and how long it took.
+#[derive(Debug)]
+pub struct Planned {
+    plan: Result<Plan, PlanError>,
+    seconds: f64,
+}
+
+impl Replan {
+    /// Plans.
+    pub fn plan(&self) -> Planned {
+        let started = std::time::Instant::now();
+        let plan = self
+            .planner
+            .plan(&self.ask.start, self.goal, &self.clearance);
+        Planned {
+            plan,
+            seconds: started.elapsed().as_secs_f64(),
+        }
     }
 }
 
@@ -441,14 +528,13 @@ mod tests {
     /// where the plan says, or `drift` off it), for at most `cycles`; the
     /// footholds handed over, and how it ended.
     fn walk(nav: &mut Navigator, m: &GroundMap, cycles: u64) -> (Vec<[[f64; 2]; 4]>, Next) {
-        let mut frame = START;
-        let (mut steering, mut step) = (0.0, 0.08);
+        let mut start = Start::standing(START, 0.08);
         let mut landed = Vec::new();
         for cycle in 0..cycles {
-            let mut next = nav.step_for(cycle, frame, steering, step);
+            let mut next = nav.step_for(cycle, start);
             if next == Next::Wait {
                 nav.update(m, cycle * 2_400_000);
-                next = nav.step_for(cycle, frame, steering, step);
+                next = nav.step_for(cycle, start);
             }
             match next {
                 Next::Walk {
@@ -456,14 +542,20 @@ mod tests {
                     steering: s,
                     footholds,
                 } => {
-                    landed.push(footholds.map(|f| frame.apply(f)));
+                    let world = footholds.map(|f| start.pose.apply(f));
+                    landed.push(world);
                     let params = GaitParams {
                         step_length,
                         steering: s,
                         ..GaitParams::CRAWL
                     };
-                    frame = frame.then(cycle_motion(&params));
-                    (steering, step) = (s, step_length);
+                    let pose = start.pose.then(cycle_motion(&params));
+                    start = Start {
+                        pose,
+                        steering: s,
+                        step_length,
+                        feet: Some(world.map(|f| pose.local(f))),
+                    };
                 }
                 other => return (landed, other),
             }
@@ -476,7 +568,11 @@ mod tests {
         let patch = |p: [f64; 2]| (0.5..0.8).contains(&p[0]) && (-0.2..0.1).contains(&p[1]);
         let m = map(patch, 0);
         let mut nav = Navigator::new(LITTLEDOG, [1.6, 0.0], NavParams::default()).unwrap();
-        assert_eq!(nav.step_for(0, START, 0.0, 0.08), Next::Wait, "no plan yet");
+        assert_eq!(
+            nav.step_for(0, Start::standing(START, 0.08)),
+            Next::Wait,
+            "no plan yet"
+        );
         let (landed, end) = walk(&mut nav, &m, 60);
         assert_eq!(end, Next::Arrived);
         assert_eq!(nav.status(), &Status::Arrived);
@@ -492,7 +588,7 @@ mod tests {
     fn a_patch_seen_under_a_footstep_to_come_makes_it_plan_again() {
         let mut nav = Navigator::new(LITTLEDOG, [1.6, 0.0], NavParams::default()).unwrap();
         let empty = map(|_| false, 0);
-        nav.step_for(0, START, 0.0, 0.08);
+        nav.step_for(0, Start::standing(START, 0.08));
         let first = nav.update(&empty, 0).unwrap();
         assert_eq!(first.why, "the walk asked");
         assert_eq!(first.outcome, Ok(20));
@@ -513,10 +609,10 @@ mod tests {
     fn a_walk_off_its_plan_waits_for_a_new_one() {
         let mut nav = Navigator::new(LITTLEDOG, [1.6, 0.0], NavParams::default()).unwrap();
         let empty = map(|_| false, 0);
-        nav.step_for(0, START, 0.0, 0.08);
+        nav.step_for(0, Start::standing(START, 0.08));
         nav.update(&empty, 0);
         assert!(matches!(
-            nav.step_for(0, START, 0.0, 0.08),
+            nav.step_for(0, Start::standing(START, 0.08)),
             Next::Walk { .. }
         ));
         // The second cycle begins 3 cm left of where the plan has it.
@@ -525,10 +621,10 @@ mod tests {
             y: 0.03,
             yaw: 0.0,
         };
-        assert_eq!(nav.step_for(1, drifted, 0.0, 0.08), Next::Wait);
+        assert_eq!(nav.step_for(1, Start::standing(drifted, 0.08)), Next::Wait);
         let r = nav.update(&empty, 10_000).unwrap();
         assert_eq!(r.why, "the walk asked");
-        let Next::Walk { footholds, .. } = nav.step_for(1, drifted, 0.0, 0.08) else {
+        let Next::Walk { footholds, .. } = nav.step_for(1, Start::standing(drifted, 0.08)) else {
             panic!("a step from where it is");
         };
         let gait = Gait::new(GaitKind::Crawl, GaitParams::CRAWL, LITTLEDOG, Instant::ZERO).unwrap();
@@ -546,6 +642,30 @@ mod tests {
         assert!(landed.is_empty());
         assert_eq!(end, Next::NoPath);
         assert!(matches!(nav.status(), Status::NoPath(why) if why.contains("no path")));
-        assert_eq!(nav.step_for(0, START, 0.0, 0.08), Next::NoPath);
+        assert_eq!(nav.step_for(0, Start::standing(START, 0.08)), Next::NoPath);
+    }
+
+    /// A plan made without the navigator while the walk takes a step from the
+    /// plan before is walked from the cycle after that step.
+    #[test]
+    fn a_plan_made_while_the_walk_steps_on_goes_on_from_the_next_cycle() {
+        let mut nav = Navigator::new(LITTLEDOG, [1.6, 0.0], NavParams::default()).unwrap();
+        let empty = map(|_| false, 0);
+        nav.step_for(0, Start::standing(START, 0.08));
+        nav.update(&empty, 0).unwrap();
+        // The walk asks again for cycle 0; the plan is made while it takes it.
+        nav.anchor(0, Start::standing(START, 0.08));
+        let job = nav.replan_job(None, 10_000).unwrap();
+        let Next::Walk { .. } = nav.step_for(0, Start::standing(START, 0.08)) else {
+            panic!("the plan before hands its step");
+        };
+        let planned = job.plan();
+        assert_eq!(nav.replanned(job, planned).outcome, Ok(20));
+        let (plan, next) = nav.plan().unwrap();
+        assert_eq!(next, 1, "cycle 0 was walked");
+        let second = plan.steps[1].start;
+        let Next::Walk { .. } = nav.step_for(1, Start::standing(second, 0.08)) else {
+            panic!("cycle 1 from the new plan");
+        };
     }
 }

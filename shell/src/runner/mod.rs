@@ -159,7 +159,6 @@ pub fn run(
                 camera.line = Some(Arc::clone(&path));
                 ground_z = Some(Arc::clone(&camera.ground_z));
                 tick.guide(path, FollowParams::default());
-                // With an area to map, it draws the ground map too.
                 // With an area to map, it draws the ground map too, and a
                 // navigation plans on it.
                 if let Some(grid) = config.map.grid() {
@@ -173,7 +172,8 @@ pub fn run(
                             },
                             ..NavParams::default()
                         },
-                    );
+                    )
+                    .map_err(|e| std::io::Error::other(format!("navigation: {e}")))?;
                     camera.ground = Some(GroundWatch {
                         map: Arc::new(Mutex::new(GroundMap::new(grid, config.map.params()))),
                         range: config.map.range,

@@ -9,22 +9,32 @@
 //! point within [`FOOTHOLD_SHIFT`] of it that the leg reaches through its stance
 //! ([`Gait::foothold_reachable`], checked once for every candidate when the
 //! planner is made), or the cycle is refused. Footholds must lie on the map.
+//! A cycle follows another only if the feet the other landed can walk its
+//! stance from where they stand ([`Gait::planted_reachable`]: a step lengthened
+//! while turning carries a foot landed under the shorter one out of reach):
+//! worked out when the planner is made for every kind of cycle, foothold move
+//! and next cycle, and from the feet as they stand for a plan's first cycle.
 //!
-//! A cycle costs one, plus a price for turning, for changing the steering, for
-//! each foothold moved and for each that lands near an obstacle, so that the plan
-//! prefers straight, even steps with room to spare (a turn on the spot, a cycle
-//! without a step, gets the robot out of a corner); the
+//! The cycles: a full or a half step, a turn on the spot (a cycle without a
+//! step) and half a step back, each at five steerings. A cycle costs one, plus
+//! a price for stepping back, for turning, for changing the steering, for each
+//! foothold moved and for each that lands near an obstacle, so that the plan
+//! prefers straight, even steps forward with room to spare (a turn on the spot
+//! or a step back gets the robot out of a corner); the
 //! heuristic is the straight-line distance to the goal over the longest step,
 //! weighted (the search is then within that factor of the cheapest plan, as in
 //! ARA*'s first pass) or, where the map's obstacles stand between, the body's
 //! way around them ([`Guide`]). States are told apart by where the cycle begins
-//! (4 cm, 10°), its steering and its step: a state reached again costs more and
-//! is dropped. When the search runs long, or the guide finds no way, the planner
-//! asks whether each foot can reach the goal at all ([`foot_reaches`]): if one
+//! (4 cm, 10°) and its steering ([`key`]): a state that reaches a bin no
+//! cheaper than one before it is dropped, as is one whose bin was expanded.
+//! When the search runs long, or the guide finds no way, the planner asks
+//! whether each foot can reach the goal at all ([`foot_reaches`]): if one
 //! cannot, no plan exists ([`PlanError::NoPath`]); if the search then runs out
 //! of its budget, it says it gave up ([`PlanError::GaveUp`]).
 
-use std::collections::{BinaryHeap, HashSet};
+use std::collections::hash_map::Entry;
+use std::collections::{BinaryHeap, HashMap};
+use std::hash::{BuildHasherDefault, Hasher};
 
 use untether_core::gait::{
     FOOTHOLD_SHIFT, Gait, GaitKind, GaitParams, MAX_STEERING_CHANGE, cycle_motion,
@@ -65,8 +75,77 @@ impl Pose2 {
         }
     }
 
+    /// `p` (world) in this pose's frame.
+    pub fn local(&self, p: [f64; 2]) -> [f64; 2] {
+        let (s, c) = self.yaw.sin_cos();
+        let (dx, dy) = (p[0] - self.x, p[1] - self.y);
+        [c * dx + s * dy, -s * dx + c * dy]
+    }
+
+    /// Its frame with the yaw's sine and cosine worked out once.
+    fn frame(&self) -> Frame {
+        let (s, c) = self.yaw.sin_cos();
+        Frame { pose: *self, s, c }
+    }
+
     fn distance(&self, to: [f64; 2]) -> f64 {
         (self.x - to[0]).hypot(self.y - to[1])
+    }
+}
+
+/// A pose with its yaw's sine and cosine, for the many points the search puts
+/// in each state's frame.
+#[derive(Clone, Copy, Debug)]
+struct Frame {
+    pose: Pose2,
+    s: f64,
+    c: f64,
+}
+
+impl Frame {
+    /// As [`Pose2::apply`].
+    fn apply(&self, p: [f64; 2]) -> [f64; 2] {
+        let Frame { pose, s, c } = self;
+        [pose.x + c * p[0] - s * p[1], pose.y + s * p[0] + c * p[1]]
+    }
+
+    /// As [`Pose2::then`].
+    fn then(&self, motion: [f64; 3]) -> Pose2 {
+        let [x, y] = self.apply([motion[0], motion[1]]);
+        Pose2 {
+            x,
+            y,
+            yaw: self.pose.yaw + motion[2],
+        }
+    }
+}
+
+/// Where a plan starts: the cycle's frame as it begins, what the cycle before
+/// walked, and where the feet stand then.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Start {
+    /// The cycle's frame as it begins.
+    pub pose: Pose2,
+    /// The steering of the cycle before (the gait's rate limit holds from it).
+    pub steering: f64,
+    /// The step length of the cycle before, m.
+    pub step_length: f64,
+    /// Where each foot stands as the cycle begins, in its frame
+    /// ([`Gait::planted_feet`]), in [`Leg`] order: the first cycle must be one
+    /// they can walk ([`Gait::planted_reachable`]). `None`: a walk that begins
+    /// with this cycle, its feet where its gait's steady walk has them.
+    pub feet: Option<[[f64; 2]; 4]>,
+}
+
+impl Start {
+    /// A walk that begins at `pose` from a standstill.
+    pub fn standing(pose: Pose2, step_length: f64) -> Start {
+        Start {
+            pose,
+            steering: 0.0,
+            step_length,
+            feet: None,
+        }
     }
 }
 
@@ -80,6 +159,8 @@ pub struct PlannerParams {
     pub goal_tolerance: f64,
     /// The price of a cycle at full steering, in cycles.
     pub turn_cost: f64,
+    /// The price of a step back, in cycles.
+    pub back_cost: f64,
     /// The price of a full change of steering between cycles, in cycles.
     pub change_cost: f64,
     /// The price of a foothold moved the whole of [`FOOTHOLD_SHIFT`], in cycles.
@@ -100,6 +181,7 @@ impl Default for PlannerParams {
             gait: GaitParams::CRAWL,
             goal_tolerance: 0.03,
             turn_cost: 0.3,
+            back_cost: 0.5,
             change_cost: 0.3,
             shift_cost: 0.3,
             near_cost: 0.15,
@@ -139,6 +221,8 @@ impl Step {
 /// A plan: the cycles from the start to the goal.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Plan {
+    /// Where it starts.
+    pub start: Start,
     /// The cycles, in order.
     pub steps: Vec<Step>,
     /// Where the last cycle ends.
@@ -182,18 +266,24 @@ struct Action {
     /// Per leg, the moves of its landing it reaches through its stance, the
     /// smallest first, with their prices.
     shifts: [Vec<([f64; 2], f64)>; 4],
+    /// Per leg and move (as in `shifts`), the actions (a bit each, by index)
+    /// whose stance the foot landed there walks the next cycle.
+    follows: [Vec<u32>; 4],
+    /// The gait of the cycle, made from a standstill.
+    gait: Gait,
 }
 
 /// A cycle's footholds in the world and in its own frame, and their price.
-type Landed = ([[f64; 2]; 4], [[f64; 2]; 4], f64);
+type Landed = ([[f64; 2]; 4], [[f64; 2]; 4], f64, u32);
 
 /// How far past its clearance a foothold is free of [`PlannerParams::near_cost`], m.
 pub const NEAR: f64 = 0.03;
 
 /// The steerings a plan uses.
 const STEERINGS: [f64; 5] = [-1.0, -0.5, 0.0, 0.5, 1.0];
-/// The step lengths, as shares of the gait's (none: a turn on the spot).
-const STEPS: [f64; 3] = [1.0, 0.5, 0.0];
+/// The step lengths, as shares of the gait's (none: a turn on the spot; less
+/// than none: a step back).
+const STEPS: [f64; 4] = [1.0, 0.5, 0.0, -0.5];
 /// How far the guide lets a foot stand from its home, m: half a step and a
 /// foothold's move.
 const GUIDE_SLACK: f64 = 0.02;
@@ -209,6 +299,7 @@ const YAW_BIN: f64 = 10.0 * std::f64::consts::PI / 180.0;
 #[derive(Clone, Debug)]
 pub struct FootstepPlanner {
     params: PlannerParams,
+    geometry: RobotGeometry,
     foot_radius: f64,
     /// The feet's homes, body frame x, y.
     homes: [[f64; 2]; 4],
@@ -221,6 +312,8 @@ struct Node {
     pose: Pose2,
     step: usize,
     steering: usize,
+    /// The actions the cycle after this one may walk (a bit each).
+    follows: u32,
     cost: f64,
     parent: Option<usize>,
     footholds: [[f64; 2]; 4],
@@ -239,6 +332,7 @@ impl FootstepPlanner {
         }
         for (name, v) in [
             ("turn_cost", params.turn_cost),
+            ("back_cost", params.back_cost),
             ("change_cost", params.change_cost),
             ("shift_cost", params.shift_cost),
             ("near_cost", params.near_cost),
@@ -297,11 +391,43 @@ impl FootstepPlanner {
                     motion: cycle_motion(&p),
                     landings,
                     shifts,
+                    follows: Default::default(),
+                    gait,
                 });
             }
         }
+        // Which cycle may follow which: a foot landed under one cycle is carried
+        // into the next one's stance from where it stands.
+        if actions.len() > 32 {
+            return bad("at most 32 kinds of cycle");
+        }
+        let follows: Vec<[Vec<u32>; 4]> = actions
+            .iter()
+            .map(|a| {
+                let end = Pose2 {
+                    x: 0.0,
+                    y: 0.0,
+                    yaw: 0.0,
+                }
+                .then(a.motion);
+                Leg::ALL.map(|leg| {
+                    let at = a.landings[leg.index()];
+                    a.shifts[leg.index()]
+                        .iter()
+                        .map(|(m, _)| {
+                            let planted = end.local([at[0] + m[0], at[1] + m[1]]);
+                            walkable(&actions, |b| b.gait.planted_reachable(leg, planted).is_ok())
+                        })
+                        .collect()
+                })
+            })
+            .collect();
+        for (a, f) in actions.iter_mut().zip(follows) {
+            a.follows = f;
+        }
         Ok(FootstepPlanner {
             params,
+            geometry,
             foot_radius: geometry.foot_radius,
             homes,
             actions,
@@ -313,9 +439,20 @@ impl FootstepPlanner {
         &self.params
     }
 
+    /// The robot it plans for.
+    pub fn geometry(&self) -> RobotGeometry {
+        self.geometry
+    }
+
     /// Whether a foot may land at `point`: on the map and the foot's radius
     /// clear of every grown obstacle.
     pub fn clear(&self, clearance: &Clearance, point: [f64; 2]) -> bool {
+        self.room(clearance, point).is_some()
+    }
+
+    /// [`FootstepPlanner::clear`], with how far the foothold's cell centre is
+    /// from the obstacles ([`Clearance::room`]).
+    fn room(&self, clearance: &Clearance, point: [f64; 2]) -> Option<f64> {
         let g = clearance.grid();
         let [x0, y0] = g.centre(0, 0);
         let half = g.cell() / 2.0;
@@ -324,44 +461,50 @@ impl FootstepPlanner {
             y0 - half + g.rows() as f64 * g.cell(),
         );
         let r = self.foot_radius;
-        point[0] >= x0 - half + r
+        let on = point[0] >= x0 - half + r
             && point[0] <= x1 - r
             && point[1] >= y0 - half + r
-            && point[1] <= y1 - r
-            && clearance.clear_by(point, r)
+            && point[1] <= y1 - r;
+        if on { clearance.room(point, r) } else { None }
     }
 
     /// A cycle of `action` from `pose`: its footholds (world, and in the cycle's
-    /// frame) and their price, if every foot finds one clear.
-    fn footholds(&self, action: &Action, pose: &Pose2, clearance: &Clearance) -> Option<Landed> {
+    /// frame), their price and the cycles that may follow, if every foot finds
+    /// one clear.
+    fn footholds(&self, action: &Action, pose: &Frame, clearance: &Clearance) -> Option<Landed> {
         let mut world = [[0.0; 2]; 4];
         let mut local = [[0.0; 2]; 4];
         let mut price = 0.0;
+        let mut follows = u32::MAX;
         for leg in 0..4 {
             let at = action.landings[leg];
-            let (m, cost) = action.shifts[leg]
-                .iter()
-                .find(|(m, _)| self.clear(clearance, pose.apply([at[0] + m[0], at[1] + m[1]])))?;
+            let (k, (m, cost), room) =
+                action.shifts[leg]
+                    .iter()
+                    .enumerate()
+                    .find_map(|(k, shift @ (m, _))| {
+                        let room =
+                            self.room(clearance, pose.apply([at[0] + m[0], at[1] + m[1]]))?;
+                        Some((k, shift, room))
+                    })?;
+            follows &= action.follows[leg][k];
             local[leg] = [at[0] + m[0], at[1] + m[1]];
             world[leg] = pose.apply(local[leg]);
             // A foothold near an obstacle costs more: the walk drifts from its plan.
-            let spare = clearance.near(world[leg]) - self.foot_radius;
+            let spare = room - self.foot_radius;
             price += cost + self.params.near_cost * (1.0 - spare / NEAR).clamp(0.0, 1.0);
         }
-        Some((world, local, price))
+        Some((world, local, price, follows))
     }
 
-    /// Plans from the cycle that begins at `start`, the cycle before it walked with
-    /// `steering` and `step_length` (the gait's rate limit on steering holds from
-    /// there), to within the goal tolerance of `goal`.
+    /// Plans from `from` to within the goal tolerance of `goal`.
     pub fn plan(
         &self,
-        start: Pose2,
-        steering: f64,
-        step_length: f64,
+        from: &Start,
         goal: [f64; 2],
         clearance: &Clearance,
     ) -> Result<Plan, PlanError> {
+        let start = from.pose;
         let p = &self.params;
         let longest = p.gait.step_length;
         let nearest = |values: &[f64], v: f64| {
@@ -371,8 +514,16 @@ impl FootstepPlanner {
         };
         let first = Node {
             pose: start,
-            step: nearest(&STEPS.map(|s| s * longest), step_length),
-            steering: nearest(&STEERINGS, steering),
+            step: nearest(&STEPS.map(|s| s * longest), from.step_length),
+            steering: nearest(&STEERINGS, from.steering),
+            follows: match &from.feet {
+                Some(feet) => walkable(&self.actions, |b| {
+                    Leg::ALL
+                        .iter()
+                        .all(|leg| b.gait.planted_reachable(*leg, feet[leg.index()]).is_ok())
+                }),
+                None => u32::MAX,
+            },
             cost: 0.0,
             parent: None,
             footholds: [[0.0; 2]; 4],
@@ -399,15 +550,19 @@ impl FootstepPlanner {
         let mut nodes = vec![first];
         let mut open = BinaryHeap::new();
         open.push(MinFirst(heuristic(&start), 0));
-        let mut closed = HashSet::new();
+        // Per bin, the least cost a state reached it at, or −∞ once expanded: a
+        // state no cheaper than its bin's is neither queued nor expanded.
+        let mut best: HashMap<u64, f64, BuildHasherDefault<Mix>> = HashMap::default();
+        best.insert(key(&first), 0.0);
         let mut expansions = 0;
         while let Some(MinFirst(_, index)) = open.pop() {
             let node = nodes[index];
-            if !closed.insert(key(&node)) {
-                continue;
+            match best.get_mut(&key(&node)) {
+                Some(least) if node.cost <= *least => *least = f64::NEG_INFINITY,
+                _ => continue,
             }
             if node.pose.distance(goal) <= p.goal_tolerance {
-                return Ok(self.unwind(&nodes, index, goal, expansions));
+                return Ok(self.unwind(from, &nodes, index, goal, expansions));
             }
             if expansions >= p.max_expansions {
                 break;
@@ -416,20 +571,30 @@ impl FootstepPlanner {
                 return Err(PlanError::NoPath { expansions });
             }
             expansions += 1;
-            for action in &self.actions {
+            let frame = node.pose.frame();
+            for (a, action) in self.actions.iter().enumerate() {
+                if node.follows & (1 << a) == 0 {
+                    continue;
+                }
                 let change = STEERINGS[action.steering] - STEERINGS[node.steering];
-                let longer = STEPS[action.step] > STEPS[node.step];
+                let longer = STEPS[action.step].abs() > STEPS[node.step].abs();
                 if change.abs() > MAX_STEERING_CHANGE[usize::from(longer)] + 1e-9 {
                     continue;
                 }
-                let Some((footholds, local, shifted)) =
-                    self.footholds(action, &node.pose, clearance)
+                let Some((footholds, local, shifted, follows)) =
+                    self.footholds(action, &frame, clearance)
                 else {
                     continue;
                 };
-                let pose = node.pose.then(action.motion);
+                let pose = frame.then(action.motion);
+                let back = if STEPS[action.step] < 0.0 {
+                    p.back_cost
+                } else {
+                    0.0
+                };
                 let cost = node.cost
                     + 1.0
+                    + back
                     + p.turn_cost * action.params.steering.abs()
                     + p.change_cost * change.abs()
                     + shifted;
@@ -437,13 +602,18 @@ impl FootstepPlanner {
                     pose,
                     step: action.step,
                     steering: action.steering,
+                    follows,
                     cost,
                     parent: Some(index),
                     footholds,
                     local,
                 };
-                if closed.contains(&key(&next)) {
-                    continue;
+                match best.entry(key(&next)) {
+                    Entry::Occupied(o) if *o.get() <= cost => continue,
+                    Entry::Occupied(mut o) => *o.get_mut() = cost,
+                    Entry::Vacant(v) => {
+                        v.insert(cost);
+                    }
                 }
                 nodes.push(next);
                 open.push(MinFirst(cost + heuristic(&pose), nodes.len() - 1));
@@ -480,7 +650,14 @@ impl FootstepPlanner {
     }
 
     /// The plan that ends at `nodes[last]`.
-    fn unwind(&self, nodes: &[Node], last: usize, goal: [f64; 2], expansions: usize) -> Plan {
+    fn unwind(
+        &self,
+        start: &Start,
+        nodes: &[Node],
+        last: usize,
+        goal: [f64; 2],
+        expansions: usize,
+    ) -> Plan {
         let mut steps = Vec::new();
         let mut at = last;
         while let Some(parent) = nodes[at].parent {
@@ -496,6 +673,7 @@ impl FootstepPlanner {
         }
         steps.reverse();
         Plan {
+            start: *start,
             steps,
             end: nodes[last].pose,
             goal,
@@ -515,16 +693,54 @@ impl FootstepPlanner {
     }
 }
 
-/// The bin a state falls in.
-fn key(n: &Node) -> (i64, i64, i64, usize, usize) {
-    let yaw = n.pose.yaw.rem_euclid(std::f64::consts::TAU);
-    (
-        (n.pose.x / BIN).round() as i64,
-        (n.pose.y / BIN).round() as i64,
-        ((yaw / YAW_BIN).round() as i64) % ((std::f64::consts::TAU / YAW_BIN).round() as i64),
-        n.step,
-        n.steering,
-    )
+/// The actions (a bit each) for which `can` holds.
+fn walkable(actions: &[Action], can: impl Fn(&Action) -> bool) -> u32 {
+    actions
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| can(b))
+        .fold(0, |mask, (k, _)| mask | 1 << k)
+}
+
+/// The bin a state falls in, packed: x and y in 20 bits each, yaw in 6 and
+/// the steering in 3 (the step walked into it is left out: states that differ
+/// by it alone lead on alike but for the steering rate limit and where the
+/// feet stand, and telling them apart would more than double the search).
+fn key(n: &Node) -> u64 {
+    // The nearest whole number by truncation of a positive value (`f64::round`
+    // is a library call on the board's CPU); ±2^19 bins of 4 cm is ±20 km.
+    const OFFSET: f64 = (1 << 19) as f64;
+    let bin = |v: f64| ((v + 0.5 + OFFSET) as u64) & 0xf_ffff;
+    let turns = (std::f64::consts::TAU / YAW_BIN).round() as u64;
+    let yaw = n.pose.yaw.rem_euclid(std::f64::consts::TAU) / YAW_BIN;
+    bin(n.pose.x / BIN)
+        | bin(n.pose.y / BIN) << 20
+        | ((yaw + 0.5) as u64 % turns) << 40
+        | (n.steering as u64) << 46
+}
+
+/// The states' hash: a key is already spread over its bits, so a cheap mix
+/// (splitmix64's) serves where the standard SipHash costs a tenth of a search.
+#[derive(Default)]
+struct Mix(u64);
+
+impl Hasher for Mix {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+
+    fn write(&mut self, bytes: &[u8]) {
+        for b in bytes {
+            self.write_u64(u64::from(*b));
+        }
+    }
+
+    fn write_u64(&mut self, v: u64) {
+        let mut z = (self.0 ^ v).wrapping_add(0x9e37_79b9_7f4a_7c15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        self.0 = z ^ (z >> 31);
+    }
 }
 
 #[cfg(test)]

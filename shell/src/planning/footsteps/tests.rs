@@ -55,7 +55,7 @@ fn on_an_empty_map_the_plan_walks_straight() {
     let planner = planner();
     let clearance = course(&[]);
     let plan = planner
-        .plan(START, 0.0, 0.08, [2.0, 0.0], &clearance)
+        .plan(&Start::standing(START, 0.08), [2.0, 0.0], &clearance)
         .unwrap();
     check(&planner, &plan, &clearance);
     assert!(plan.steps.iter().all(|s| s.steering == 0.0), "{plan:?}");
@@ -70,13 +70,13 @@ fn the_plan_steps_around_a_patch_and_off_none() {
     let planner = planner();
     let clearance = course(&[[0.6, -0.2, 0.9, 0.15], [1.5, -0.05, 1.7, 0.5]]);
     let plan = planner
-        .plan(START, 0.0, 0.08, [2.5, 0.0], &clearance)
+        .plan(&Start::standing(START, 0.08), [2.5, 0.0], &clearance)
         .unwrap();
     check(&planner, &plan, &clearance);
     assert!(plan.steps.iter().any(|s| s.steering != 0.0), "it turns");
     // The straight plan would have landed on the first patch.
     let straight = planner
-        .plan(START, 0.0, 0.08, [2.5, 0.0], &course(&[]))
+        .plan(&Start::standing(START, 0.08), [2.5, 0.0], &course(&[]))
         .unwrap();
     assert_eq!(
         planner.retest(&straight, 0, &clearance).map(|i| i < 15),
@@ -98,7 +98,7 @@ fn a_wall_across_the_course_has_no_path() {
     let grid = Grid::new([-0.3, -0.3], 0.02, 50, 30).unwrap();
     let clearance = Clearance::from_cells(grid, |c, _| (30..40).contains(&c).then_some(0.0));
     let e = planner
-        .plan(START, 0.0, 0.08, [0.6, 0.0], &clearance)
+        .plan(&Start::standing(START, 0.08), [0.6, 0.0], &clearance)
         .unwrap_err();
     assert!(matches!(e, PlanError::NoPath { .. }), "{e}");
 }
