@@ -76,6 +76,18 @@ enum Command {
         #[arg(long)]
         opencv: bool,
     },
+    /// Plan N footstep plans of a fixed workload (3 m courses with ten
+    /// patches) and print a checksum (the workload `cargo xtask bench-plan`
+    /// counts instructions of).
+    BenchPlan {
+        /// `plan` (from the start) or `replan` (a third of the way along, a new
+        /// patch under a footstep ahead).
+        #[arg(long)]
+        work: String,
+        /// Plans to make, course after course.
+        #[arg(long, default_value_t = 20)]
+        plans: u64,
+    },
     /// Run the 100 Hz controller against a robot (or the HIL).
     Run(RunArgs),
     /// Odometry: replay a recorded run through the estimators.
@@ -100,28 +112,39 @@ enum Command {
         action: calibrate::CalibrateAction,
     },
     /// Send an operator message to a running `untether run`.
-    Ctl {
-        /// The onboard computer's operator port, HOST:PORT.
-        #[arg(long)]
-        to: String,
-        /// What to ask.
-        action: Action,
-        /// Walk: the gait.
-        #[arg(long, value_enum, default_value_t = GaitArg::Crawl)]
-        gait: GaitArg,
-        /// Walk: forward speed, m/s (default: the gait's configured speed).
-        #[arg(long)]
-        speed: Option<f32>,
-        /// Walk: steering in [-1, 1], positive turns left.
-        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
-        steer: f32,
-        /// Sway (m) or wiggle (scale) amplitude.
-        #[arg(long)]
-        amplitude: Option<f32>,
-        /// Sway or wiggle period, s.
-        #[arg(long)]
-        period: Option<f32>,
-    },
+    Ctl(CtlArgs),
+}
+
+/// What `untether ctl` was asked.
+#[derive(clap::Args)]
+struct CtlArgs {
+    /// The onboard computer's operator port, HOST:PORT.
+    #[arg(long)]
+    to: String,
+    /// What to ask.
+    action: Action,
+    /// Walk: the gait.
+    #[arg(long, value_enum, default_value_t = GaitArg::Crawl)]
+    gait: GaitArg,
+    /// Walk: forward speed, m/s (default: the gait's configured speed).
+    #[arg(long)]
+    speed: Option<f32>,
+    /// Walk: steering in [-1, 1], positive turns left.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    steer: f32,
+    /// Sway (m) or wiggle (scale) amplitude.
+    #[arg(long)]
+    amplitude: Option<f32>,
+    /// Sway or wiggle period, s.
+    #[arg(long)]
+    period: Option<f32>,
+    /// Navigate: the goal's x in the estimate's world (the run's start at
+    /// the origin, facing +x), m.
+    #[arg(long, allow_negative_numbers = true)]
+    x: Option<f32>,
+    /// Navigate: the goal's y, m.
+    #[arg(long, allow_negative_numbers = true)]
+    y: Option<f32>,
 }
 
 #[derive(Subcommand)]
@@ -265,6 +288,9 @@ enum Action {
     Walk,
     /// Walk along the line the camera sees.
     LineFollow,
+    /// Crawl to the goal `--x`, `--y` on footholds planned around the no-step
+    /// patches the camera maps.
+    Navigate,
     Sway,
     Wiggle,
     Crouch,
@@ -331,6 +357,19 @@ fn main() -> ExitCode {
             }
             return ExitCode::SUCCESS;
         }
+        Command::BenchPlan { work, plans } => {
+            use untether_shell::bench::planning::{Work, run as run_plans};
+            return match work.parse::<Work>() {
+                Ok(work) => {
+                    println!("checksum {}", run_plans(work, plans));
+                    ExitCode::SUCCESS
+                }
+                Err(why) => {
+                    eprintln!("untether bench-plan: {why}");
+                    ExitCode::from(2)
+                }
+            };
+        }
         Command::Run(args) => run(&args),
         Command::Odometry {
             action: OdometryAction::Eval(args),
@@ -355,15 +394,7 @@ fn main() -> ExitCode {
         } => line_show(&image, band, &output),
         #[cfg(feature = "opencv")]
         Command::Calibrate { action } => calibrate::run(&action),
-        Command::Ctl {
-            to,
-            action,
-            gait,
-            speed,
-            steer,
-            amplitude,
-            period,
-        } => ctl(&to, action, gait, speed, steer, amplitude, period),
+        Command::Ctl(args) => ctl(&args),
     };
     match result {
         Ok(code) => code,
@@ -689,15 +720,19 @@ fn walk_on_the_hil(scenario: &Path, args: &EvalArgs) -> Result<PathBuf> {
     Ok(path)
 }
 
-fn ctl(
-    to: &str,
-    action: Action,
-    gait: GaitArg,
-    speed: Option<f32>,
-    steer: f32,
-    amplitude: Option<f32>,
-    period: Option<f32>,
-) -> Result<ExitCode> {
+fn ctl(args: &CtlArgs) -> Result<ExitCode> {
+    let CtlArgs {
+        ref to,
+        action,
+        gait,
+        speed,
+        steer,
+        amplitude,
+        period,
+        x,
+        y,
+    } = *args;
+    let goal = [x, y];
     let to = resolve(to, "--to")?;
     let request_id = std::process::id();
     let name = match action {
@@ -705,6 +740,7 @@ fn ctl(
         Action::Stand => Some("stand"),
         Action::Walk => Some("walk"),
         Action::LineFollow => Some("line-follow"),
+        Action::Navigate => Some("navigate"),
         Action::Sway => Some("sway"),
         Action::Wiggle => Some("wiggle"),
         Action::Crouch => Some("crouch"),
@@ -719,7 +755,14 @@ fn ctl(
         steering: steer,
         amplitude,
         period,
-        goal: None,
+        goal: match goal {
+            [Some(x), Some(y)] => Some(untether_core::protocol::Goal {
+                x,
+                y,
+                pose: untether_core::protocol::PoseSource::Odometry,
+            }),
+            _ => None,
+        },
     };
     // The console does not read the robot's configuration: defaults are LittleDog's.
     let behaviour = name
