@@ -1,5 +1,5 @@
-//! The tick's and the vision's instruction counts on the board's build, by
-//! callgrind.
+//! The tick's, the vision's and the footstep planner's instruction counts on the
+//! board's build, by callgrind.
 
 use std::path::Path;
 use std::process::Command;
@@ -254,5 +254,59 @@ pub(crate) fn bench_vision(ctx: &Ctx) -> Result<VisionCost> {
         grey,
         ground,
         report: lines.join("\n"),
+    })
+}
+
+/// What `bench_plan` counted: instructions of a footstep plan on the board's build.
+pub(crate) struct PlanCost {
+    /// A plan from the start.
+    pub plan: f64,
+    /// A replan a third of the way along.
+    pub replan: f64,
+    /// The report, a line.
+    pub report: String,
+}
+
+impl PlanCost {
+    /// Holds the counts to the README's row, within 5 %.
+    pub(crate) fn check(&self, ctx: &Ctx) -> Result<()> {
+        let row = readme(&ctx.root, "instructions a plan on the board's build")?;
+        ensure!(
+            row.len() >= 2,
+            "README: plan and replan counts expected, got {row:?}"
+        );
+        within("instructions of a plan", self.plan / 1e6, row[0], 0.05)?;
+        within("instructions of a replan", self.replan / 1e6, row[1], 0.05)
+    }
+}
+
+/// Instructions a footstep plan costs on the board (`untether bench-plan`), by
+/// callgrind: the difference of the workload's 20 courses and none, / 20 (the
+/// planner and the maps are made either way), for plans from the start and for
+/// replans.
+pub(crate) fn bench_plan(ctx: &Ctx) -> Result<PlanCost> {
+    let binary = build_board(ctx)?;
+    const PLANS: u64 = 20;
+    let per_plan = |work: &str| -> Result<f64> {
+        let none = callgrind(&binary, &["bench-plan", "--work", work, "--plans", "0"])?;
+        let some = callgrind(
+            &binary,
+            &["bench-plan", "--work", work, "--plans", &PLANS.to_string()],
+        )?;
+        ensure!(some > none, "{work}: {PLANS} plans cost no more than none");
+        Ok((some - none) as f64 / PLANS as f64)
+    };
+    let (plan, replan) = (per_plan("plan")?, per_plan("replan")?);
+    let report = format!(
+        "bench-plan: {:.1} M instructions a plan from the start, {:.1} M a replan, on the i586 build (callgrind; {:.0} ms and {:.0} ms at 300 MHz)",
+        plan / 1e6,
+        replan / 1e6,
+        plan / 300e3,
+        replan / 300e3,
+    );
+    Ok(PlanCost {
+        plan,
+        replan,
+        report,
     })
 }

@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use anyhow::{Result, ensure};
 
-use crate::bench::{bench_tick, bench_vision};
+use crate::bench::{bench_plan, bench_tick, bench_vision};
 use crate::odometry::odometry;
 use crate::targets::{MCUS, board, mcu};
 use crate::trials::board_trial;
@@ -15,8 +15,9 @@ use crate::{Ctx, run};
 pub(crate) type Step<'a> = Box<dyn Fn() -> Result<()> + 'a>;
 
 /// The README's headline figures, measured again and held to it: the tick's, the
-/// estimators' and the vision's instruction counts (callgrind, within 5 %) and the
-/// odometry runs (lock-step, within 10 %, and their orderings).
+/// estimators', the vision's and the footstep planner's instruction counts
+/// (callgrind, within 5 %) and the odometry runs (lock-step, within 10 %, and
+/// their orderings).
 pub(crate) fn figures(ctx: &Ctx) -> Result<()> {
     let cost = bench_tick(ctx)?;
     println!("{}", cost.report);
@@ -24,6 +25,9 @@ pub(crate) fn figures(ctx: &Ctx) -> Result<()> {
     let vision = bench_vision(ctx)?;
     println!("{}", vision.report);
     vision.check(ctx)?;
+    let plan = bench_plan(ctx)?;
+    println!("{}", plan.report);
+    plan.check(ctx)?;
     let odometry = odometry(ctx)?;
     println!("{}", odometry.table);
     odometry.check(ctx)

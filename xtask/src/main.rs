@@ -2,8 +2,9 @@
 //!
 //! `cargo xtask ci` runs every check CI makes (format, lints, docs, tests on the
 //! host, the board build with its instruction gate and emulated run, the Cortex-M
-//! firmware under QEMU) and ends with one summary line. `cargo xtask demo` runs the
-//! self-test on every target and prints a table. The machine's packages come from
+//! firmware under QEMU) and ends with one summary line. `cargo xtask demo` walks the
+//! thesis's trial and a navigation course on the HIL, then runs the self-test on
+//! every target and prints a table. The machine's packages come from
 //! `scripts/setup.sh` (the Makefile runs it first); this program only builds and runs.
 
 mod bench;
@@ -24,9 +25,11 @@ const USAGE: &str = "\
 usage: cargo xtask <command>
 
   ci      every check CI makes: fmt, clippy, doc, tests, board, mcu
-  demo    the thesis's trial (HIL + untether, 40 crawl steps), then the self-test on
-          the host, the board (qemu-i386) and two Cortex-M (qemu-system-arm)
+  demo    the thesis's trial (HIL + untether, 40 crawl steps), a navigation course
+          (patches.toml, with map snapshots), then the self-test on the host, the
+          board (qemu-i386) and two Cortex-M (qemu-system-arm)
   trial   the thesis's trial alone
+  navigate  the navigation course alone
   board   build untether for the board, gate its instructions, run it under qemu-i386
   board-trial  the board's build walks the thesis's trial under qemu-i386 in real time,
                and trots the Mobot race lock-step and in real time (its vision on)
@@ -34,8 +37,9 @@ usage: cargo xtask <command>
   gate F  check binary F for instructions the board's CPU lacks
   bench-tick  instructions of one walking tick (estimate and control) of the board's build (callgrind)
   bench-vision  instructions a frame of the board's vision (line detector, tracker), and times beside OpenCV
+  bench-plan  instructions a footstep plan and replan of the board's build (callgrind)
   odometry  the odometry figures: 40 crawl steps on flat (seeds 1-5), low friction and 3° backlash
-  figures   bench-tick, bench-vision and odometry, each held to the README's figures (in ci)";
+  figures   bench-tick, bench-vision, bench-plan and odometry, each held to the README's figures (in ci)";
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -44,8 +48,10 @@ fn main() -> ExitCode {
         ["ci"] => ci::ci(&ctx),
         ["demo"] => trials::demo(&ctx),
         ["trial"] => trials::trial(&ctx).map(|line| println!("{line}")),
+        ["navigate"] => trials::navigate(&ctx).map(|lines| println!("{lines}")),
         ["bench-tick"] => bench::bench_tick(&ctx).map(|cost| println!("{}", cost.report)),
         ["bench-vision"] => bench::bench_vision(&ctx).map(|cost| println!("{}", cost.report)),
+        ["bench-plan"] => bench::bench_plan(&ctx).map(|cost| println!("{}", cost.report)),
         ["odometry"] => odometry::odometry(&ctx).map(|o| println!("{}", o.table)),
         ["figures"] => ci::figures(&ctx),
         ["board-trial"] => trials::board_trial(&ctx),

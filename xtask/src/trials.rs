@@ -145,13 +145,51 @@ pub(crate) fn board_trial(ctx: &Ctx) -> Result<()> {
     run(test)
 }
 
+/// A navigation course on the HIL, lock-step (`untether navigate eval --scenario
+/// hil/scenarios/patches.toml`): the robot maps the patches through its camera and
+/// crawls to the goal around them; returns the verdict, with where the recordings
+/// and the map snapshots (a PNG every 15 s and after each plan made again) went.
+pub(crate) fn navigate(ctx: &Ctx) -> Result<String> {
+    let (bin, runs) = release_programs(ctx)?;
+    let stamp = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let folder = runs.join(format!(
+        "navigate-{}",
+        untether_recording::file_stamp(stamp)
+    ));
+    let mut eval = Command::new(bin.join("untether"));
+    eval.args(["navigate", "eval", "--scenario"])
+        .arg(ctx.root.join("hil/scenarios/patches.toml"))
+        .arg("--config")
+        .arg(ctx.root.join("hil/calibrations/default.toml"))
+        .arg("--out")
+        .arg(&folder)
+        .args(["--snapshots", "15"]);
+    let out = eval
+        .output()
+        .context("cannot start untether navigate eval")?;
+    let said = |bytes: &[u8]| String::from_utf8_lossy(bytes).trim().to_string();
+    ensure!(
+        out.status.success(),
+        "{} failed ({}): {}",
+        crate::describe(&eval),
+        out.status,
+        said(&out.stderr)
+    );
+    Ok(format!("{}\n{}", said(&out.stderr), said(&out.stdout)))
+}
+
 pub(crate) fn demo(ctx: &Ctx) -> Result<()> {
     let trial = trial(ctx)?;
+    let navigation = navigate(ctx)?;
     let hosts = host_reports(ctx, true)?;
     let board = board_with(ctx, &hosts)?;
     let mcus = mcu_with(ctx, &hosts)?;
     println!();
     println!("{trial}");
+    println!();
+    println!("{navigation}");
     println!();
     println!("untether self-test on every target");
     let f32 = hosts.f32.as_ref().map(|h| ("f32", h));
