@@ -25,7 +25,7 @@
 //! weighted (the search is then within that factor of the cheapest plan, as in
 //! ARA*'s first pass) or, where the map's obstacles stand between, the body's
 //! way around them ([`Guide`]). States are told apart by where the cycle begins
-//! (4 cm, 10°) and its steering ([`key`]): a state that reaches a bin no
+//! (4 cm, 10°) and its steering: a state that reaches a bin no
 //! cheaper than one before it is dropped, as is one whose bin was expanded.
 //! When the search runs long, or the guide finds no way, the planner asks
 //! whether each foot can reach the goal at all ([`foot_reaches`]): if one
@@ -517,10 +517,12 @@ impl FootstepPlanner {
             step: nearest(&STEPS.map(|s| s * longest), from.step_length),
             steering: nearest(&STEERINGS, from.steering),
             follows: match &from.feet {
-                Some(feet) => walkable(&self.actions, |b| {
-                    Leg::ALL
-                        .iter()
-                        .all(|leg| b.gait.planted_reachable(*leg, feet[leg.index()]).is_ok())
+                Some(feet) => self.known_follows(from, feet).unwrap_or_else(|| {
+                    walkable(&self.actions, |b| {
+                        Leg::ALL
+                            .iter()
+                            .all(|leg| b.gait.planted_reachable(*leg, feet[leg.index()]).is_ok())
+                    })
                 }),
                 None => u32::MAX,
             },
@@ -625,6 +627,34 @@ impl FootstepPlanner {
         } else {
             Err(PlanError::GaveUp { expansions })
         }
+    }
+
+    /// The cycles that may follow the one before `from` from its table, if the
+    /// feet stand where it landed them (a plan's own cycle, as a replan from
+    /// the middle of one starts): the check the table holds, without its cost.
+    fn known_follows(&self, from: &Start, feet: &[[f64; 2]; 4]) -> Option<u32> {
+        const SAME: f64 = 1e-9;
+        let longest = self.params.gait.step_length;
+        let before = self.actions.iter().find(|a| {
+            (STEPS[a.step] * longest - from.step_length).abs() < SAME
+                && (STEERINGS[a.steering] - from.steering).abs() < SAME
+        })?;
+        let end = Pose2 {
+            x: 0.0,
+            y: 0.0,
+            yaw: 0.0,
+        }
+        .then(before.motion);
+        let mut follows = u32::MAX;
+        for (leg, foot) in feet.iter().enumerate() {
+            let at = before.landings[leg];
+            let k = before.shifts[leg].iter().position(|(m, _)| {
+                let p = end.local([at[0] + m[0], at[1] + m[1]]);
+                (p[0] - foot[0]).abs() < SAME && (p[1] - foot[1]).abs() < SAME
+            })?;
+            follows &= before.follows[leg][k];
+        }
+        Some(follows)
     }
 
     /// Whether every foot, from its home at `start`, can reach the ring around

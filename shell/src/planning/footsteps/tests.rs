@@ -28,8 +28,8 @@ const START: Pose2 = Pose2 {
 };
 
 /// Every foothold of `plan` is clear, every steering change one the gait
-/// makes, each step starts where the one before ends, and the plan ends at
-/// its goal.
+/// makes, each step starts where the one before ends and is one the feet the
+/// one before landed can walk, and the plan ends at its goal.
 fn check(planner: &FootstepPlanner, plan: &Plan, clearance: &Clearance) {
     let mut before: Option<&Step> = None;
     for (i, step) in plan.steps.iter().enumerate() {
@@ -38,8 +38,18 @@ fn check(planner: &FootstepPlanner, plan: &Plan, clearance: &Clearance) {
         }
         if let Some(b) = before {
             let change = (step.steering - b.steering).abs();
-            let most = MAX_STEERING_CHANGE[usize::from(step.step_length > b.step_length)];
+            let longer = step.step_length.abs() > b.step_length.abs();
+            let most = MAX_STEERING_CHANGE[usize::from(longer)];
             assert!(change <= most + 1e-9, "step {i}: steering {change}");
+            let params = step.params(&planner.params().gait);
+            let gait = Gait::new(GaitKind::Crawl, params, LITTLEDOG, Instant::ZERO).unwrap();
+            for leg in Leg::ALL {
+                let planted = step.start.local(b.footholds[leg.index()]);
+                assert!(
+                    gait.planted_reachable(leg, planted).is_ok(),
+                    "step {i}: {leg:?} cannot walk it from {planted:?}"
+                );
+            }
             let moved = b
                 .start
                 .then(cycle_motion(&b.params(&planner.params().gait)));
@@ -114,4 +124,35 @@ fn bad_parameters_are_named() {
     )
     .unwrap_err();
     assert!(e.to_string().contains("heuristic_weight"), "{e}");
+}
+
+/// A replan from the middle of a plan reads what may follow from the
+/// planner's table, and the table agrees with asking the gait.
+#[test]
+fn the_cycles_that_may_follow_a_plans_own_are_the_gaits() {
+    let planner = planner();
+    let clearance = course(&[[0.6, -0.25, 0.9, 0.1], [1.4, -0.1, 1.6, 0.3]]);
+    let plan = planner
+        .plan(&Start::standing(START, 0.08), [2.5, 0.0], &clearance)
+        .unwrap();
+    check(&planner, &plan, &clearance);
+    for pair in plan.steps.windows(2) {
+        let (before, at) = (&pair[0], &pair[1]);
+        let feet = before.footholds.map(|f| at.start.local(f));
+        let from = Start {
+            pose: at.start,
+            steering: before.steering,
+            step_length: before.step_length,
+            feet: Some(feet),
+        };
+        let known = planner
+            .known_follows(&from, &feet)
+            .expect("a plan's own cycle");
+        let asked = walkable(&planner.actions, |b| {
+            Leg::ALL
+                .iter()
+                .all(|leg| b.gait.planted_reachable(*leg, feet[leg.index()]).is_ok())
+        });
+        assert_eq!(known, asked);
+    }
 }
