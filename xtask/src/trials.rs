@@ -177,7 +177,13 @@ pub(crate) fn navigate(ctx: &Ctx) -> Result<String> {
         out.status,
         said(&out.stderr)
     );
-    Ok(format!("{}\n{}", said(&out.stderr), said(&out.stdout)))
+    // The verdict and where the snapshots went, not the run's log.
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let verdict: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.contains(".toml: ") || l.contains("map snapshots in"))
+        .collect();
+    Ok(format!("{}\n{}", verdict.join("\n"), said(&out.stdout)))
 }
 
 pub(crate) fn demo(ctx: &Ctx) -> Result<()> {
