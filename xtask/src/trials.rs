@@ -24,15 +24,20 @@ pub(crate) fn release_programs(ctx: &Ctx) -> Result<(PathBuf, PathBuf)> {
     Ok((ctx.target_dir.join("release"), runs))
 }
 
+/// Now as the recordings' file names write it.
+fn stamp() -> String {
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    untether_recording::file_stamp(now)
+}
+
 /// The thesis's trial: `untether-hil` and `untether` as processes over UDP, 40 crawl
 /// steps of 8 cm; returns where the robot ended by the HIL's truth.
 pub(crate) fn trial(ctx: &Ctx) -> Result<String> {
     use std::io::{BufRead, BufReader};
     let (bin, runs) = release_programs(ctx)?;
-    let stamp = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    let stamp = untether_recording::file_stamp(stamp);
+    let stamp = stamp();
     let truth = runs.join(format!("trial-{stamp}.truth.csv"));
     let hil_recording = runs.join(format!("trial-{stamp}.hil.mcap"));
     let recording = runs.join(format!("trial-{stamp}.mcap"));
@@ -151,13 +156,7 @@ pub(crate) fn board_trial(ctx: &Ctx) -> Result<()> {
 /// and the map snapshots (a PNG every 15 s and after each plan made again) went.
 pub(crate) fn navigate(ctx: &Ctx) -> Result<String> {
     let (bin, runs) = release_programs(ctx)?;
-    let stamp = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    let folder = runs.join(format!(
-        "navigate-{}",
-        untether_recording::file_stamp(stamp)
-    ));
+    let folder = runs.join(format!("navigate-{}", stamp()));
     let mut eval = Command::new(bin.join("untether"));
     eval.args(["navigate", "eval", "--scenario"])
         .arg(ctx.root.join("hil/scenarios/patches.toml"))

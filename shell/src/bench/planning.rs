@@ -116,14 +116,7 @@ pub fn replan_case(patches: &[Patch], plan: &Plan) -> Option<(Vec<Patch>, Start)
         half: [0.06, 0.06],
         yaw: 0.0,
     });
-    let (before, at) = (&plan.steps[from.checked_sub(1)?], &plan.steps[from]);
-    let start = Start {
-        pose: at.start,
-        steering: before.steering,
-        step_length: before.step_length,
-        feet: Some(before.footholds.map(|f| at.start.local(f))),
-    };
-    Some((more, start))
+    Some((more, plan.start_of(from)))
 }
 
 /// The courses the workload cycles through.

@@ -280,7 +280,10 @@ impl Navigator {
                 // more than by its drift.
                 let anchored = (i == 0 && near(&step.start, &frame)).then_some(step.local);
                 let placed = anchored.or_else(|| self.place(&step, &frame));
-                match placed.filter(|_| self.walkable(&step, &start)) {
+                let walkable = self
+                    .planner
+                    .walkable(&start, step.step_length, step.steering);
+                match placed.filter(|_| walkable) {
                     Some(footholds) => {
                         self.next = i + 1;
                         self.status = Status::Walking;
@@ -309,31 +312,14 @@ impl Navigator {
         }
     }
 
-    /// Whether the feet where `start` has them can walk `step`'s stance
-    /// ([`Gait::planted_reachable`]).
-    fn walkable(&self, step: &super::Step, start: &Start) -> bool {
-        let Some(feet) = start.feet else {
-            return true;
-        };
-        let params = step.params(&self.params.planner.gait);
-        Gait::new(GaitKind::Crawl, params, self.geometry, Instant::ZERO).is_ok_and(|gait| {
-            Leg::ALL
-                .iter()
-                .all(|leg| gait.planted_reachable(*leg, feet[leg.index()]).is_ok())
-        })
-    }
-
     /// `step`'s footholds in `frame`, if the crawl can land on each there.
     fn place(&self, step: &super::Step, frame: &Pose2) -> Option<[[f64; 2]; 4]> {
         let params = step.params(&self.params.planner.gait);
         let gait = Gait::new(GaitKind::Crawl, params, self.geometry, Instant::ZERO).ok()?;
         let landings = gait.landings();
-        let (s, c) = frame.yaw.sin_cos();
         let mut local = [[0.0; 2]; 4];
         for leg in Leg::ALL {
-            let [x, y] = step.footholds[leg.index()];
-            let (dx, dy) = (x - frame.x, y - frame.y);
-            let l = [c * dx + s * dy, -s * dx + c * dy];
+            let l = frame.local(step.footholds[leg.index()]);
             let [lx, ly] = landings[leg.index()];
             let slack = self.params.slack;
             if (l[0] - lx).abs() > FOOTHOLD_SHIFT[0] + slack
@@ -391,20 +377,10 @@ impl Navigator {
                 // From the first step not yet handed over (the one that broke, or
                 // an earlier one).
                 let from = self.next.min(broken);
-                let step = plan.steps[from];
-                let start = match from.checked_sub(1).map(|b| plan.steps[b]) {
-                    Some(before) => Start {
-                        pose: step.start,
-                        steering: before.steering,
-                        step_length: before.step_length,
-                        feet: Some(before.footholds.map(|f| step.start.local(f))),
-                    },
-                    None => plan.start,
-                };
                 (
                     Ask {
                         cycle: self.first_cycle + from as u64,
-                        start,
+                        start: plan.start_of(from),
                     },
                     "the map changed under a footstep",
                 )

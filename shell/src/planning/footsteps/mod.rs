@@ -59,20 +59,21 @@ pub struct Pose2 {
 }
 
 impl Pose2 {
+    /// The world's origin, facing +x.
+    pub const ORIGIN: Pose2 = Pose2 {
+        x: 0.0,
+        y: 0.0,
+        yaw: 0.0,
+    };
+
     /// `p` in this pose's frame, in the world.
     pub fn apply(&self, p: [f64; 2]) -> [f64; 2] {
-        let (s, c) = self.yaw.sin_cos();
-        [self.x + c * p[0] - s * p[1], self.y + s * p[0] + c * p[1]]
+        self.frame().apply(p)
     }
 
     /// This pose moved by `motion` (`[x, y, yaw]` in its own frame).
     pub fn then(&self, motion: [f64; 3]) -> Pose2 {
-        let [x, y] = self.apply([motion[0], motion[1]]);
-        Pose2 {
-            x,
-            y,
-            yaw: self.yaw + motion[2],
-        }
+        self.frame().then(motion)
     }
 
     /// `p` (world) in this pose's frame.
@@ -231,6 +232,23 @@ pub struct Plan {
     pub goal: [f64; 2],
     /// States the search expanded.
     pub expansions: usize,
+}
+
+impl Plan {
+    /// Where its cycle `i` (< the cycles) starts: the plan's start, or after
+    /// cycle `i − 1`, on the feet it landed.
+    pub fn start_of(&self, i: usize) -> Start {
+        let at = self.steps[i].start;
+        match i.checked_sub(1).map(|b| &self.steps[b]) {
+            Some(before) => Start {
+                pose: at,
+                steering: before.steering,
+                step_length: before.step_length,
+                feet: Some(before.footholds.map(|f| at.local(f))),
+            },
+            None => self.start,
+        }
+    }
 }
 
 /// Why no plan.
@@ -404,12 +422,7 @@ impl FootstepPlanner {
         let follows: Vec<[Vec<u32>; 4]> = actions
             .iter()
             .map(|a| {
-                let end = Pose2 {
-                    x: 0.0,
-                    y: 0.0,
-                    yaw: 0.0,
-                }
-                .then(a.motion);
+                let end = Pose2::ORIGIN.then(a.motion);
                 Leg::ALL.map(|leg| {
                     let at = a.landings[leg.index()];
                     a.shifts[leg.index()]
@@ -516,16 +529,7 @@ impl FootstepPlanner {
             pose: start,
             step: nearest(&STEPS.map(|s| s * longest), from.step_length),
             steering: nearest(&STEERINGS, from.steering),
-            follows: match &from.feet {
-                Some(feet) => self.known_follows(from, feet).unwrap_or_else(|| {
-                    walkable(&self.actions, |b| {
-                        Leg::ALL
-                            .iter()
-                            .all(|leg| b.gait.planted_reachable(*leg, feet[leg.index()]).is_ok())
-                    })
-                }),
-                None => u32::MAX,
-            },
+            follows: self.first_follows(from),
             cost: 0.0,
             parent: None,
             footholds: [[0.0; 2]; 4],
@@ -629,22 +633,60 @@ impl FootstepPlanner {
         }
     }
 
+    /// The cycles (a bit each) the feet as `from` has them can walk: from the
+    /// table when they stand where a cycle of the planner's landed them, else
+    /// asked of the gait; every one for a walk that begins with the cycle.
+    fn first_follows(&self, from: &Start) -> u32 {
+        let Some(feet) = &from.feet else {
+            return u32::MAX;
+        };
+        self.known_follows(from, feet).unwrap_or_else(|| {
+            walkable(&self.actions, |b| {
+                Leg::ALL
+                    .iter()
+                    .all(|leg| b.gait.planted_reachable(*leg, feet[leg.index()]).is_ok())
+            })
+        })
+    }
+
+    /// Whether the feet as `from` has them can walk a cycle of `step_length`
+    /// and `steering` ([`Gait::planted_reachable`], from the table when it
+    /// can); `false` for a cycle the planner does not make.
+    pub fn walkable(&self, from: &Start, step_length: f64, steering: f64) -> bool {
+        let Some(a) = self.action_of(step_length, steering) else {
+            return false;
+        };
+        let Some(feet) = &from.feet else {
+            return true;
+        };
+        match self.known_follows(from, feet) {
+            Some(follows) => follows & (1 << a) != 0,
+            None => Leg::ALL.iter().all(|leg| {
+                self.actions[a]
+                    .gait
+                    .planted_reachable(*leg, feet[leg.index()])
+                    .is_ok()
+            }),
+        }
+    }
+
+    /// The index of the planner's cycle of `step_length` and `steering`.
+    fn action_of(&self, step_length: f64, steering: f64) -> Option<usize> {
+        const SAME: f64 = 1e-9;
+        let longest = self.params.gait.step_length;
+        self.actions.iter().position(|a| {
+            (STEPS[a.step] * longest - step_length).abs() < SAME
+                && (STEERINGS[a.steering] - steering).abs() < SAME
+        })
+    }
+
     /// The cycles that may follow the one before `from` from its table, if the
     /// feet stand where it landed them (a plan's own cycle, as a replan from
     /// the middle of one starts): the check the table holds, without its cost.
     fn known_follows(&self, from: &Start, feet: &[[f64; 2]; 4]) -> Option<u32> {
         const SAME: f64 = 1e-9;
-        let longest = self.params.gait.step_length;
-        let before = self.actions.iter().find(|a| {
-            (STEPS[a.step] * longest - from.step_length).abs() < SAME
-                && (STEERINGS[a.steering] - from.steering).abs() < SAME
-        })?;
-        let end = Pose2 {
-            x: 0.0,
-            y: 0.0,
-            yaw: 0.0,
-        }
-        .then(before.motion);
+        let before = &self.actions[self.action_of(from.step_length, from.steering)?];
+        let end = Pose2::ORIGIN.then(before.motion);
         let mut follows = u32::MAX;
         for (leg, foot) in feet.iter().enumerate() {
             let at = before.landings[leg];

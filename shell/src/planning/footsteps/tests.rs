@@ -136,15 +136,9 @@ fn the_cycles_that_may_follow_a_plans_own_are_the_gaits() {
         .plan(&Start::standing(START, 0.08), [2.5, 0.0], &clearance)
         .unwrap();
     check(&planner, &plan, &clearance);
-    for pair in plan.steps.windows(2) {
-        let (before, at) = (&pair[0], &pair[1]);
-        let feet = before.footholds.map(|f| at.start.local(f));
-        let from = Start {
-            pose: at.start,
-            steering: before.steering,
-            step_length: before.step_length,
-            feet: Some(feet),
-        };
+    for i in 1..plan.steps.len() {
+        let from = plan.start_of(i);
+        let feet = from.feet.expect("the feet cycle i − 1 landed");
         let known = planner
             .known_follows(&from, &feet)
             .expect("a plan's own cycle");
