@@ -1,5 +1,7 @@
 //! The gaits on their own: stability, reachability, rolling feet, steering,
 //! parameter changes.
+//!
+//! One file over 600 lines: the gait's properties, each a test, read together.
 
 use super::*;
 use crate::kinematics::LITTLEDOG;

@@ -20,6 +20,8 @@
 //!
 //! All of it runs in the order the frames and states come, so a run paced by the
 //! robot repeats.
+//!
+//! One file over 600 lines: the navigator's few states and the walk-through tests that drive them, a third of it.
 
 use untether_core::gait::{FOOTHOLD_SHIFT, Gait, GaitKind};
 use untether_core::kinematics::{Leg, RobotGeometry};
